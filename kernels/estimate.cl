@@ -1,0 +1,87 @@
+/* estimate.cl: the fused estimator. Generate points, evaluate the integrand, accumulate
+ * with compensated summation; nothing but per-block partial sums reaches global memory.
+ *
+ * The generated prelude defines MCQ_D and MCQ_W, includes one sampler header (which
+ * provides mcq_stream_*) and one integrand header (mcq_integrand), then this file.
+ *
+ * Geometry: global size (ceil(n_blocks / MCQ_W), trials). Lane l of work-item g walks
+ * block b = block_first + g * MCQ_W + l: the indices [b * B, (b + 1) * B), B = 2^MCQ_LOG2_BLOCK,
+ * in order, one compensated sum per block. A block's sum depends only on the block, so
+ * results are bit-identical whatever the lane width, work-group size or launch slicing;
+ * the host adds blocks in a fixed binary tree (mcqcl/engine.py). Block 0 also records its
+ * running sum at every power of two below B, so one pass yields the whole N ladder.
+ */
+#include "mcq_common.h"
+
+#ifndef MCQ_LOG2_BLOCK
+#define MCQ_LOG2_BLOCK 12
+#endif
+#define MCQ_BLOCK (1u << MCQ_LOG2_BLOCK)
+
+__kernel void mcq_estimate(
+    const ulong n_total,           /* indices [0, n_total) contribute */
+    const ulong block_first,       /* first block of this launch */
+    const uint n_blocks,           /* blocks per trial in this launch */
+    const uint trial_first,        /* first trial of this launch */
+    const ulong seed,              /* study seed */
+    const ulong strata_k,          /* strata per axis (jittered), else 0 */
+    __global const ulong *table,   /* sampler tables */
+    __global const double *params, /* integrand parameters */
+    __global double *partials,     /* [trial][n_blocks][2]: block sum, compensation */
+    __global double *prefix)       /* [trial][MCQ_LOG2_BLOCK][2]: block 0 at 2^p points */
+{
+    const uint g = get_global_id(0);
+    const uint t = get_global_id(1);
+    mcq_ctx ctx;
+    ctx.seed = seed;
+    ctx.trial = trial_first + t;
+    ctx.d = MCQ_D;
+    ctx.n = n_total;
+    ctx.k = strata_k;
+    ctx.table = table;
+
+    const ulong first_block = block_first + (ulong)g * MCQ_W;
+    const ulong first_index = first_block << MCQ_LOG2_BLOCK;
+    if (first_index >= n_total) return;
+    const mcq_ulong i0 = (first_block + MCQ_LANE_IOTA) << MCQ_LOG2_BLOCK;
+    const bool record_prefix = (first_block == 0);
+
+    mcq_stream st;
+    mcq_stream_begin(&st, i0, &ctx);
+    mcq_real s = (mcq_real)0.0, c = (mcq_real)0.0;
+    const ulong remaining = n_total - first_index;
+    const uint steps = remaining < MCQ_BLOCK ? (uint)remaining : MCQ_BLOCK;
+    for (uint k = 0; k < steps; ++k) {
+        const mcq_ulong i = i0 + k;
+        mcq_real x[MCQ_D];
+        mcq_stream_point(&st, i, x, &ctx);
+        const mcq_real f = mcq_integrand(x, params);
+        mcq_neumaier_add(&s, &c, select((mcq_real)0.0, f, (mcq_mask)(i < n_total)));
+        if (record_prefix && ((k + 1) & k) == 0 && k + 1 < MCQ_BLOCK) {
+            const uint p = (uint)__builtin_ctz(k + 1);
+            __global double *out = prefix + ((size_t)t * MCQ_LOG2_BLOCK + p) * 2;
+#if MCQ_W == 1
+            out[0] = s; out[1] = c;
+#else
+            out[0] = s.s0; out[1] = c.s0;
+#endif
+        }
+        if (k + 1 < MCQ_BLOCK) mcq_stream_next(&st, k + 1, &ctx);
+    }
+
+    double sl[MCQ_W], cl[MCQ_W];
+#if MCQ_W == 1
+    sl[0] = s; cl[0] = c;
+#else
+    MCQ_CAT(vstore, MCQ_W)(s, 0, sl);
+    MCQ_CAT(vstore, MCQ_W)(c, 0, cl);
+#endif
+    for (uint l = 0; l < MCQ_W; ++l) {
+        const ulong b = first_block + l - block_first;
+        if (b < n_blocks) {
+            __global double *out = partials + ((size_t)t * n_blocks + b) * 2;
+            out[0] = sl[l];
+            out[1] = cl[l];
+        }
+    }
+}

@@ -1,0 +1,55 @@
+/* integrand_genz.h: Genz's six test families on [0,1]^d (Genz 1984, "Testing
+ * multidimensional integration routines"), chosen by one -D MCQ_GENZ_<FAMILY>.
+ * params: a[0..d-1] (difficulty) then u[0..d-1] (offset). Exact integrals are computed
+ * on the host (mcqcl/genz.py), which is also the NumPy oracle of these formulas. */
+#ifndef MCQ_INTEGRAND_GENZ_H
+#define MCQ_INTEGRAND_GENZ_H
+#include "mcq_common.h"
+
+#ifndef MCQ_D
+#error "integrand_genz.h needs the compile-time dimension MCQ_D"
+#endif
+
+inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
+{
+    __global const double *a = prm;
+    __global const double *u = prm + MCQ_D;
+#if defined(MCQ_GENZ_OSCILLATORY)
+    mcq_real s = (mcq_real)(2.0 * M_PI * u[0]);
+    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    return cos(s);
+#elif defined(MCQ_GENZ_PRODUCT_PEAK)
+    mcq_real p = (mcq_real)1.0;
+    for (uint j = 0; j < MCQ_D; ++j) {
+        mcq_real t = x[j] - u[j];
+        p *= 1.0 / (1.0 / (a[j] * a[j]) + t * t);
+    }
+    return p;
+#elif defined(MCQ_GENZ_CORNER_PEAK)
+    mcq_real s = (mcq_real)1.0;
+    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    return pown(s, -(MCQ_D + 1));
+#elif defined(MCQ_GENZ_GAUSSIAN)
+    mcq_real s = (mcq_real)0.0;
+    for (uint j = 0; j < MCQ_D; ++j) {
+        mcq_real t = x[j] - u[j];
+        s += (a[j] * a[j]) * (t * t);
+    }
+    return exp(-s);
+#elif defined(MCQ_GENZ_CONTINUOUS)
+    mcq_real s = (mcq_real)0.0;
+    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * fabs(x[j] - u[j]);
+    return exp(-s);
+#elif defined(MCQ_GENZ_DISCONTINUOUS)
+    mcq_real s = (mcq_real)0.0;
+    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    mcq_mask inside = (mcq_mask)(x[0] <= u[0]);
+#if MCQ_D >= 2
+    inside &= (mcq_mask)(x[1] <= u[1]);
+#endif
+    return select((mcq_real)0.0, exp(s), inside);
+#else
+#error "integrand_genz.h: define one of MCQ_GENZ_OSCILLATORY, _PRODUCT_PEAK, _CORNER_PEAK, _GAUSSIAN, _CONTINUOUS, _DISCONTINUOUS"
+#endif
+}
+#endif

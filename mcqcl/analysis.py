@@ -1,0 +1,794 @@
+"""Statistics on the trials table.
+
+This module has one responsibility: turning the raw *trials* table into
+statistics -- per-cell summaries, convergence slopes with confidence
+intervals, accuracy-versus-time estimates and checks of stated
+expectations.  It is pure pandas / numpy / scipy and knows nothing about
+OpenCL.
+
+Data flow
+---------
+The trials table is produced by the engine / runner (one row per
+cell x N x trial, columns ``sampler, randomize, integrand, d, n, trial,
+estimate, exact, error, seconds``).  The frames returned here are consumed
+by the report (tables and plots) and by the check step (pass / fail of
+expected convergence rates).
+
+A *cell* is identified by :data:`CELL_KEYS`; every public function accepts
+``cell_keys`` to add columns (e.g. ``CELL_KEYS + ["estimator"]``).  Only the
+keys actually present in the frame are used.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from typing import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+__all__ = [
+    "CELL_KEYS",
+    "summarize",
+    "fit_slopes",
+    "theory_rate",
+    "efficiency",
+    "accuracy_vs_time",
+    "check_expectations",
+]
+
+#: Columns identifying a cell of the convergence study.
+CELL_KEYS: list[str] = ["sampler", "randomize", "integrand", "d"]
+
+_SUMMARY_COLUMNS = [
+    "n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se",
+    "rel_rmse", "abs_error_median", "seconds_per_trial", "samples_per_second",
+]
+_SLOPE_COLUMNS = [
+    "slope", "intercept", "ci_low", "ci_high", "r2", "n_lo", "n_hi",
+    "n_points", "method", "note",
+]
+_ACCURACY_COLUMNS = [
+    "target_rmse", "n_needed", "seconds_needed", "extrapolated", "note",
+]
+
+
+# ----------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------
+def _keys(frame: pd.DataFrame, cell_keys: Sequence[str] | None) -> list[str]:
+    """Cell key columns requested (default :data:`CELL_KEYS`) present in `frame`."""
+    wanted = CELL_KEYS if cell_keys is None else list(cell_keys)
+    seen: list[str] = []
+    for k in wanted:
+        if k in frame.columns and k not in seen:
+            seen.append(k)
+    return seen
+
+
+def _group_moments(x: np.ndarray, codes: np.ndarray, counts: np.ndarray):
+    """Per-group mean and sample variance (ddof=1) by the corrected two-pass method.
+
+    The mean is subtracted first; the (tiny) residual sum of deviations
+    corrects for rounding in the mean (Chan, Golub & LeVeque).  The variance
+    is NaN for groups of one element.
+    """
+    ng = counts.size
+    cnt = counts.astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.bincount(codes, weights=x, minlength=ng) / cnt
+        dev = x - mean[codes]
+        s1 = np.bincount(codes, weights=dev, minlength=ng)
+        s2 = np.bincount(codes, weights=dev * dev, minlength=ng)
+        var = (s2 - s1 * s1 / cnt) / (cnt - 1.0)
+    var = np.where(counts > 1, np.maximum(var, 0.0), np.nan)
+    return mean, var
+
+
+def _cell_seed(seed: int, key: tuple) -> np.random.Generator:
+    """Generator for one cell, depending only on `seed` and the cell key.
+
+    This makes a cell's bootstrap interval independent of which other cells
+    happen to be in the frame.
+    """
+    h = zlib.crc32(repr(tuple(str(v) for v in key)).encode())
+    return np.random.default_rng(np.random.SeedSequence([int(seed), h]))
+
+
+def _as_tuple(key) -> tuple:
+    return key if isinstance(key, tuple) else (key,)
+
+
+# ----------------------------------------------------------------------------
+# summarize
+# ----------------------------------------------------------------------------
+def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> pd.DataFrame:
+    """Per cell x N statistics of the trials table.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        Trials table with at least ``n, estimate`` and ``exact`` or
+        ``error`` (``error`` is computed as ``estimate - exact`` when
+        missing).  ``seconds`` is optional (NaN timings when missing).
+    cell_keys : sequence of str, optional
+        Cell key columns (default :data:`CELL_KEYS`); only those present
+        are used.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per cell x ``n`` with the key columns and ``n, trials,
+        exact, mean, bias, std, rmse, rmse_se, rel_rmse, abs_error_median,
+        seconds_per_trial, samples_per_second``.
+
+    Notes
+    -----
+    * ``std`` is the sample standard deviation (ddof=1) of the estimates,
+      computed by a (corrected) two-pass algorithm, so values like
+      ``1e9 + small noise`` do not cancel.  NaN for a single trial.
+    * ``rmse = sqrt(mean(error**2))``; ``rmse_se`` is its delta-method
+      standard error ``se(MSE) / (2 RMSE)`` with
+      ``se(MSE) = std(error**2, ddof=1) / sqrt(T)`` (NaN for T = 1).
+    * ``rel_rmse = rmse / |exact|`` (NaN where exact is 0 or NaN).
+    """
+    keys = _keys(trials, cell_keys)
+    out_cols = keys + _SUMMARY_COLUMNS
+    if len(trials) == 0:
+        return pd.DataFrame(columns=out_cols)
+    df = trials
+    est = df["estimate"].to_numpy(dtype=float)
+    exact_col = df["exact"].to_numpy(dtype=float) if "exact" in df else np.full(len(df), np.nan)
+    if "error" in df:
+        err = df["error"].to_numpy(dtype=float)
+    else:
+        err = est - exact_col
+    secs = df["seconds"].to_numpy(dtype=float) if "seconds" in df else np.full(len(df), np.nan)
+
+    by = keys + ["n"]
+    g = df.groupby(by, sort=True, dropna=False)
+    codes = g.ngroup().to_numpy()
+    size = g.size()
+    counts = size.to_numpy()
+    out = size.reset_index()[by]
+
+    mean, var = _group_moments(est, codes, counts)
+    sq = err * err
+    mse, var_sq = _group_moments(sq, codes, counts)
+    # exact: first non-NaN value of the group
+    exact = (
+        pd.Series(exact_col, index=df.index).groupby(codes).first()
+        .reindex(range(counts.size)).to_numpy(dtype=float)
+    )
+    abs_med = (
+        pd.Series(np.abs(err), index=df.index).groupby(codes).median()
+        .reindex(range(counts.size)).to_numpy(dtype=float)
+    )
+    sec_mean = (
+        pd.Series(secs, index=df.index).groupby(codes).mean()
+        .reindex(range(counts.size)).to_numpy(dtype=float)
+    )
+    n = out["n"].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rmse = np.sqrt(mse)
+        se_mse = np.sqrt(var_sq) / np.sqrt(counts)
+        rmse_se = np.where(rmse > 0, se_mse / (2.0 * rmse), np.nan)
+        rmse_se = np.where(counts > 1, rmse_se, np.nan)
+        aex = np.abs(exact)
+        rel = np.where((aex > 0) & np.isfinite(aex), rmse / aex, np.nan)
+        sps = n / sec_mean
+
+    out["trials"] = counts.astype(int)
+    out["exact"] = exact
+    out["mean"] = mean
+    out["bias"] = mean - exact
+    out["std"] = np.sqrt(var)
+    out["rmse"] = rmse
+    out["rmse_se"] = rmse_se
+    out["rel_rmse"] = rel
+    out["abs_error_median"] = abs_med
+    out["seconds_per_trial"] = sec_mean
+    out["samples_per_second"] = sps
+    return out[out_cols]
+
+
+# ----------------------------------------------------------------------------
+# fit_slopes
+# ----------------------------------------------------------------------------
+def _ols(x: np.ndarray, y: np.ndarray):
+    """Slope, intercept and r^2 of y on x (own closed form, no warnings)."""
+    xm, ym = x.mean(), y.mean()
+    xc, yc = x - xm, y - ym
+    sxx = float(xc @ xc)
+    slope = float(xc @ yc) / sxx
+    intercept = ym - slope * xm
+    res = yc - slope * xc
+    ss_res, ss_tot = float(res @ res), float(yc @ yc)
+    if ss_tot > 0:
+        r2 = 1.0 - ss_res / ss_tot
+    else:
+        r2 = 1.0 if ss_res == 0 else math.nan
+    return slope, intercept, r2
+
+
+def fit_slopes(
+    trials: pd.DataFrame,
+    *,
+    n_min: float | None = None,
+    n_max: float | None = None,
+    cell_keys: Sequence[str] | None = None,
+    n_boot: int = 1000,
+    seed: int = 0,
+    confidence: float = 0.95,
+) -> pd.DataFrame:
+    """Convergence slope of log(RMSE) on log(N) per cell, with a confidence interval.
+
+    Parameters
+    ----------
+    trials : pandas.DataFrame
+        Trials table (needs ``n`` and ``error``).
+    n_min, n_max : float, optional
+        Fit window ``n_min <= N <= n_max`` (unbounded when None).
+    cell_keys : sequence of str, optional
+        Cell key columns (default :data:`CELL_KEYS`).
+    n_boot : int
+        Bootstrap replicates.
+    seed : int
+        Seed of the numpy Generator used for the bootstrap.  Each cell gets
+        its own stream derived from ``seed`` and the cell key, so results
+        are reproducible and do not depend on the other cells present.
+    confidence : float
+        Confidence level of the interval, in (0, 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per cell: key columns and ``slope, intercept, ci_low,
+        ci_high, r2, n_lo, n_hi, n_points, method, note``.  ``intercept``
+        and ``r2`` refer to the fit in natural logs; ``n_lo``/``n_hi`` are
+        the smallest/largest N used.
+
+    Notes
+    -----
+    ``method`` is
+
+    * ``"bootstrap"`` -- some N has >= 2 trials: trial indices are
+      resampled with replacement independently at each N, the RMSE is
+      recomputed at every N and the line refitted (all replicates at once);
+      the interval is the percentile interval.  If some N hold a single
+      trial they contribute no resampling variability (said in ``note``).
+    * ``"ols"`` -- every N has exactly one trial (deterministic cell):
+      log|error| is fitted and the interval is the t interval of the OLS
+      slope (``scipy.stats.linregress`` stderr, n_points - 2 dof; NaN CI
+      for 2 points).
+    * ``"insufficient"`` -- fewer than 2 usable N in the window (NaN slope).
+
+    N where the RMSE is 0 (exact hits) or NaN (unknown exact value) are
+    dropped and listed in ``note``.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    if int(n_boot) < 1:
+        raise ValueError(f"n_boot must be >= 1, got {n_boot!r}")
+    n_boot = int(n_boot)
+    keys = _keys(trials, cell_keys)
+    out_cols = keys + _SLOPE_COLUMNS
+    df = trials
+    if n_min is not None:
+        df = df[df["n"] >= n_min]
+    if n_max is not None:
+        df = df[df["n"] <= n_max]
+    alpha = 1.0 - confidence
+    q_lo, q_hi = alpha / 2.0, 1.0 - alpha / 2.0
+
+    rows = []
+    if len(trials) == 0:
+        return pd.DataFrame(columns=out_cols)
+    # iterate over all cells of the *unfiltered* table so cells with no N in
+    # the window still get an "insufficient" row
+    all_cells = trials.groupby(keys, sort=True, dropna=False).size().index if keys else [()]
+    if keys:
+        groups = {(_as_tuple(k)): sub for k, sub in df.groupby(keys, sort=True, dropna=False)}
+    else:
+        groups = {(): df}
+    # groupby on NaN keys: match by string form to be robust to NaN != NaN
+    groups_by_str = {tuple(map(str, k)): v for k, v in groups.items()}
+
+    for key in all_cells:
+        key = _as_tuple(key) if keys else ()
+        sub = groups_by_str.get(tuple(map(str, key)))
+        row = dict(zip(keys, key))
+        row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
+                   r2=np.nan, n_lo=np.nan, n_hi=np.nan, n_points=0,
+                   method="insufficient", note="")
+        notes: list[str] = []
+        if sub is None or len(sub) == 0:
+            row["note"] = "no N in window"
+            rows.append(row)
+            continue
+        nn = sub["n"].to_numpy()
+        err = sub["error"].to_numpy(dtype=float)
+        order = np.argsort(nn, kind="stable")
+        nn, err = nn[order], err[order]
+        uniq, start, cnt = np.unique(nn, return_index=True, return_counts=True)
+        sq_list = [err[s:s + c] ** 2 for s, c in zip(start, cnt)]
+        mse = np.array([q.mean() for q in sq_list])
+        nan_n = [int(u) for u, m in zip(uniq, mse) if not np.isfinite(m)]
+        zero_n = [int(u) for u, m in zip(uniq, mse) if m == 0]
+        use = np.isfinite(mse) & (mse > 0)
+        if zero_n:
+            notes.append(f"dropped N with zero RMSE: {zero_n}")
+        if nan_n:
+            notes.append(f"dropped N with NaN error (exact unknown?): {nan_n}")
+        k_use = int(use.sum())
+        row["n_points"] = k_use
+        if k_use < 2:
+            notes.append("fewer than 2 usable N")
+            row["note"] = "; ".join(notes)
+            rows.append(row)
+            continue
+        x = np.log(uniq[use].astype(float))
+        y = 0.5 * np.log(mse[use])
+        cnt_use = cnt[use]
+        sq_use = [q for q, u in zip(sq_list, use) if u]
+        slope, intercept, r2 = _ols(x, y)
+        row.update(slope=slope, intercept=intercept, r2=r2,
+                   n_lo=uniq[use].min(), n_hi=uniq[use].max())
+
+        if cnt_use.max() == 1:
+            # deterministic cell: log|error| (== log RMSE for one trial)
+            row["method"] = "ols"
+            if k_use >= 3:
+                lr = stats.linregress(x, y)
+                t = stats.t.ppf(q_hi, k_use - 2)
+                row["ci_low"] = slope - t * lr.stderr
+                row["ci_high"] = slope + t * lr.stderr
+            else:
+                notes.append("CI needs >= 3 points")
+        else:
+            row["method"] = "bootstrap"
+            if cnt_use.min() == 1:
+                notes.append("some N have a single trial (no resampling variability)")
+            rng = _cell_seed(seed, key)
+            yb = np.empty((n_boot, k_use))
+            for j, q in enumerate(sq_use):
+                t_j = q.size
+                if t_j == 1:
+                    yb[:, j] = q[0]
+                else:
+                    idx = rng.integers(0, t_j, size=(n_boot, t_j))
+                    yb[:, j] = q[idx].mean(axis=1)
+            with np.errstate(divide="ignore"):
+                yb = 0.5 * np.log(yb)
+            ok = np.all(np.isfinite(yb), axis=1)
+            n_ok = int(ok.sum())
+            if n_ok < n_boot:
+                notes.append(f"{n_boot - n_ok} bootstrap replicates with zero RMSE dropped")
+            if n_ok >= 2:
+                xc = x - x.mean()
+                sb = (yb[ok] - yb[ok].mean(axis=1, keepdims=True)) @ xc / float(xc @ xc)
+                lo, hi = np.quantile(sb, [q_lo, q_hi])
+                row["ci_low"], row["ci_high"] = float(lo), float(hi)
+        row["note"] = "; ".join(notes)
+        rows.append(row)
+
+    return pd.DataFrame(rows, columns=out_cols)
+
+
+# ----------------------------------------------------------------------------
+# theory_rate
+# ----------------------------------------------------------------------------
+#: sampler -> family
+_SAMPLER_FAMILY = {
+    "random": "mc",
+    "jittered": "stratified",
+    "multi_jittered": "stratified",
+    "latin_hypercube": "lhs",
+    "halton": "qmc",
+    "hammersley": "qmc",
+    "lattice": "qmc",
+    "sobol": "qmc",
+}
+#: samplers that are digital nets, for which scrambling gives N^-3/2
+_NET_SAMPLERS = {"sobol"}
+#: randomize -> class
+_RANDOMIZE_CLASS = {
+    "none": "none",
+    "": "none",
+    "shift": "rqmc",
+    "permute_digits": "rqmc",
+    "faure": "rqmc",
+    "owen": "scramble",
+    "lms": "scramble",
+}
+#: integrands for which the smoothness assumptions fail
+_NONSMOOTH = {"genz_discontinuous": "discontinuous", "genz_continuous": "kink"}
+
+#: (family, class, smoothness) -> (rate(d), description); smoothness
+#: "smooth" is the fallback for any integrand not in the table.
+_RATE_TABLE = {
+    ("mc", "*", "smooth"): (lambda d: -0.5, "MC: N^-1/2"),
+    ("lhs", "*", "smooth"): (lambda d: -0.5, "LHS: N^-1/2 (variance reduced by additive part)"),
+    ("stratified", "*", "smooth"): (lambda d: -0.5 - 1.0 / d, "stratified: N^(-1/2-1/d) for smooth f"),
+    ("stratified", "*", "discontinuous"): (
+        lambda d: -0.5 - 0.5 / d,
+        "stratified, discontinuous f: N^(-1/2-1/(2d)) (smoothness assumption fails)"),
+    ("qmc", "none", "smooth"): (lambda d: -1.0, "QMC: ~N^-1 (log N)^d"),
+    ("qmc", "none", "discontinuous"): (
+        lambda d: -1.0,
+        "QMC: ~N^-1 (log N)^d assumes bounded variation; fails for discontinuous f, rate not guaranteed"),
+    ("qmc", "rqmc", "smooth"): (lambda d: -1.0, "RQMC: ~N^-1"),
+    ("qmc", "rqmc", "discontinuous"): (
+        lambda d: -1.0,
+        "RQMC: ~N^-1 assumes bounded variation; fails for discontinuous f, rate not guaranteed"),
+    ("net", "scramble", "smooth"): (lambda d: -1.5, "scrambled net: N^-3/2 for smooth f"),
+    ("net", "scramble", "kink"): (
+        lambda d: -1.0,
+        "scrambled net capped at ~N^-1: f not smooth (kink), N^-3/2 smoothness assumption fails"),
+    ("net", "scramble", "discontinuous"): (
+        lambda d: -0.5 - 0.5 / d,
+        "scrambled net, discontinuous f: ~N^-(1/2+1/(2d)) (smoothness assumption fails)"),
+}
+
+
+def _norm_randomize(randomize) -> str:
+    if randomize is None:
+        return "none"
+    if isinstance(randomize, float) and math.isnan(randomize):
+        return "none"
+    return str(randomize).strip().lower()
+
+
+def theory_rate(sampler: str, randomize: str, integrand: str, d: int) -> tuple[float, str]:
+    """RMSE rate exponent expected from theory, and a short description.
+
+    Parameters
+    ----------
+    sampler, randomize, integrand : str
+        Cell description (``randomize`` None/NaN/"" mean "none").
+    d : int
+        Dimension.
+
+    Returns
+    -------
+    rate : float
+        Expected exponent p in RMSE ~ N^p (NaN when unknown).
+    description : str
+        Short statement of the theory, e.g. ``"MC: N^-1/2"``.
+
+    Notes
+    -----
+    Table driven (``_RATE_TABLE``): the sampler maps to a family, the
+    randomization to a class, the integrand to a smoothness class; the
+    lookup falls back from a specific smoothness to ``"smooth"`` and from a
+    specific randomization class to ``"*"``.  Randomization is ignored for
+    MC, stratified and LHS samplers.  Owen/LMS scrambling gives the net rate
+    only for digital-net samplers (``_NET_SAMPLERS``); elsewhere it counts
+    as a plain RQMC randomization.
+    """
+    s = str(sampler).strip().lower()
+    fam = _SAMPLER_FAMILY.get(s)
+    if fam is None:
+        return (math.nan, "unknown")
+    r = _norm_randomize(randomize)
+    rcls = _RANDOMIZE_CLASS.get(r)
+    if fam == "qmc":
+        if rcls is None:
+            return (math.nan, f"unknown randomization {randomize!r}")
+        if rcls == "scramble":
+            if s in _NET_SAMPLERS:
+                fam = "net"
+            else:
+                rcls = "rqmc"
+    smooth = _NONSMOOTH.get(str(integrand).strip().lower(), "smooth")
+    d = max(int(d), 1)
+    for key in ((fam, rcls, smooth), (fam, "*", smooth), (fam, rcls, "smooth"), (fam, "*", "smooth")):
+        if key in _RATE_TABLE:
+            fn, desc = _RATE_TABLE[key]
+            return (float(fn(d)), desc)
+    return (math.nan, "unknown")
+
+
+# ----------------------------------------------------------------------------
+# efficiency and accuracy vs time
+# ----------------------------------------------------------------------------
+def efficiency(summary: pd.DataFrame) -> pd.DataFrame:
+    """Add an ``efficiency`` column, 1 / (MSE x seconds_per_trial).
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`summarize` (needs ``rmse, seconds_per_trial``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        A copy of `summary` with ``efficiency`` (inf where MSE x time is 0).
+    """
+    out = summary.copy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["efficiency"] = 1.0 / (
+            out["rmse"].to_numpy(dtype=float) ** 2 * out["seconds_per_trial"].to_numpy(dtype=float)
+        )
+    return out
+
+
+def _loglog_at(x0, x1, y0, y1, x):
+    """Interpolate y at x on the log-log segment (x0,y0)-(x1,y1)."""
+    lx0, lx1 = math.log(x0), math.log(x1)
+    w = (math.log(x) - lx0) / (lx1 - lx0)
+    return math.exp(math.log(y0) + w * (math.log(y1) - math.log(y0)))
+
+
+def _seconds_at(n, s, x) -> float:
+    """seconds_per_trial at N = x: log-log interpolation, end-segment extrapolation.
+
+    Outside the measured range the end segment's log-log slope is used
+    (floored at 0 so time never decreases with N); with a single timing
+    point time is taken proportional to N.
+    """
+    ok = np.isfinite(s) & (s > 0)
+    n, s = n[ok], s[ok]
+    if n.size == 0:
+        return math.nan
+    if n.size == 1:
+        return float(s[0] * x / n[0])
+    if x <= n[0]:
+        i = 0
+    elif x >= n[-1]:
+        i = n.size - 2
+    else:
+        i = int(np.searchsorted(n, x, side="right")) - 1
+        i = min(i, n.size - 2)
+        return _loglog_at(n[i], n[i + 1], s[i], s[i + 1], x)
+    b = (math.log(s[i + 1]) - math.log(s[i])) / (math.log(n[i + 1]) - math.log(n[i]))
+    b = max(b, 0.0)
+    j = 0 if x <= n[0] else n.size - 1
+    return float(s[j] * (x / n[j]) ** b)
+
+
+def accuracy_vs_time(
+    summary: pd.DataFrame,
+    slopes: pd.DataFrame,
+    targets: Iterable[float] = (1e-2, 1e-3, 1e-4),
+    cell_keys: Sequence[str] | None = None,
+) -> pd.DataFrame:
+    """Samples and seconds per trial needed to reach target RMSEs.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`summarize`.
+    slopes : pandas.DataFrame
+        Output of :func:`fit_slopes`; its ``slope`` is used to extrapolate.
+    targets : iterable of float
+        Target RMSE values.
+    cell_keys : sequence of str, optional
+        Cell key columns (default :data:`CELL_KEYS`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per cell x target: key columns, ``target_rmse, n_needed,
+        seconds_needed, extrapolated, note``.
+
+    Notes
+    -----
+    ``n_needed`` is the first (smallest-N) crossing of the target by the
+    measured RMSE curve, interpolated linearly in log N - log RMSE.  When
+    the target lies outside the measured curve (below the RMSE at the
+    largest N, or above the RMSE at the smallest N) it is extrapolated from
+    that end point with the fitted slope, and ``extrapolated`` is True
+    (NaN when the slope is missing or not negative).  ``seconds_needed``
+    interpolates ``seconds_per_trial`` in log-log at ``n_needed`` (see
+    :func:`_seconds_at` for the extrapolation rule).
+    """
+    keys = [k for k in _keys(summary, cell_keys)]
+    out_cols = keys + _ACCURACY_COLUMNS
+    targets = [float(t) for t in targets]
+    if len(summary) == 0:
+        return pd.DataFrame(columns=out_cols)
+    skeys = [k for k in keys if k in slopes.columns]
+    if "slope" in slopes.columns and len(slopes):
+        merged = summary.merge(slopes[skeys + ["slope"]].drop_duplicates(skeys),
+                               on=skeys, how="left") if skeys else summary.assign(
+                                   slope=float(slopes["slope"].iloc[0]))
+    else:
+        merged = summary.assign(slope=np.nan)
+    rows = []
+    groups = merged.groupby(keys, sort=True, dropna=False) if keys else [((), merged)]
+    for key, sub in groups:
+        key = _as_tuple(key) if keys else ()
+        sub = sub.sort_values("n")
+        n_all = sub["n"].to_numpy(dtype=float)
+        s_all = sub["seconds_per_trial"].to_numpy(dtype=float)
+        r_all = sub["rmse"].to_numpy(dtype=float)
+        slope = float(sub["slope"].iloc[0]) if "slope" in sub else math.nan
+        ok = np.isfinite(r_all) & (r_all > 0)
+        n, r = n_all[ok], r_all[ok]
+        for t in targets:
+            row = dict(zip(keys, key))
+            row.update(target_rmse=t, n_needed=np.nan, seconds_needed=np.nan,
+                       extrapolated=False, note="")
+            if n.size == 0:
+                row["note"] = "no positive finite RMSE"
+                rows.append(row)
+                continue
+            hit = np.nonzero(r <= t)[0]
+            anchor = None
+            if hit.size == 0:
+                anchor = n.size - 1          # more accurate than measured
+            elif hit[0] == 0:
+                if r[0] == t:
+                    row["n_needed"] = n[0]
+                else:
+                    anchor = 0               # less accurate than smallest N
+            else:
+                i = hit[0]
+                row["n_needed"] = _loglog_at(r[i - 1], r[i], n[i - 1], n[i], t) \
+                    if r[i - 1] != r[i] else n[i]
+            if anchor is not None:
+                row["extrapolated"] = True
+                if np.isfinite(slope) and slope < 0:
+                    row["n_needed"] = float(n[anchor] * (t / r[anchor]) ** (1.0 / slope))
+                else:
+                    row["note"] = "cannot extrapolate: slope missing or not negative"
+            if np.isfinite(row["n_needed"]):
+                row["seconds_needed"] = _seconds_at(n_all, s_all, row["n_needed"])
+                nt = n_all[np.isfinite(s_all) & (s_all > 0)]
+                if nt.size and not (nt[0] <= row["n_needed"] <= nt[-1]):
+                    row["extrapolated"] = True
+            rows.append(row)
+    out = pd.DataFrame(rows, columns=out_cols)
+    out["extrapolated"] = out["extrapolated"].astype(bool)
+    return out
+
+
+# ----------------------------------------------------------------------------
+# check_expectations
+# ----------------------------------------------------------------------------
+_CONDITIONS = ("slope", "slope_below", "slope_above")
+_SELECTORS = tuple(CELL_KEYS)
+
+
+def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple[str, object, bool]:
+    if not isinstance(e, dict):
+        raise ValueError(f"expectation {i}: must be a dict, got {type(e).__name__}")
+    for k in e:
+        if k not in allowed_selectors and k not in _CONDITIONS and k != "use":
+            raise ValueError(f"expectation {i}: unknown key {k!r}")
+    conds = [k for k in _CONDITIONS if k in e]
+    if len(conds) == 0:
+        raise ValueError(f"expectation {i}: needs exactly one condition of "
+                         f"{', '.join(_CONDITIONS)}; none given")
+    if len(conds) > 1:
+        raise ValueError(f"expectation {i}: needs exactly one condition; got "
+                         f"{', '.join(repr(c) for c in conds)}")
+    c = conds[0]
+    v = e[c]
+    if c == "slope":
+        try:
+            lo, hi = (float(x) for x in v)
+        except (TypeError, ValueError):
+            raise ValueError(f"expectation {i}: 'slope' must be [lo, hi], got {v!r}") from None
+        if not lo <= hi:
+            raise ValueError(f"expectation {i}: 'slope' needs lo <= hi, got {v!r}")
+        v = (lo, hi)
+    else:
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"expectation {i}: {c!r} must be a number, got {v!r}") from None
+    use = e.get("use", "point")
+    if use not in ("ci", "point"):
+        raise ValueError(f"expectation {i}: 'use' must be 'ci' or 'point', got {use!r}")
+    return c, v, use == "ci"
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame:
+    """Check expected convergence slopes against fitted ones.
+
+    Parameters
+    ----------
+    slopes : pandas.DataFrame
+        Output of :func:`fit_slopes`.
+    expect : list of dict
+        Each dict has optional selector keys (``sampler, randomize,
+        integrand, d``, plus any extra cell-key column present in
+        `slopes`); a cell matches when equal on all given selectors.
+        Exactly one condition: ``slope: [lo, hi]`` (lo <= slope <= hi),
+        ``slope_below: x`` (slope < x) or ``slope_above: x`` (slope > x).
+        Optional ``use: "ci"`` requires the whole confidence interval to
+        satisfy the condition (default ``"point"``: the point estimate).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (expectation, matched cell): ``expectation`` (index),
+        ``selector``, key columns, ``slope, ci_low, ci_high, condition,
+        passed, note``.  An expectation matching no cell gives one row with
+        ``passed`` False and note "matches no cell".  A NaN slope (or CI,
+        with ``use: ci``) fails.
+
+    Raises
+    ------
+    ValueError
+        For an unknown key, no or several conditions, or a malformed value;
+        the message names the key.
+    """
+    stat_cols = set(_SLOPE_COLUMNS)
+    keys = [c for c in slopes.columns if c not in stat_cols]
+    allowed = set(_SELECTORS) | set(keys)
+    parsed = [_validate_expectation(i, e, allowed) for i, e in enumerate(expect)]
+
+    rows = []
+    for i, (e, (cond, val, use_ci)) in enumerate(zip(expect, parsed)):
+        sel = {k: v for k, v in e.items() if k in allowed}
+        sel_desc = ", ".join(f"{k}={v}" for k, v in sel.items()) or "all cells"
+        if cond == "slope":
+            cdesc = f"slope in [{_fmt(val[0])}, {_fmt(val[1])}]"
+        elif cond == "slope_below":
+            cdesc = f"slope < {_fmt(val)}"
+        else:
+            cdesc = f"slope > {_fmt(val)}"
+        if use_ci:
+            cdesc += " (whole CI)"
+        mask = np.ones(len(slopes), dtype=bool)
+        for k, v in sel.items():
+            if k not in slopes.columns:
+                mask[:] = False
+                break
+            col = slopes[k]
+            if pd.api.types.is_numeric_dtype(col) and not isinstance(v, (int, float)):
+                try:
+                    v = float(v)
+                except (TypeError, ValueError):
+                    pass
+            elif not pd.api.types.is_numeric_dtype(col):
+                col, v = col.astype(str), str(v)
+            mask &= (col == v).to_numpy()
+        matched = slopes[mask]
+        if len(matched) == 0:
+            row = {"expectation": i, "selector": sel_desc}
+            row.update({k: (sel.get(k, np.nan)) for k in keys})
+            row.update(slope=np.nan, ci_low=np.nan, ci_high=np.nan,
+                       condition=cdesc, passed=False, note="matches no cell")
+            rows.append(row)
+            continue
+        for _, cell in matched.iterrows():
+            s = float(cell.get("slope", np.nan))
+            lo_ci = float(cell.get("ci_low", np.nan))
+            hi_ci = float(cell.get("ci_high", np.nan))
+            note = ""
+            if use_ci:
+                a, b = lo_ci, hi_ci
+                if not (np.isfinite(a) and np.isfinite(b)):
+                    note = "no confidence interval"
+            else:
+                a = b = s
+                if not np.isfinite(s):
+                    note = "slope is NaN"
+            if note:
+                passed = False
+            elif cond == "slope":
+                passed = bool(val[0] <= a and b <= val[1])
+            elif cond == "slope_below":
+                passed = bool(b < val)
+            else:
+                passed = bool(a > val)
+            row = {"expectation": i, "selector": sel_desc}
+            row.update({k: cell[k] for k in keys})
+            row.update(slope=s, ci_low=lo_ci, ci_high=hi_ci, condition=cdesc,
+                       passed=passed, note=note)
+            rows.append(row)
+    cols = ["expectation", "selector"] + keys + [
+        "slope", "ci_low", "ci_high", "condition", "passed", "note"]
+    out = pd.DataFrame(rows, columns=cols)
+    out["passed"] = out["passed"].astype(bool)
+    return out

@@ -1,0 +1,144 @@
+"""The public Python API: :func:`points` and :func:`estimate`.
+
+Both validate their arguments against the registry (errors name the argument and the
+allowed values), resolve the device, and call the engine.
+"""
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import pandas as pd
+
+from . import engine
+from .device import get_device
+from .registry import SAMPLERS, McqclError, resolve_integrand
+
+TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
+                 "estimate", "exact", "error", "seconds"]
+
+
+def _sampler(name: str):
+    if name not in SAMPLERS:
+        raise McqclError(f"sampler: unknown sampler {name!r}; choose one of {', '.join(SAMPLERS)}")
+    return SAMPLERS[name]
+
+
+def _int(value, what: str, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise McqclError(f"{what}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int = 0,
+           trial: int = 0, start: int = 0, device=None) -> np.ndarray:
+    """Points ``start .. start + n - 1`` of a sampler in [0, 1)^d.
+
+    Parameters
+    ----------
+    sampler : str
+        A sampler name (``mcqcl list``): random, jittered, halton, sobol.
+    n, d : int
+        Number of points and dimension.
+    randomize : str
+        The sampler's randomization (``none`` gives the deterministic set; unscrambled
+        Sobol and Halton equal scipy.stats.qmc's points bit for bit).
+    seed, trial : int
+        The randomization of trial ``trial`` of a study seeded with ``seed``: the same
+        numbers the estimator uses.
+    start : int
+        Index of the first point (64-bit). For ``jittered``, n must be k^d and start 0.
+    device : str, pyopencl.Context, pyopencl.CommandQueue or mcqcl Device, optional
+        Defaults to MCQCL_DEVICE or PoCL's CPU device.
+
+    Returns
+    -------
+    numpy.ndarray of shape (n, d), float64, every value in [0, 1).
+    """
+    s = _sampler(sampler)
+    s.check_randomize(randomize)
+    n = _int(n, "n")
+    d = _int(d, "d")
+    start = _int(start, "start")
+    if d > 0:
+        s.check_d(d)
+    strata_k = 0
+    if s.grid and n > 0:
+        k, size = engine.grid_size(n, max(d, 1))
+        if size != n or start != 0:
+            raise McqclError(f"n: jittered needs n = k^d with start 0 (d={d}); "
+                             f"the nearest design has n = {size} (k = {k})")
+        strata_k = k
+    return engine.generate_points(get_device(device), sampler, randomize, n, d, seed=seed,
+                                  trial=_int(trial, "trial"), start=start, set_n=n,
+                                  strata_k=strata_k)
+
+
+def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: str = "none",
+             seed: int = 0, device=None, lanes: int = engine.DEFAULT_LANES,
+             max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1) -> pd.DataFrame:
+    """Per-trial estimates of an integral over [0, 1]^d at every N of a ladder.
+
+    Parameters
+    ----------
+    integrand : str or dict
+        A family with parameters, e.g. ``{"name": "genz_gaussian", "a": 5.0, "u": 0.5}``,
+        or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``.
+    sampler : str
+        random, jittered, halton or sobol.
+    d : int
+        Dimension.
+    n : int or list of int
+        Sample sizes. Extensible samplers (random, halton, sobol) compute every N in one
+        pass to max(N) when the N are powers of two (other N cost a pass each); jittered
+        maps each N to the nearest k^d and reports both (``n``, ``n_requested``).
+    trials : int
+        Independent randomizations (trial t uses the randomization of (seed, t)).
+    randomize, seed : str, int
+        As in :func:`points`.
+    lanes, max_blocks_per_launch, local_size :
+        Launch geometry; results are bit-identical whatever their values.
+
+    Returns
+    -------
+    pandas.DataFrame with one row per N and trial and the columns ``sampler, randomize,
+    integrand, d, n, n_requested, trial, estimate, exact, error, seconds``. ``seconds`` is
+    the fused pass time attributed to the estimate: pass time x N / N_pass / trials.
+    """
+    s = _sampler(sampler)
+    s.check_randomize(randomize)
+    d = _int(d, "d", 1)
+    s.check_d(d)
+    trials = _int(trials, "trials", 1)
+    ns = [n] if isinstance(n, numbers.Integral) else list(n)
+    if not ns:
+        raise McqclError("n: expected at least one sample size")
+    ns = [_int(v, "n", 1) for v in ns]
+    f = resolve_integrand(integrand, d)
+    dev = get_device(device)
+
+    # requested N -> (N used, strata k); then group the N used into passes.
+    used = {}
+    for req in ns:
+        used[req] = engine.grid_size(req, d) if s.grid else (0, req)
+    results: dict[int, tuple[np.ndarray, float]] = {}
+    todo = sorted({u[1] for u in used.values()})
+    geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
+                    local_size=local_size)
+    while todo:
+        n_pass = todo[-1]
+        k = next(u[0] for u in used.values() if u[1] == n_pass)
+        res = engine.run_pass(dev, sampler, randomize, f, d, n_pass, trials, seed,
+                              strata_k=k, report_powers=s.extensible, **geometry)
+        for n_got, sums in res.sums.items():
+            if n_got in todo:
+                results[n_got] = (sums / n_got, res.seconds * n_got / n_pass / trials)
+                todo.remove(n_got)
+    rows = []
+    for req in ns:
+        n_used = used[req][1]
+        est, sec = results[n_used]
+        for t in range(trials):
+            rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,
+                         est[t] - f.exact, sec))
+    return pd.DataFrame(rows, columns=TRIAL_COLUMNS)

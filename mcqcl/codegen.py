@@ -1,0 +1,112 @@
+"""Kernel source and build options for one structural variant.
+
+A variant is what changes the compiled code: the kernel (estimate or points), sampler
+and randomization, integrand family or expression, dimension and lane width. Numbers
+(N, seeds, parameters) are kernel arguments. The source is a short prelude of defines
+followed by the kernel files with their ``#include "..."`` lines expanded in place, so the
+program text is complete (PoCL's cache keys on it, and ``mcqcl source`` can print it).
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
+from . import tables
+
+LOG2_BLOCK = 12
+"""log2 of the summation block: every block of 4096 consecutive indices is summed in one
+lane, in order, whatever the launch geometry; that is what makes results bit-identical."""
+
+BUILD_OPTIONS = ["-cl-std=CL1.2", "-cl-mad-enable"]
+
+
+def kernel_dir() -> Path:
+    here = Path(__file__).resolve().parent
+    for cand in (here / "kernels", here.parent / "kernels"):
+        if (cand / "mcq_common.h").is_file():
+            return cand
+    raise FileNotFoundError("mcqcl kernels not found next to the package")
+
+
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.M)
+
+
+@functools.lru_cache(maxsize=None)
+def _read(name: str) -> str:
+    return (kernel_dir() / name).read_text()
+
+
+def expand(name: str, seen: set[str] | None = None) -> str:
+    """The text of kernel file ``name`` with its quoted includes expanded once each."""
+    seen = set() if seen is None else seen
+    if name in seen:
+        return ""
+    seen.add(name)
+
+    def sub(m: re.Match) -> str:
+        return expand(m.group(1), seen)
+
+    return f"/* ---- {name} ---- */\n" + _INCLUDE.sub(sub, _read(name))
+
+
+@functools.lru_cache(maxsize=1)
+def kernels_version() -> str:
+    h = hashlib.sha256()
+    for p in sorted(kernel_dir().glob("*.[ch]*")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Variant:
+    kernel: str                      # "estimate" or "points"
+    sampler: str
+    randomize: str
+    d: int | None = None             # compile-time dimension (estimate)
+    lanes: int = 1
+    integrand: tuple | None = None   # Integrand.structural_key (estimate)
+
+    def defines(self) -> dict[str, str]:
+        s = SAMPLERS[self.sampler]
+        out = {"MCQ_W": str(self.lanes), "MCQ_LOG2_BLOCK": str(LOG2_BLOCK),
+               RANDOMIZATIONS[self.randomize].define: "1"}
+        if self.d is not None:
+            out["MCQ_D"] = str(self.d)
+            if s.halton_bases:
+                out["MCQ_HALTON_BASES"] = ",".join(str(int(p)) for p in tables.first_primes(self.d))
+        if self.integrand is not None and self.integrand[1]:
+            out[self.integrand[1]] = "1"
+        return out
+
+    def source(self) -> str:
+        lines = [f"/* mcqcl variant: {self!r} */"]
+        lines += [f"#define {k} {v}" for k, v in self.defines().items()]
+        if self.integrand is not None and self.integrand[2] is not None:
+            lines.append(f"#define MCQ_USER_EXPR ({self.integrand[2]})")
+        seen: set[str] = set()
+        body = [expand("mcq_common.h", seen), expand(SAMPLERS[self.sampler].header, seen)]
+        if self.kernel == "estimate":
+            body.append(expand(self.integrand[0], seen))
+            body.append(expand("estimate.cl", seen))
+        elif self.kernel == "points":
+            body.append(expand("points.cl", seen))
+        else:
+            raise ValueError(self.kernel)
+        return "\n".join(lines) + "\n" + "\n".join(body)
+
+    def key(self) -> tuple:
+        return (kernels_version(), self)
+
+
+def estimate_variant(sampler: str, randomize: str, integrand: Integrand, d: int,
+                     lanes: int = 8) -> Variant:
+    return Variant("estimate", sampler, randomize, d, lanes, integrand.structural_key)
+
+
+def points_variant(sampler: str, randomize: str) -> Variant:
+    return Variant("points", sampler, randomize)

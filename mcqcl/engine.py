@@ -1,0 +1,212 @@
+"""Fused launches: points, and per-trial estimates over a whole N ladder.
+
+Data flow: a resolved (sampler, randomize, integrand, d) and the N values -> one pass
+per distinct pass length (extensible samplers: one pass to N_max) -> per-block
+compensated sums from the device -> a fixed binary tree of double-double additions on
+the host -> estimates. The tree is fixed by the block size alone, so the numbers are
+bit-identical whatever the lane width, work-group size or launch slicing.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pyopencl as cl
+
+from . import codegen
+from .codegen import LOG2_BLOCK
+from .device import Device, McqclBuildError, get_device, require_fp64
+from .registry import SAMPLERS, Integrand, McqclError
+
+BLOCK = 1 << LOG2_BLOCK
+DEFAULT_LANES = 8
+
+
+# ---- double-double tree ------------------------------------------------------------
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+def _dd_add(x, y):
+    """Add double-double arrays (..., 2): error ~ 2^-104 relative, deterministic."""
+    s, e = _two_sum(x[..., 0], y[..., 0])
+    e = e + (x[..., 1] + y[..., 1])
+    hi = s + e
+    lo = e - (hi - s)
+    return np.stack([hi, lo], axis=-1)
+
+
+def tree_levels(pairs: np.ndarray) -> list[np.ndarray]:
+    """Levels of the pairwise tree over the block axis of ``pairs`` (T, nb, 2).
+
+    nb is padded with zero blocks to a power of two; levels[p][:, k] is the sum of
+    blocks [k 2^p, (k + 1) 2^p).
+    """
+    t, nb, _ = pairs.shape
+    size = 1 << max(0, (nb - 1).bit_length())
+    if size != nb:
+        pairs = np.concatenate([pairs, np.zeros((t, size - nb, 2))], axis=1)
+    levels = [pairs]
+    while pairs.shape[1] > 1:
+        pairs = _dd_add(pairs[:, 0::2], pairs[:, 1::2])
+        levels.append(pairs)
+    return levels
+
+
+# ---- launches -------------------------------------------------------------------------
+@dataclass
+class PassResult:
+    """Sums of f over the first N points, per trial, for the N a pass can report."""
+
+    sums: dict[int, np.ndarray]   # N -> (trials,) float64
+    seconds: float                # wall time of the pass (all trials)
+    n_total: int
+
+
+def _table_buffer(dev: Device, sampler: str, d: int) -> cl.Buffer:
+    s = SAMPLERS[sampler]
+    host = s.table(d) if s.table is not None else np.zeros(1, dtype=np.uint64)
+    return cl.Buffer(dev.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                     hostbuf=np.ascontiguousarray(host, dtype=np.uint64))
+
+
+def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Integrand,
+                      d: int, lanes: int):
+    variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes)
+    try:
+        return dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS), lanes
+    except McqclBuildError as exc:
+        if integrand.expr is None:
+            raise
+        if lanes != 1:
+            # A user expression may not be valid over vector lanes (e.g. a ?: on
+            # scalars); a scalar build is slower but takes any expression.
+            try:
+                return _estimate_program(dev, sampler, randomize, integrand, d, 1)
+            except McqclBuildError:
+                pass
+        raise McqclBuildError(
+            f"integrand expression {integrand.expr!r} does not compile as OpenCL C "
+            f"(use x[0] .. x[{d - 1}], d, and OpenCL math functions):\n{exc}") from None
+
+
+def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
+             n_total: int, trials: int, seed: int, *, strata_k: int = 0, trial_first: int = 0,
+             lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
+             local_size: int | None = 1, report_powers: bool = True) -> PassResult:
+    """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
+
+    Returns the sums at n_total and, when ``report_powers``, at every power of two
+    below it that the block tree or block 0's prefix record can give exactly.
+    """
+    require_fp64(dev)
+    if n_total < 1:
+        raise McqclError(f"n must be >= 1, got {n_total}")
+    if max_blocks_per_launch & (max_blocks_per_launch - 1):
+        raise ValueError("max_blocks_per_launch must be a power of two")
+    prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    kernel = cl.Kernel(prg, "mcq_estimate")
+    ctx, queue = dev.context, dev.queue
+    mf = cl.mem_flags
+    table = _table_buffer(dev, sampler, d)
+    params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                       hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
+    nb_total = -(-n_total // BLOCK)
+    m = min(max_blocks_per_launch, 1 << max(0, (nb_total - 1).bit_length()))
+    # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
+    trials_per_launch = max(1, min(trials, (1 << 20) // m))
+    prefix_host = np.zeros((trials, LOG2_BLOCK, 2))
+    roots = np.zeros((trials, -(-nb_total // m), 2))
+    first_levels = None
+    t0 = time.perf_counter()
+    for tf in range(0, trials, trials_per_launch):
+        nt = min(trials_per_launch, trials - tf)
+        partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * 16)
+        prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * LOG2_BLOCK * 16)
+        for li, b0 in enumerate(range(0, nb_total, m)):
+            nb = min(m, nb_total - b0)
+            gx = -(-nb // lanes)
+            gsize = (gx, nt)
+            lsize = None if local_size is None else (local_size, 1)
+            if lsize is not None:
+                gsize = (-(-gx // local_size) * local_size, nt)
+            kernel(queue, gsize, lsize, np.uint64(n_total), np.uint64(b0), np.uint32(nb),
+                   np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
+                   table, params, partials, prefix)
+            host = np.empty((nt, nb, 2))
+            cl.enqueue_copy(queue, host, partials)
+            if b0 == 0:
+                cl.enqueue_copy(queue, prefix_host[tf:tf + nt], prefix)
+            levels = tree_levels(host if nb == m else np.concatenate(
+                [host, np.zeros((nt, m - nb, 2))], axis=1))
+            roots[tf:tf + nt, li] = levels[-1][:, 0]
+            if b0 == 0:
+                if first_levels is None:
+                    first_levels = [np.zeros((trials,) + lv.shape[1:]) for lv in levels]
+                for lv, full in zip(levels, first_levels):
+                    full[tf:tf + nt] = lv
+    queue.finish()
+    seconds = time.perf_counter() - t0
+
+    sums: dict[int, np.ndarray] = {}
+
+    def value(pairs: np.ndarray) -> np.ndarray:
+        return pairs[..., 0] + pairs[..., 1]
+
+    upper = tree_levels(roots)
+    total = upper[-1][:, 0]
+    sums[n_total] = value(total)
+    if report_powers:
+        for p in range(LOG2_BLOCK):
+            n = 1 << p
+            if n < n_total:
+                sums[n] = value(prefix_host[:, p])
+        level_m = m.bit_length() - 1
+        for p in range(0, 64):
+            n = BLOCK << p
+            if n >= n_total:
+                break
+            if p <= level_m:
+                sums[n] = value(first_levels[p][:, 0])
+            else:
+                sums[n] = value(upper[p - level_m][:, 0])
+    return PassResult(sums, seconds, n_total)
+
+
+def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *,
+                    seed: int = 0, trial: int = 0, start: int = 0, set_n: int = 0,
+                    strata_k: int = 0) -> np.ndarray:
+    """Points [start, start + n) of one trial, shape (n, d), float64."""
+    require_fp64(dev)
+    variant = codegen.points_variant(sampler, randomize)
+    prg = dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS)
+    out = np.empty((n, d), dtype=np.float64)
+    if n == 0 or d == 0:
+        return out
+    buf = cl.Buffer(dev.context, cl.mem_flags.WRITE_ONLY, size=out.nbytes)
+    table = _table_buffer(dev, sampler, d)
+    cl.Kernel(prg, "mcq_points")(dev.queue, (n, d), None, np.uint64(n), np.uint32(d), np.uint64(start),
+                   np.uint32(trial), np.uint64(seed), np.uint64(set_n), np.uint64(strata_k),
+                   table, buf)
+    cl.enqueue_copy(dev.queue, out, buf)
+    return out
+
+
+def grid_size(n: int, d: int) -> tuple[int, int]:
+    """The k^d design nearest to n (in log scale, ties to the larger): (k, k^d)."""
+    if n < 1:
+        raise McqclError(f"n must be >= 1, got {n}")
+    k = max(1, int(round(n ** (1.0 / d))))
+    best = None
+    for kk in {max(1, k - 1), k, k + 1}:
+        dist = abs(math.log(kk ** d) - math.log(n))
+        if best is None or dist < best[0] - 1e-12 or (abs(dist - best[0]) <= 1e-12 and kk > best[1]):
+            best = (dist, kk)
+    k = best[1]
+    if k ** d >= 1 << 63:
+        raise McqclError(f"jittered: k^d = {k}^{d} overflows 64-bit indices")
+    return k, k ** d
