@@ -88,6 +88,7 @@ def test_every_kernel_file_compiles_alone(dev):
     prelude = {"integrand_genz.h": "#define MCQ_D 3\n#define MCQ_GENZ_GAUSSIAN 1\n",
                "integrand_expr.h": "#define MCQ_D 3\n",
                "stream_direct.h": '#define MCQ_D 3\n#include "sampler_halton.h"\n',
+               "points.cl": '#include "sampler_sobol.h"\n',
                "estimate.cl": '#define MCQ_D 2\n#include "sampler_random.h"\n'
                               '#include "integrand_expr.h"\n'}
     files = sorted(kdir.glob("*.h")) + sorted(kdir.glob("*.cl"))
