@@ -1,0 +1,355 @@
+"""Study files: load a YAML study, validate it, and resolve it into a plan of cells.
+
+Errors name the YAML path of the mistake (``samplers[3].randomize``) and the allowed
+values, and are raised before anything is computed or written. The resolved study (every
+default filled in) is what the runner records in ``run.json``.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import numbers
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from . import engine
+from .registry import (INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, McqclError,
+                       resolve_integrand)
+
+
+class StudyError(McqclError):
+    """A study file that cannot run as written."""
+
+
+TOP_KEYS = {
+    "name": "study name; results go to results/<name>/ by default",
+    "description": "free text, copied into run.json",
+    "seed": "integer seed of every randomization (default 0)",
+    "trials": "independent randomizations per cell (default 16)",
+    "n": "sample sizes: a list of integers, or {powers_of_two: [lo, hi]} for 2^lo .. 2^hi",
+    "dims": "list of dimensions (default [2])",
+    "samplers": "list of samplers: a name, or {name, randomize, dims, trials, n}",
+    "integrands": "list of integrands: a name, {name, a, u, dims, trials, n}, or "
+                  "{name, expr, exact, dims, trials, n}",
+    "fit": "slope-fit window {n_min, n_max} (optional)",
+    "expect": "list of slope expectations checked by 'mcqcl check'",
+    "targets": "RMSE targets of the accuracy-vs-time table (default [1e-2, 1e-3, 1e-4])",
+}
+ENTRY_OVERRIDES = ("dims", "trials", "n")
+SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES
+EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d")
+EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above")
+DEFAULT_TRIALS = 16
+DEFAULT_TARGETS = [1e-2, 1e-3, 1e-4]
+
+
+def _err(path: str, msg: str) -> StudyError:
+    return StudyError(f"{path}: {msg}")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _pos_int(v, path: str, minimum: int = 1) -> int:
+    if not _is_int(v) or v < minimum:
+        raise _err(path, f"expected an integer >= {minimum}, got {v!r}")
+    return int(v)
+
+
+def _int_list(v, path: str, minimum: int = 1) -> list[int]:
+    if not isinstance(v, list) or not v:
+        raise _err(path, f"expected a non-empty list of integers, got {v!r}")
+    out = [_pos_int(x, f"{path}[{i}]", minimum) for i, x in enumerate(v)]
+    if len(set(out)) != len(out):
+        raise _err(path, f"duplicate values in {out}")
+    return out
+
+
+def _n_values(v, path: str) -> list[int]:
+    if isinstance(v, dict):
+        unknown = set(v) - {"powers_of_two"}
+        if unknown or "powers_of_two" not in v:
+            raise _err(path, "expected a list of integers or {powers_of_two: [lo, hi]}")
+        pw = v["powers_of_two"]
+        p = f"{path}.powers_of_two"
+        if not isinstance(pw, list) or len(pw) != 2 or not all(_is_int(x) for x in pw):
+            raise _err(p, f"expected [lo, hi] exponents, got {pw!r}")
+        lo, hi = pw
+        if not 0 <= lo <= hi <= 40:
+            raise _err(p, f"expected 0 <= lo <= hi <= 40, got {pw!r}")
+        return [1 << k for k in range(lo, hi + 1)]
+    return sorted(_int_list(v, path))
+
+
+def _check_keys(d: dict, allowed, path: str) -> None:
+    unknown = [k for k in d if k not in allowed]
+    if unknown:
+        raise _err(f"{path}.{unknown[0]}" if path else str(unknown[0]),
+                   f"unknown key; allowed keys are {', '.join(allowed)}")
+
+
+def _narrow(entry: dict, path: str, key: str, axis: list[int]) -> list[int]:
+    """An entry's override of an axis must be a subset of the study's axis."""
+    if key not in entry:
+        return axis
+    vals = _n_values(entry[key], f"{path}.{key}") if key == "n" else _int_list(
+        entry[key], f"{path}.{key}")
+    missing = [x for x in vals if x not in axis]
+    if missing:
+        raise _err(f"{path}.{key}", f"{missing} not in the study's {key} {axis}; "
+                   "an entry may only narrow an axis")
+    return [x for x in axis if x in vals]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (sampler, randomize, integrand, d) combination and how to run it."""
+
+    sampler: str
+    randomize: str
+    integrand: str
+    d: int
+    trials: int
+    ns: tuple[int, ...]
+    integrand_spec: dict = field(compare=False, hash=False)
+    deterministic: bool = False
+
+    @property
+    def key(self) -> tuple:
+        return (self.sampler, self.randomize, self.integrand, self.d)
+
+    @property
+    def cell_id(self) -> str:
+        blob = json.dumps([self.key, self.trials, list(self.ns), self.integrand_spec],
+                          sort_keys=True, default=str)
+        h = hashlib.sha256(blob.encode()).hexdigest()[:10]
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in self.integrand)
+        return f"{self.sampler}-{self.randomize}-{name}-d{self.d}-{h}"
+
+    @property
+    def samples(self) -> int:
+        """Samples the cell evaluates: extensible samplers run one pass to max N."""
+        s = SAMPLERS[self.sampler]
+        return self.trials * (max(self.ns) if s.extensible else sum(self.ns))
+
+
+@dataclass
+class Study:
+    name: str
+    seed: int
+    trials: int
+    ns: list[int]
+    dims: list[int]
+    samplers: list[dict]
+    integrands: list[dict]
+    fit: dict
+    expect: list[dict]
+    targets: list[float]
+    description: str = ""
+    source: str = ""
+    cells: list[Cell] = field(default_factory=list)
+
+    def resolved(self) -> dict:
+        return {"name": self.name, "description": self.description, "seed": self.seed,
+                "trials": self.trials, "n": self.ns, "dims": self.dims,
+                "samplers": self.samplers, "integrands": self.integrands, "fit": self.fit,
+                "expect": self.expect, "targets": self.targets}
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise StudyError(f"{path}: cannot read the study file ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise StudyError(f"{path}: not valid YAML: {exc}") from None
+    try:
+        study = parse_study(data)
+    except StudyError as exc:
+        raise StudyError(f"{path.name}: {exc}") from None
+    study.source = text
+    return study
+
+
+def _sampler_entry(raw, i: int) -> dict:
+    path = f"samplers[{i}]"
+    entry = {"name": raw} if isinstance(raw, str) else raw
+    if not isinstance(entry, dict):
+        raise _err(path, f"expected a sampler name or a mapping, got {raw!r}")
+    _check_keys(entry, SAMPLER_KEYS, path)
+    name = entry.get("name")
+    if name not in SAMPLERS:
+        raise _err(f"{path}.name", f"unknown sampler {name!r}; choose one of "
+                   f"{', '.join(SAMPLERS)}")
+    s = SAMPLERS[name]
+    entry = dict(entry)
+    randomize = entry.setdefault("randomize", "none")
+    if randomize not in RANDOMIZATIONS:
+        raise _err(f"{path}.randomize", f"unknown randomization {randomize!r}; choose one "
+                   f"of {', '.join(s.randomizations)} for {name}")
+    try:
+        s.check_randomize(randomize, f"{path}.randomize")
+    except McqclError as exc:
+        raise StudyError(str(exc)) from None
+    return entry
+
+
+def _integrand_entry(raw, i: int) -> dict:
+    path = f"integrands[{i}]"
+    entry = {"name": raw} if isinstance(raw, str) else raw
+    if not isinstance(entry, dict):
+        raise _err(path, f"expected an integrand name or a mapping, got {raw!r}")
+    entry = dict(entry)
+    if "expr" in entry:
+        _check_keys(entry, ("name", "expr", "exact") + ENTRY_OVERRIDES, path)
+        entry.setdefault("name", f"expr{i}")
+        if not isinstance(entry["name"], str):
+            raise _err(f"{path}.name", f"expected a string, got {entry['name']!r}")
+        if not isinstance(entry["expr"], str) or not entry["expr"].strip():
+            raise _err(f"{path}.expr", "expected a non-empty OpenCL C expression")
+        if "exact" in entry and not _is_num(entry["exact"]):
+            raise _err(f"{path}.exact", f"expected a number, got {entry['exact']!r}")
+        return entry
+    name = entry.get("name")
+    if name not in INTEGRAND_FAMILIES:
+        raise _err(f"{path}.name", f"unknown integrand {name!r}; choose one of "
+                   f"{', '.join(INTEGRAND_FAMILIES)}, or give an 'expr'")
+    _check_keys(entry, ("name", *INTEGRAND_FAMILIES[name].params) + ENTRY_OVERRIDES, path)
+    return entry
+
+
+def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
+                  dims: list[int]) -> dict:
+    path = f"expect[{i}]"
+    if not isinstance(raw, dict):
+        raise _err(path, f"expected a mapping, got {raw!r}")
+    _check_keys(raw, EXPECT_SELECTORS + EXPECT_CONDITIONS + ("use",), path)
+    conds = [k for k in EXPECT_CONDITIONS if k in raw]
+    if len(conds) != 1:
+        raise _err(path, f"give exactly one of {', '.join(EXPECT_CONDITIONS)}")
+    c = conds[0]
+    v = raw[c]
+    if c == "slope":
+        if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
+                and v[0] <= v[1]):
+            raise _err(f"{path}.slope", f"expected [low, high] with low <= high, got {v!r}")
+    elif not _is_num(v):
+        raise _err(f"{path}.{c}", f"expected a number, got {v!r}")
+    if "use" in raw and raw["use"] not in ("ci", "point"):
+        raise _err(f"{path}.use", f"expected 'ci' or 'point', got {raw['use']!r}")
+    names = {"sampler": {s["name"] for s in samplers},
+             "randomize": {s["randomize"] for s in samplers},
+             "integrand": {g["name"] for g in integrands}, "d": set(dims)}
+    for sel in EXPECT_SELECTORS:
+        if sel in raw and raw[sel] not in names[sel]:
+            raise _err(f"{path}.{sel}", f"{raw[sel]!r} matches nothing in this study; "
+                       f"choose one of {', '.join(map(str, sorted(names[sel], key=str)))}")
+    return dict(raw)
+
+
+def parse_study(data: Any) -> Study:
+    """Validate a study mapping (the parsed YAML) and plan its cells."""
+    if not isinstance(data, dict):
+        raise StudyError("the study must be a YAML mapping of keys such as name, samplers, "
+                         "integrands")
+    data = copy.deepcopy(data)
+    _check_keys(data, tuple(TOP_KEYS), "")
+    for req in ("name", "samplers", "integrands", "n"):
+        if req not in data:
+            raise _err(req, f"missing; {TOP_KEYS[req]}")
+    name = data["name"]
+    if not isinstance(name, str) or not name.strip() or "/" in name:
+        raise _err("name", f"expected a non-empty string without '/', got {name!r}")
+    seed = data.get("seed", 0)
+    if not _is_int(seed) or seed < 0:
+        raise _err("seed", f"expected an integer >= 0, got {seed!r}")
+    trials = _pos_int(data.get("trials", DEFAULT_TRIALS), "trials")
+    ns = _n_values(data["n"], "n")
+    dims = _int_list(data.get("dims", [2]), "dims")
+    if not isinstance(data["samplers"], list) or not data["samplers"]:
+        raise _err("samplers", "expected a non-empty list")
+    if not isinstance(data["integrands"], list) or not data["integrands"]:
+        raise _err("integrands", "expected a non-empty list")
+    samplers = [_sampler_entry(s, i) for i, s in enumerate(data["samplers"])]
+    integrands = [_integrand_entry(g, i) for i, g in enumerate(data["integrands"])]
+    seen = set()
+    for i, g in enumerate(integrands):
+        if g["name"] in seen:
+            raise _err(f"integrands[{i}].name", f"duplicate integrand name {g['name']!r}")
+        seen.add(g["name"])
+    fit = data.get("fit") or {}
+    if not isinstance(fit, dict):
+        raise _err("fit", f"expected a mapping {{n_min, n_max}}, got {fit!r}")
+    _check_keys(fit, ("n_min", "n_max"), "fit")
+    for k in fit:
+        _pos_int(fit[k], f"fit.{k}")
+    expect_raw = data.get("expect") or []
+    if not isinstance(expect_raw, list):
+        raise _err("expect", "expected a list of expectations")
+    expect = [_expect_entry(e, i, samplers, integrands, dims) for i, e in enumerate(expect_raw)]
+    targets = data.get("targets", DEFAULT_TARGETS)
+    if not isinstance(targets, list) or not targets or not all(
+            _is_num(t) and t > 0 for t in targets):
+        raise _err("targets", f"expected a list of positive RMSE targets, got {targets!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _err("description", "expected a string")
+
+    study = Study(name=name, seed=int(seed), trials=trials, ns=ns, dims=dims,
+                  samplers=samplers, integrands=integrands, fit=fit, expect=expect,
+                  targets=[float(t) for t in targets], description=description)
+    study.cells = plan_cells(study)
+    return study
+
+
+def plan_cells(study: Study) -> list[Cell]:
+    """Every runnable cell, grouped so cells sharing a compiled variant run together."""
+    cells = []
+    for si, s in enumerate(study.samplers):
+        spath = f"samplers[{si}]"
+        sampler = SAMPLERS[s["name"]]
+        s_dims = _narrow(s, spath, "dims", study.dims)
+        s_ns = _narrow(s, spath, "n", study.ns)
+        s_trials = _pos_int(s["trials"], f"{spath}.trials") if "trials" in s else None
+        for gi, g in enumerate(study.integrands):
+            gpath = f"integrands[{gi}]"
+            g_dims = _narrow(g, gpath, "dims", study.dims)
+            g_ns = _narrow(g, gpath, "n", study.ns)
+            g_trials = _pos_int(g["trials"], f"{gpath}.trials") if "trials" in g else None
+            overrides = [t for t in (s_trials, g_trials) if t is not None]
+            trials = min(overrides) if overrides else study.trials
+            deterministic = s["randomize"] == "none" and not sampler.always_random
+            if deterministic:
+                trials = 1  # a deterministic point set: every trial would be the same
+            ns = tuple(n for n in s_ns if n in g_ns)
+            for d in (x for x in s_dims if x in g_dims):
+                try:
+                    sampler.check_d(d, f"{spath} at d={d}")
+                    spec = {k: v for k, v in g.items() if k not in ENTRY_OVERRIDES}
+                    resolve_integrand(spec, d, gpath)
+                    if sampler.grid:
+                        for n in ns:
+                            engine.grid_size(n, d)
+                except McqclError as exc:
+                    raise StudyError(str(exc)) from None
+                if ns:
+                    cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials, ns,
+                                      spec, deterministic))
+    if not cells:
+        raise StudyError("samplers x integrands x dims: no cell to run (the entries' "
+                         "dims and n overrides leave nothing in common)")
+    # Cells of one compiled variant (sampler, randomize, integrand code, d) are adjacent.
+    return sorted(cells, key=lambda c: (c.sampler, c.randomize, c.integrand, c.d))

@@ -1,0 +1,391 @@
+"""Figures of a study's results.
+
+This module has one responsibility: drawing matplotlib figures from the
+frames of :mod:`mcqcl.analysis` -- convergence (RMSE vs N) and
+work-precision (RMSE vs seconds) plots per integrand and dimension, and
+scatter plots of point sets.
+
+It uses the object-oriented :class:`matplotlib.figure.Figure` API with an
+Agg canvas attached to each figure, and never imports ``matplotlib.pyplot``:
+importing it changes no global matplotlib state (backend, figure manager),
+never opens a window, and a figure is freed as soon as it is no longer
+referenced (nothing to close).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = [
+    "convergence_plot",
+    "work_precision_plot",
+    "point_set_plot",
+    "write_study_plots",
+]
+
+#: Line keys within one (integrand, d) panel, used when present.
+_LINE_KEYS = ("sampler", "randomize")
+#: Reference slopes drawn on the convergence plot, with their labels.
+_REFERENCE_SLOPES = ((-0.5, "N^-1/2"), (-1.0, "N^-1"), (-1.5, "N^-3/2"))
+_MARKERS = "osD^v<>pX*h"
+_DPI = 120
+
+
+# ----------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------
+def _new_figure(figsize=(7.0, 5.0)) -> tuple[Figure, object]:
+    """A figure with an Agg canvas and one axes."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
+
+
+def _save(fig: Figure, path) -> None:
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=_DPI, format="png")
+
+
+def _same(col: pd.Series, value) -> np.ndarray:
+    """Boolean mask ``col == value``, numeric where possible, else by string form."""
+    if pd.api.types.is_numeric_dtype(col):
+        try:
+            return (col.to_numpy(dtype=float) == float(value))
+        except (TypeError, ValueError):
+            pass
+    return (col.astype(str) == str(value)).to_numpy()
+
+
+def _select(frame: pd.DataFrame | None, integrand, d) -> pd.DataFrame:
+    """Rows of `frame` for one integrand and dimension (columns missing: no filter)."""
+    if frame is None or len(frame) == 0:
+        return pd.DataFrame() if frame is None else frame.iloc[:0]
+    mask = np.ones(len(frame), dtype=bool)
+    if "integrand" in frame.columns:
+        mask &= _same(frame["integrand"], integrand)
+    if "d" in frame.columns:
+        mask &= _same(frame["d"], d)
+    return frame[mask]
+
+
+def _line_keys(frame: pd.DataFrame) -> list[str]:
+    return [k for k in _LINE_KEYS if k in frame.columns]
+
+
+def _lines(frame: pd.DataFrame):
+    """Yield ``(name, key_dict, rows sorted by n)`` per (sampler, randomize)."""
+    keys = _line_keys(frame)
+    if not keys:
+        yield "all", {}, frame.sort_values("n")
+        return
+    for key, sub in frame.groupby(keys, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        parts = [str(v) for v in key if not (v is None or (isinstance(v, float) and math.isnan(v)))]
+        yield "/".join(parts) or "?", dict(zip(keys, key)), sub.sort_values("n")
+
+
+def _slope_row(slopes: pd.DataFrame, key: dict):
+    """The row of `slopes` matching the line key, or None."""
+    if len(slopes) == 0:
+        return None
+    mask = np.ones(len(slopes), dtype=bool)
+    for k, v in key.items():
+        if k in slopes.columns:
+            mask &= (slopes[k].astype(str) == str(v)).to_numpy()
+    hit = slopes[mask]
+    return hit.iloc[0] if len(hit) else None
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+def _slope_label(name: str, row) -> str:
+    """``"sobol/owen: slope -1.52 [-1.60, -1.45]"`` (interval omitted if NaN)."""
+    if row is None or not _finite(row.get("slope")):
+        return name
+    label = f"{name}: slope {float(row['slope']):.2f}"
+    if _finite(row.get("ci_low")) and _finite(row.get("ci_high")):
+        label += f" [{float(row['ci_low']):.2f}, {float(row['ci_high']):.2f}]"
+    return label
+
+
+def _fmt_d(d) -> str:
+    try:
+        f = float(d)
+        return str(int(f)) if f.is_integer() else str(d)
+    except (TypeError, ValueError):
+        return str(d)
+
+
+def _safe_name(name) -> str:
+    """Keep ``[A-Za-z0-9_-]``, replace every other character by ``_``."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
+
+
+# ----------------------------------------------------------------------------
+# figures
+# ----------------------------------------------------------------------------
+def convergence_plot(
+    summary: pd.DataFrame,
+    slopes: pd.DataFrame | None,
+    *,
+    integrand,
+    d,
+    path=None,
+    title: str | None = None,
+) -> Figure:
+    """Log-log plot of RMSE against N for one integrand and dimension.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`mcqcl.analysis.summarize` (needs ``n, rmse``;
+        ``rmse_se`` gives error bars, ``sampler, randomize`` the lines).
+    slopes : pandas.DataFrame or None
+        Output of :func:`mcqcl.analysis.fit_slopes`; ``slope, ci_low,
+        ci_high`` go into the legend and ``n_lo, n_hi`` (optional) give the
+        shaded fit window.
+    integrand : str
+        Integrand to plot.
+    d : int
+        Dimension to plot.
+    path : str or path-like, optional
+        When given, the figure is saved there as PNG (dpi 120).
+    title : str, optional
+        Axes title (default ``f"{integrand}, d = {d}"``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (Agg canvas attached).
+
+    Notes
+    -----
+    One line with markers per (sampler, randomize), labelled like
+    ``"sobol/owen: slope -1.52 [-1.60, -1.45]"``; error bars are
+    ``rmse_se`` (skipped where NaN).  Points with zero or NaN RMSE are not
+    drawn.  Dashed light-grey reference lines of slope -1/2, -1 and -3/2
+    start at the largest RMSE at the smallest plotted N.  The fit window
+    ``[min n_lo, max n_hi]`` is shaded when it is narrower than the
+    plotted N range.
+    """
+    fig, ax = _new_figure()
+    sub = _select(summary, integrand, d)
+    srows = _select(slopes, integrand, d) if slopes is not None else pd.DataFrame()
+    n_all, first = [], []          # plotted N; (n, rmse) of each line's first point
+    for i, (name, key, rows) in enumerate(_lines(sub)):
+        n = rows["n"].to_numpy(dtype=float)
+        r = rows["rmse"].to_numpy(dtype=float)
+        se = (rows["rmse_se"].to_numpy(dtype=float) if "rmse_se" in rows
+              else np.full(n.size, np.nan))
+        ok = np.isfinite(n) & (n > 0) & np.isfinite(r) & (r > 0)
+        if not ok.any():
+            continue
+        n, r, se = n[ok], r[ok], se[ok]
+        n_all.extend(n)
+        first.append((n[0], r[0]))
+        (line,) = ax.plot(n, r, marker=_MARKERS[i % len(_MARKERS)], markersize=4,
+                          linewidth=1.2, label=_slope_label(name, _slope_row(srows, key)))
+        bar = np.isfinite(se)
+        if bar.any():
+            # keep lower bars above 0 on the log axis
+            lower = np.minimum(se[bar], 0.95 * r[bar])
+            ax.errorbar(n[bar], r[bar], yerr=[lower, se[bar]], fmt="none",
+                        ecolor=line.get_color(), elinewidth=0.8, capsize=2)
+
+    if n_all:
+        n_min, n_max = min(n_all), max(n_all)
+        n0 = min(p[0] for p in first)
+        y0 = max(p[1] for p in first if p[0] == n0)
+        if n_max > n0:
+            xs = np.array([n0, n_max])
+            for p, label in _REFERENCE_SLOPES:
+                ys = y0 * (xs / n0) ** p
+                ax.plot(xs, ys, linestyle="--", color="0.7", linewidth=1.0,
+                        zorder=0, label="_" + label)
+                ax.annotate(label, (xs[-1], ys[-1]), xytext=(-2, 3),
+                            textcoords="offset points", color="0.45",
+                            fontsize=8, ha="right", va="bottom")
+        if {"n_lo", "n_hi"} <= set(srows.columns) and len(srows):
+            lo = pd.to_numeric(srows["n_lo"], errors="coerce").min()
+            hi = pd.to_numeric(srows["n_hi"], errors="coerce").max()
+            if _finite(lo) and _finite(hi) and (lo > n_min or hi < n_max):
+                ax.axvspan(lo, hi, color="tab:blue", alpha=0.06, zorder=0,
+                           label="_fit window")
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+    else:
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.text(0.5, 0.5, "no positive RMSE to plot", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+    ax.set_xlabel("N (samples per trial)")
+    ax.set_ylabel("RMSE")
+    ax.set_title(title if title is not None else f"{integrand}, d = {_fmt_d(d)}")
+    ax.grid(True, which="major", color="0.9", linewidth=0.6)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def work_precision_plot(
+    summary: pd.DataFrame,
+    *,
+    integrand,
+    d,
+    path=None,
+    title: str | None = None,
+) -> Figure:
+    """Log-log plot of RMSE against seconds per trial for one integrand and dimension.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`mcqcl.analysis.summarize` (needs ``n, rmse,
+        seconds_per_trial``).
+    integrand : str
+        Integrand to plot.
+    d : int
+        Dimension to plot.
+    path : str or path-like, optional
+        When given, the figure is saved there as PNG (dpi 120).
+    title : str, optional
+        Axes title (default ``f"{integrand}, d = {d}: work-precision"``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure; one line with markers per (sampler, randomize), points
+        ordered by N.  Points with non-positive or NaN RMSE or time are
+        not drawn.
+    """
+    fig, ax = _new_figure()
+    any_line = False
+    for i, (name, _key, rows) in enumerate(_lines(_select(summary, integrand, d))):
+        t = rows["seconds_per_trial"].to_numpy(dtype=float)
+        r = rows["rmse"].to_numpy(dtype=float)
+        ok = np.isfinite(t) & (t > 0) & np.isfinite(r) & (r > 0)
+        if not ok.any():
+            continue
+        any_line = True
+        ax.plot(t[ok], r[ok], marker=_MARKERS[i % len(_MARKERS)], markersize=4,
+                linewidth=1.2, label=name)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    if any_line:
+        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+    else:
+        ax.text(0.5, 0.5, "no positive RMSE and timing to plot", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+    ax.set_xlabel("seconds per trial")
+    ax.set_ylabel("RMSE")
+    ax.set_title(title if title is not None
+                 else f"{integrand}, d = {_fmt_d(d)}: work-precision")
+    ax.grid(True, which="major", color="0.9", linewidth=0.6)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) -> Figure:
+    """Scatter plot of two coordinates of a point set in the unit square.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, d)
+        Points, ``d >= 2`` (or ``d >= max(dims) + 1``).
+    path : str or path-like, optional
+        When given, the figure is saved there as PNG (dpi 120).
+    title : str, optional
+        Axes title (default ``"n = {n}, dims {i}, {j}"``).
+    dims : tuple of int
+        The two coordinates to plot.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Square figure, equal aspect, small markers; when ``n = k**2`` with
+        ``2 <= k <= 64`` a light grid of spacing ``1/k`` is drawn.
+
+    Raises
+    ------
+    ValueError
+        If `points` is not 2-D or lacks a coordinate in `dims`.
+    """
+    pts = np.asarray(points, dtype=float)
+    i, j = (int(k) for k in dims)
+    if pts.ndim != 2 or max(i, j) >= pts.shape[1] or min(i, j) < 0:
+        raise ValueError(f"points must be (n, d) with d > {max(i, j)}, got shape {pts.shape}")
+    n = pts.shape[0]
+    fig, ax = _new_figure(figsize=(5.0, 5.0))
+    k = math.isqrt(n)
+    if k * k == n and 2 <= k <= 64:
+        ticks = np.arange(1, k) / k
+        ax.set_xticks(ticks, minor=True)
+        ax.set_yticks(ticks, minor=True)
+        ax.grid(True, which="minor", color="0.88", linewidth=0.5)
+        ax.tick_params(which="minor", length=0)
+    ax.scatter(pts[:, i], pts[:, j], s=max(2.0, min(12.0, 2000.0 / max(n, 1))),
+               color="tab:blue", linewidths=0, zorder=2, clip_on=False)
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"x{i}")
+    ax.set_ylabel(f"x{j}")
+    ax.set_title(title if title is not None else f"n = {n}, dims {i}, {j}")
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir) -> list[Path]:
+    """Write the convergence and work-precision plots of every (integrand, d).
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        Output of :func:`mcqcl.analysis.summarize`.
+    slopes : pandas.DataFrame or None
+        Output of :func:`mcqcl.analysis.fit_slopes`.
+    outdir : str or path-like
+        Output directory (created if needed).
+
+    Returns
+    -------
+    list of pathlib.Path
+        Paths written: ``convergence_{integrand}_d{d}.png`` and
+        ``work_precision_{integrand}_d{d}.png`` per (integrand, d), with
+        the integrand name reduced to ``[A-Za-z0-9_-]`` (others become
+        ``_``).
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    if summary is None or len(summary) == 0:
+        return written
+    keys = [k for k in ("integrand", "d") if k in summary.columns]
+    combos = summary[keys].drop_duplicates().sort_values(keys) if keys else pd.DataFrame([{}])
+    for _, combo in combos.iterrows():
+        integrand = combo.get("integrand", "all")
+        d = combo.get("d", "all")
+        stem = f"{_safe_name(integrand)}_d{_safe_name(_fmt_d(d))}"
+        p = outdir / f"convergence_{stem}.png"
+        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p)
+        written.append(p)
+        p = outdir / f"work_precision_{stem}.png"
+        work_precision_plot(summary, integrand=integrand, d=d, path=p)
+        written.append(p)
+    return written

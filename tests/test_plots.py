@@ -1,0 +1,166 @@
+"""Tests of mcqcl.plots on a small synthetic study (no OpenCL needed)."""
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mcqcl import analysis, plots
+
+# (sampler, randomize, error exponent p)
+CELLS = [("random", "none", -0.5), ("sobol", "owen", -1.5)]
+INTEGRAND = "genz oscillatory"     # space: exercises filename sanitizing
+DS = (2, 3)
+NS = [2**k for k in range(4, 11)]
+TRIALS = 8
+
+
+def _trials(seed=1):
+    rng = np.random.default_rng(seed)
+    rows = []
+    for sampler, randomize, p in CELLS:
+        for d in DS:
+            for n in NS:
+                err = n**p * rng.standard_normal(TRIALS)
+                for t, e in enumerate(err):
+                    rows.append(dict(sampler=sampler, randomize=randomize, integrand=INTEGRAND,
+                                     d=d, n=n, trial=t, estimate=1.0 + e, exact=1.0, error=e,
+                                     seconds=1e-7 * n * (1.0 + 0.1 * rng.random())))
+    return pd.DataFrame(rows)
+
+
+@pytest.fixture(scope="module")
+def study():
+    trials = _trials()
+    summary = analysis.summarize(trials)
+    slopes = analysis.fit_slopes(trials, n_boot=200, seed=0)
+    return trials, summary, slopes
+
+
+def _legend_texts(fig):
+    leg = fig.axes[0].get_legend()
+    assert leg is not None
+    return [t.get_text() for t in leg.get_texts()]
+
+
+def test_write_study_plots_files(study, tmp_path):
+    _, summary, slopes = study
+    out = tmp_path / "plots" / "sub"
+    paths = plots.write_study_plots(summary, slopes, out)
+    expected = {f"{kind}_genz_oscillatory_d{d}.png"
+                for kind in ("convergence", "work_precision") for d in DS}
+    assert {p.name for p in paths} == expected
+    for p in paths:
+        assert p.parent == out
+        data = p.read_bytes()
+        assert data.startswith(b"\x89PNG")
+        assert len(data) > 5000
+
+
+def test_convergence_axes_and_legend(study):
+    _, summary, slopes = study
+    fig = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2)
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    assert ax.get_title() == f"{INTEGRAND}, d = 2"
+    texts = _legend_texts(fig)
+    assert len(texts) == len(CELLS)
+    for sampler, randomize, _ in CELLS:
+        row = slopes[(slopes.sampler == sampler) & (slopes.randomize == randomize)
+                     & (slopes.d == 2)].iloc[0]
+        label = (f"{sampler}/{randomize}: slope {row.slope:.2f} "
+                 f"[{row.ci_low:.2f}, {row.ci_high:.2f}]")
+        assert label in texts
+    # reference slopes are drawn and labelled
+    annotations = {t.get_text() for t in ax.texts}
+    assert {"N^-1/2", "N^-1", "N^-3/2"} <= annotations
+    # fitted slopes are close to the synthetic exponents
+    for sampler, _, p in CELLS:
+        s = slopes[(slopes.sampler == sampler) & (slopes.d == 2)].slope.iloc[0]
+        assert abs(s - p) < 0.25
+
+
+def test_legend_omits_nan_interval(study):
+    _, summary, slopes = study
+    sl = slopes.copy()
+    sl.loc[sl.sampler == "random", ["ci_low", "ci_high"]] = np.nan
+    texts = _legend_texts(plots.convergence_plot(summary, sl, integrand=INTEGRAND, d=3))
+    row = sl[(sl.sampler == "random") & (sl.d == 3)].iloc[0]
+    assert f"random/none: slope {row.slope:.2f}" in texts
+    # without slopes the label is the bare cell name
+    texts = _legend_texts(plots.convergence_plot(summary, None, integrand=INTEGRAND, d=3))
+    assert sorted(texts) == ["random/none", "sobol/owen"]
+
+
+def test_fit_window_shaded(study):
+    trials, summary, _ = study
+    slopes = analysis.fit_slopes(trials, n_min=64, n_boot=50)
+    ax = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2).axes[0]
+    assert len(ax.patches) == 1
+    # full-range window: nothing shaded
+    _, _, full = study
+    ax = plots.convergence_plot(summary, full, integrand=INTEGRAND, d=2).axes[0]
+    assert len(ax.patches) == 0
+
+
+def test_zero_rmse_row(study, tmp_path):
+    trials, _, _ = study
+    tr = trials.copy()
+    hit = (tr.sampler == "sobol") & (tr.d == 2) & (tr.n == NS[-1])
+    tr.loc[hit, "error"] = 0.0
+    tr.loc[hit, "estimate"] = 1.0
+    # a whole cell of exact hits
+    tr.loc[(tr.sampler == "random") & (tr.d == 3), "error"] = 0.0
+    summary = analysis.summarize(tr)
+    slopes = analysis.fit_slopes(tr, n_boot=50)
+    assert (summary.rmse == 0).any()
+    fig = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2,
+                                 path=tmp_path / "c.png")
+    sobol = [ln for ln in fig.axes[0].get_lines()
+             if ln.get_label().startswith("sobol/owen")][0]
+    assert len(sobol.get_xdata()) == len(NS) - 1
+    paths = plots.write_study_plots(summary, slopes, tmp_path / "out")
+    assert len(paths) == 4 and all(p.stat().st_size > 0 for p in paths)
+
+
+def test_empty_selection_does_not_crash():
+    trials = _trials()
+    summary = analysis.summarize(trials)
+    fig = plots.convergence_plot(summary, None, integrand="nope", d=2)
+    assert fig.axes[0].get_legend() is None
+    plots.work_precision_plot(summary, integrand="nope", d=2)
+
+
+def test_work_precision(study):
+    _, summary, _ = study
+    fig = plots.work_precision_plot(summary, integrand=INTEGRAND, d=3)
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    assert sorted(_legend_texts(fig)) == ["random/none", "sobol/owen"]
+    for ln in ax.get_lines():
+        assert len(ln.get_xdata()) == len(NS)
+
+
+def test_point_set_plot(tmp_path):
+    pts = np.random.default_rng(0).random((64, 2))
+    path = tmp_path / "pts.png"
+    fig = plots.point_set_plot(pts, path=path, title="random")
+    ax = fig.axes[0]
+    assert ax.get_xlim() == (0.0, 1.0) and ax.get_ylim() == (0.0, 1.0)
+    assert len(ax.get_xticks(minor=True)) == 7       # 1/8 grid for n = 64
+    assert path.read_bytes().startswith(b"\x89PNG")
+    plots.point_set_plot(np.random.default_rng(1).random((10, 3)), dims=(1, 2))
+    with pytest.raises(ValueError):
+        plots.point_set_plot(pts, dims=(0, 2))
+
+
+def test_sanitize():
+    assert plots._safe_name("genz/oscillatory (a=1.5)") == "genz_oscillatory__a_1_5_"
+    assert plots._safe_name("ok-name_1") == "ok-name_1"
+
+
+def test_import_leaves_pyplot_alone():
+    code = ("import sys, mcqcl.plots; "
+            "assert 'matplotlib.pyplot' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
