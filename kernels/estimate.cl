@@ -13,10 +13,24 @@
  */
 #include "mcq_common.h"
 
-#ifndef MCQ_LOG2_BLOCK
-#define MCQ_LOG2_BLOCK 12
-#endif
-#define MCQ_BLOCK (1u << MCQ_LOG2_BLOCK)
+/* Samples at local offsets [k, end) of every lane, in order, into the lanes' sums; the
+ * stream steps after each sample (to end at most, which may be MCQ_BLOCK). With `masked`
+ * (a constant at each call, so the check folds away where it is false), lanes add 0 for
+ * indices >= n_total. The hot loop stores nothing, so parameters stay in registers. */
+inline void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const uint end,
+                           const bool masked, const ulong n_total, mcq_real *s, mcq_real *c,
+                           const mcq_ctx *ctx, __global const double *params)
+{
+    for (; k < end; ++k) {
+        const mcq_ulong i = i0 + k;
+        mcq_real x[MCQ_D];
+        mcq_stream_point(st, i, x, ctx);
+        mcq_real f = mcq_integrand(x, params);
+        if (masked) f = mcq_select_real((mcq_real)0.0, f, (mcq_mask)(i < n_total));
+        mcq_neumaier_add(s, c, f);
+        mcq_stream_next(st, k + 1, ctx);
+    }
+}
 
 __kernel void mcq_estimate(
     const ulong n_total,           /* indices [0, n_total) contribute */
@@ -50,23 +64,28 @@ __kernel void mcq_estimate(
     mcq_stream_begin(&st, i0, &ctx);
     mcq_real s = (mcq_real)0.0, c = (mcq_real)0.0;
     const ulong remaining = n_total - first_index;
-    const uint steps = remaining < MCQ_BLOCK ? (uint)remaining : MCQ_BLOCK;
-    for (uint k = 0; k < steps; ++k) {
-        const mcq_ulong i = i0 + k;
-        mcq_real x[MCQ_D];
-        mcq_stream_point(&st, i, x, &ctx);
-        const mcq_real f = mcq_integrand(x, params);
-        mcq_neumaier_add(&s, &c, select((mcq_real)0.0, f, (mcq_mask)(i < n_total)));
-        if (record_prefix && ((k + 1) & k) == 0 && k + 1 < MCQ_BLOCK) {
-            const uint p = (uint)__builtin_ctz(k + 1);
-            __global double *out = prefix + ((size_t)t * MCQ_LOG2_BLOCK + p) * 2;
+    if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {
+        /* Every lane's block is whole and nothing is recorded: the hot loop. */
+        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, &s, &c, &ctx, params);
+    } else {
+        /* Block 0 (which records its sum after 2^p samples, p < MCQ_LOG2_BLOCK) and the
+         * work-item that holds n_total: in segments [2^(p-1), 2^p), masked. */
+        const uint steps = remaining < MCQ_BLOCK ? (uint)remaining : MCQ_BLOCK;
+        uint k = 0;
+        for (uint p = 0; k < steps; ++p) {
+            const bool record = record_prefix && p < MCQ_LOG2_BLOCK;
+            const uint end = (record && (1u << p) < steps) ? (1u << p) : steps;
+            mcq_accumulate(&st, i0, k, end, true, n_total, &s, &c, &ctx, params);
+            k = end;
+            if (record && k == (1u << p)) {
+                __global double *out = prefix + ((size_t)t * MCQ_LOG2_BLOCK + p) * 2;
 #if MCQ_W == 1
-            out[0] = s; out[1] = c;
+                out[0] = s; out[1] = c;
 #else
-            out[0] = s.s0; out[1] = c.s0;
+                out[0] = s.s0; out[1] = c.s0;
 #endif
+            }
         }
-        if (k + 1 < MCQ_BLOCK) mcq_stream_next(&st, k + 1, &ctx);
     }
 
     double sl[MCQ_W], cl[MCQ_W];

@@ -1,10 +1,17 @@
-/* mcq_common.h: lane types, integer-to-float conversion, hashing and compensated
- * summation shared by every mcqcl kernel.
+/* mcq_common.h: lane types, integer-to-float conversion, hashing, compensated
+ * summation and inline math shared by every mcqcl kernel.
  *
  * A work-item handles MCQ_W lanes at once (MCQ_W in 1, 2, 4, 8, 16): every lane walks its
  * own aligned block of indices and all lanes take the same control path, so PoCL emits
  * vector code (see PERF_NOTES: explicit lanes were ~5x faster than scalar work-items).
  * Code is written once over the lane types mcq_real / mcq_ulong / mcq_uint / mcq_long.
+ *
+ * Hot loops use operators, as_type() and the helpers below rather than OpenCL builtins
+ * (fabs, select, fmin, exp, any, ...). PoCL's builtins live in a kernel library that is
+ * linked as separate functions; when LLVM will not inline them (PoCL 3.0 on a host it
+ * names "rocketlake" cannot: the library is built for skylake-avx512, whose +clwb the
+ * kernel's target lacks) every call spills all vector registers. Operators always
+ * compile inline.
  */
 #ifndef MCQ_COMMON_H
 #define MCQ_COMMON_H
@@ -32,6 +39,8 @@ typedef long mcq_mask; /* result type of a comparison of mcq_real: 0 / 1 for sca
 #define mcq_convert_long(x) ((long)(x))
 #define MCQ_ANY(c) (c)
 #define MCQ_LANE_IOTA ((ulong)0)
+#define mcq_as_real(x) as_double(x)
+#define mcq_as_long(x) as_long(x)
 #else
 typedef MCQ_CAT(double, MCQ_W) mcq_real;
 typedef MCQ_CAT(ulong, MCQ_W) mcq_ulong;
@@ -45,6 +54,8 @@ typedef MCQ_CAT(long, MCQ_W) mcq_mask; /* vector comparisons give -1 / 0 */
 #define mcq_convert_ulong(x) MCQ_CAT(convert_ulong, MCQ_W)(x)
 #define mcq_convert_long(x) MCQ_CAT(convert_long, MCQ_W)(x)
 #define MCQ_ANY(c) any(c)
+#define mcq_as_real(x) MCQ_CAT(as_double, MCQ_W)(x)
+#define mcq_as_long(x) MCQ_CAT(as_long, MCQ_W)(x)
 #if MCQ_W == 2
 #define MCQ_LANE_IOTA ((ulong2)(0, 1))
 #elif MCQ_W == 4
@@ -58,6 +69,48 @@ typedef MCQ_CAT(long, MCQ_W) mcq_mask; /* vector comparisons give -1 / 0 */
 #endif
 #endif
 
+/* log2 of the summation block: a lane sums 2^MCQ_LOG2_BLOCK consecutive indices, in
+ * order (the generated prelude passes mcqcl.codegen.LOG2_BLOCK). Streams size their
+ * per-block tables by it. */
+#ifndef MCQ_LOG2_BLOCK
+#define MCQ_LOG2_BLOCK 12
+#endif
+#define MCQ_BLOCK (1u << MCQ_LOG2_BLOCK)
+
+/* ---- inline replacements for builtins (see the header comment) --------------------- */
+/* Lane-wise c ? b : a for a mask from a comparison of mcq_real (select(a, b, c)). */
+#define mcq_select_real(a, b, c) ((c) ? (b) : (a))
+
+inline mcq_real mcq_fabs(mcq_real x)
+{
+    return mcq_as_real(mcq_as_long(x) & (mcq_long)0x7fffffffffffffffL);
+}
+
+/* Whether any lane of a comparison mask is set: an OR tree over halves. */
+inline bool mcq_any(mcq_mask m)
+{
+#if MCQ_W == 1
+    return m != 0;
+#else
+#if MCQ_W == 16
+    const long8 m8 = m.lo | m.hi;
+#elif MCQ_W == 8
+    const long8 m8 = m;
+#endif
+#if MCQ_W >= 8
+    const long4 m4 = m8.lo | m8.hi;
+#elif MCQ_W == 4
+    const long4 m4 = m;
+#endif
+#if MCQ_W >= 4
+    const long2 m2 = m4.lo | m4.hi;
+#else
+    const long2 m2 = m;
+#endif
+    return (m2.x | m2.y) != 0;
+#endif
+}
+
 /* Largest double below one: every sampler clamps to it, so no point ever equals 1. */
 #define MCQ_ONE_MINUS_EPS 0x1.fffffffffffffp-1
 
@@ -70,7 +123,14 @@ inline mcq_real mcq_u64_to_unit(mcq_ulong v)
 
 inline mcq_real mcq_clamp_unit(mcq_real x)
 {
-    return fmin(x, (mcq_real)MCQ_ONE_MINUS_EPS);
+    return mcq_select_real((mcq_real)MCQ_ONE_MINUS_EPS, x, (mcq_mask)(x < MCQ_ONE_MINUS_EPS));
+}
+
+/* The 64-bit fraction hi:lo (hi the top 32 digits) as mcq_u64_to_unit gives it, from
+ * 32-bit halves: hi 2^-32 + (lo >> 11) 2^-53 is exact, so the value is the same. */
+inline mcq_real mcq_u32x2_to_unit(mcq_uint hi, mcq_uint lo)
+{
+    return mcq_convert_real_uint(hi) * 0x1p-32 + mcq_convert_real_uint(lo >> 11) * 0x1p-53;
 }
 
 /* ---- hashing ---------------------------------------------------------------------- */
@@ -115,11 +175,52 @@ inline mcq_uint mcq_reverse_bits32(mcq_uint x)
  * re-associate the compensation away. */
 inline void mcq_neumaier_add(mcq_real *s, mcq_real *c, mcq_real x)
 {
-    mcq_real t = *s + x;
-    mcq_real big = select(x, *s, (mcq_mask)(fabs(*s) >= fabs(x)) );
-    mcq_real small = select(*s, x, (mcq_mask)(fabs(*s) >= fabs(x)) );
+    const mcq_real t = *s + x;
+    const mcq_mask s_big = (mcq_mask)(mcq_fabs(*s) >= mcq_fabs(x));
+    const mcq_real big = mcq_select_real(x, *s, s_big);
+    const mcq_real small = mcq_select_real(*s, x, s_big);
     *c += (big - t) + small;
     *s = t;
+}
+
+/* ---- exp ---------------------------------------------------------------------------- */
+/* e^x in double over lanes, inline, within 1 ulp (tests/test_math.py checks <= 2 ulp
+ * against NumPy, and the limits): x = n ln2 + r with |r| <= ln2/2 (Cody & Waite: ln2 in
+ * two parts, the first with 32 significant bits so n * MCQ_LN2_HI is exact), e^r by a
+ * degree-11 polynomial (Chebyshev interpolation of (e^r - 1 - r) / r^2, error < 0.15
+ * ulp), then times 2^n as two powers of two so that results in the subnormal range round
+ * once. x < -746 gives 0, x > 710 gives +inf, NaN stays NaN. No float-to-int conversion:
+ * n comes from the low bits of x log2(e) + 1.5 2^52, which rounds to an integer. */
+#define MCQ_LOG2E 0x1.71547652b82fep0
+#define MCQ_LN2_HI 0x1.62e42fee00000p-1
+#define MCQ_LN2_LO 0x1.a39ef35793c76p-33
+#define MCQ_ROUND_SHIFTER 0x1.8p52
+
+inline mcq_real mcq_exp(mcq_real x)
+{
+    /* Beyond the clamps e^x is 0 or +inf already; they keep n in range. NaN passes. */
+    x = mcq_select_real(x, (mcq_real)-746.0, (mcq_mask)(x < -746.0));
+    x = mcq_select_real(x, (mcq_real)710.0, (mcq_mask)(x > 710.0));
+    const mcq_real kd = x * MCQ_LOG2E + MCQ_ROUND_SHIFTER;
+    const mcq_long n = mcq_as_long(kd) - mcq_as_long((mcq_real)MCQ_ROUND_SHIFTER);
+    const mcq_real nd = kd - MCQ_ROUND_SHIFTER;
+    const mcq_real r = (x - nd * MCQ_LN2_HI) - nd * MCQ_LN2_LO;
+    mcq_real q = (mcq_real)0x1.af38c67fbb53fp-26;
+    q = q * r + 0x1.28919ccaf9211p-22;
+    q = q * r + 0x1.71de0da24602dp-19;
+    q = q * r + 0x1.a019b8f9792eep-16;
+    q = q * r + 0x1.a01a01a7c73c0p-13;
+    q = q * r + 0x1.6c16c17890eb4p-10;
+    q = q * r + 0x1.11111111109afp-7;
+    q = q * r + 0x1.5555555553d56p-5;
+    q = q * r + 0x1.5555555555556p-3;
+    q = q * r + 0x1.0000000000001p-1;
+    const mcq_real p = 1.0 + ((r * r) * q + r);
+    /* 2^n = 2^n1 2^n2 with n1 = floor(n / 2): both factors normal for |n| <= 1077. */
+    const mcq_long n1 = n >> 1;
+    const mcq_real two_n1 = mcq_as_real((n1 + 1023) << 52);
+    const mcq_real two_n2 = mcq_as_real((n - n1 + 1023) << 52);
+    return (p * two_n1) * two_n2;
 }
 
 

@@ -14,7 +14,7 @@ projections", SIAM J. Sci. Comput. 30, 2635-2654 (2008).
 from __future__ import annotations
 
 import functools
-from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
@@ -24,8 +24,8 @@ SOBOL_MAX_DIM = 21201
 
 @functools.lru_cache(maxsize=1)
 def _joe_kuo() -> tuple[np.ndarray, np.ndarray]:
-    path = resources.files("mcqcl.data").joinpath("new-joe-kuo-6.21201.npz")
-    with path.open("rb") as fh, np.load(fh) as z:
+    path = Path(__file__).resolve().parent / "data" / "new-joe-kuo-6.21201.npz"
+    with np.load(path) as z:
         return z["poly"].astype(np.int64), z["vinit"].astype(np.int64)
 
 
