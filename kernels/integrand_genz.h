@@ -1,7 +1,8 @@
 /* integrand_genz.h: Genz's six test families on [0,1]^d (Genz 1984, "Testing
  * multidimensional integration routines"), chosen by one -D MCQ_GENZ_<FAMILY>.
  * params: a[0..d-1] (difficulty) then u[0..d-1] (offset). Exact integrals are computed
- * on the host (mcqcl/genz.py), which is also the NumPy oracle of these formulas. */
+ * on the host (mcqcl/genz.py), which is also the NumPy oracle of these formulas.
+ * exp is mcq_exp (inline; see mcq_common.h), not the builtin. */
 #ifndef MCQ_INTEGRAND_GENZ_H
 #define MCQ_INTEGRAND_GENZ_H
 #include "mcq_common.h"
@@ -35,11 +36,11 @@ inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
         mcq_real t = x[j] - u[j];
         s += (a[j] * a[j]) * (t * t);
     }
-    return exp(-s);
+    return mcq_exp(-s);
 #elif defined(MCQ_GENZ_CONTINUOUS)
     mcq_real s = (mcq_real)0.0;
     for (uint j = 0; j < MCQ_D; ++j) s += a[j] * fabs(x[j] - u[j]);
-    return exp(-s);
+    return mcq_exp(-s);
 #elif defined(MCQ_GENZ_DISCONTINUOUS)
     mcq_real s = (mcq_real)0.0;
     for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
@@ -47,7 +48,7 @@ inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 #if MCQ_D >= 2
     inside &= (mcq_mask)(x[1] <= u[1]);
 #endif
-    return select((mcq_real)0.0, exp(s), inside);
+    return mcq_select_real((mcq_real)0.0, mcq_exp(s), inside);
 #else
 #error "integrand_genz.h: define one of MCQ_GENZ_OSCILLATORY, _PRODUCT_PEAK, _CORNER_PEAK, _GAUSSIAN, _CONTINUOUS, _DISCONTINUOUS"
 #endif

@@ -9,4 +9,13 @@ __version__ = "0.1.0"
 
 from .api import estimate, points  # noqa: E402
 
-__all__ = ["estimate", "points", "__version__"]
+__all__ = ["estimate", "points", "run_study", "__version__"]
+
+
+def __getattr__(name):
+    # The runner pulls in matplotlib and the analysis stack: import it on first use.
+    if name == "run_study":
+        from .runner import run_study
+
+        return run_study
+    raise AttributeError(f"module 'mcqcl' has no attribute {name!r}")
