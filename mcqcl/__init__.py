@@ -9,7 +9,7 @@ __version__ = "0.1.0"
 
 from .api import estimate, points  # noqa: E402
 
-__all__ = ["estimate", "points", "run_study", "__version__"]
+__all__ = ["estimate", "points", "run_study", "discrepancy", "power_spectrum", "__version__"]
 
 
 def __getattr__(name):
@@ -18,4 +18,8 @@ def __getattr__(name):
         from .runner import run_study
 
         return run_study
+    if name in ("discrepancy", "power_spectrum"):
+        from . import quality
+
+        return getattr(quality, name)
     raise AttributeError(f"module 'mcqcl' has no attribute {name!r}")

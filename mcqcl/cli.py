@@ -88,8 +88,24 @@ def _cmd_points(args) -> int:
         from .plots import point_set_plot
 
         point_set_plot(pts, path=args.plot, title=f"{args.sampler}/{args.randomize}, n={args.n}")
-    out = args.out or sys.stdout
-    np.savetxt(out, pts, fmt="%.17g", delimiter=",")
+    if args.out and args.out.endswith(".npy"):
+        np.save(args.out, pts)
+    else:
+        np.savetxt(args.out or sys.stdout, pts, fmt="%.17g", delimiter=",")
+    return 0
+
+
+def _cmd_quality(args) -> int:
+    from .quality import quality_table
+
+    table = quality_table(args.sampler, args.n, args.d, randomize=args.randomize,
+                          seed=args.seed, trials=args.trials, device=args.device)
+    wide = table.pivot_table(index=["sampler", "randomize", "d", "n", "trial"],
+                             columns="metric", values="value").reset_index()
+    wide.columns.name = None
+    if args.out:
+        wide.to_csv(args.out, index=False, float_format="%.17g")
+    print(wide.to_string(index=False))
     return 0
 
 
@@ -142,9 +158,20 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--trial", type=int, default=0)
     pt.add_argument("--start", type=int, default=0)
     pt.add_argument("--device")
-    pt.add_argument("--out", help="CSV file (default stdout)")
+    pt.add_argument("--out", help="FILE.csv or FILE.npy (default: CSV on stdout)")
     pt.add_argument("--plot", help="also write a scatter plot of dims 0,1 to this PNG")
     pt.set_defaults(func=_cmd_points)
+
+    q = sub.add_parser("quality", help="discrepancies and t-value of a point set")
+    q.add_argument("sampler")
+    q.add_argument("--n", type=int, required=True)
+    q.add_argument("--d", type=int, required=True)
+    q.add_argument("--randomize", default="none")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--trials", type=int, default=1)
+    q.add_argument("--device")
+    q.add_argument("--out", help="also write the table as CSV")
+    q.set_defaults(func=_cmd_quality)
 
     s = sub.add_parser("source", help="print the generated kernel source of a cell")
     s.add_argument("study")

@@ -140,3 +140,22 @@ def test_module_entry_point():
     r = subprocess.run([sys.executable, "-m", "mcqcl", "--version"], capture_output=True,
                        text=True)
     assert r.returncode == 0 and "mcqcl" in r.stdout
+
+
+def test_quality_command(dev, tmp_path, capsys):
+    out = tmp_path / "q.csv"
+    assert cli.main(["quality", "sobol", "--n", "256", "--d", "2", "--randomize", "owen",
+                     "--trials", "2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    for metric in ["l2_star", "centered", "wrap_around", "mixture", "t_value"]:
+        assert metric in text
+    table = pd.read_csv(out)
+    assert len(table) == 2 and (table.t_value == 0).all()
+
+
+def test_points_npy(dev, tmp_path):
+    import numpy as np
+
+    out = tmp_path / "p.npy"
+    assert cli.main(["points", "halton", "--n", "8", "--d", "3", "--out", str(out)]) == 0
+    assert np.load(out).shape == (8, 3)
