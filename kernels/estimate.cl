@@ -17,7 +17,7 @@
  * stream steps after each sample (to end at most, which may be MCQ_BLOCK). With `masked`
  * (a constant at each call, so the check folds away where it is false), lanes add 0 for
  * indices >= n_total. The hot loop stores nothing, so parameters stay in registers. */
-inline void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const uint end,
+MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const uint end,
                            const bool masked, const ulong n_total, mcq_real *s, mcq_real *c,
                            const mcq_ctx *ctx, __global const double *params)
 {

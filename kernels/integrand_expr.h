@@ -9,7 +9,7 @@
 #define MCQ_USER_EXPR 1.0
 #endif
 
-inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
+MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 {
     const int d = MCQ_D;
     (void)d; (void)prm;

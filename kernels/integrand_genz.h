@@ -2,7 +2,8 @@
  * multidimensional integration routines"), chosen by one -D MCQ_GENZ_<FAMILY>.
  * params: a[0..d-1] (difficulty) then u[0..d-1] (offset). Exact integrals are computed
  * on the host (mcqcl/genz.py), which is also the NumPy oracle of these formulas.
- * exp is mcq_exp (inline; see mcq_common.h), not the builtin. */
+ * exp is mcq_exp (inline; see mcq_common.h), not the builtin; cos (oscillatory) is
+ * still the builtin. */
 #ifndef MCQ_INTEGRAND_GENZ_H
 #define MCQ_INTEGRAND_GENZ_H
 #include "mcq_common.h"
@@ -11,16 +12,18 @@
 #error "integrand_genz.h needs the compile-time dimension MCQ_D"
 #endif
 
-inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
+MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 {
     __global const double *a = prm;
     __global const double *u = prm + MCQ_D;
 #if defined(MCQ_GENZ_OSCILLATORY)
     mcq_real s = (mcq_real)(2.0 * M_PI * u[0]);
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
     return cos(s);
 #elif defined(MCQ_GENZ_PRODUCT_PEAK)
     mcq_real p = (mcq_real)1.0;
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j) {
         mcq_real t = x[j] - u[j];
         p *= 1.0 / (1.0 / (a[j] * a[j]) + t * t);
@@ -28,10 +31,20 @@ inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
     return p;
 #elif defined(MCQ_GENZ_CORNER_PEAK)
     mcq_real s = (mcq_real)1.0;
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
-    return pown(s, -(MCQ_D + 1));
+    /* s^-(d+1) by repeated squaring (the exponent is a compile-time constant) and one
+     * division: pown() is an out-of-line call on PoCL, 4x slower here. */
+    mcq_real p = (mcq_real)1.0;
+#pragma unroll
+    for (uint e = MCQ_D + 1; e != 0; e >>= 1) {
+        if (e & 1) p *= s;
+        s *= s;
+    }
+    return 1.0 / p;
 #elif defined(MCQ_GENZ_GAUSSIAN)
     mcq_real s = (mcq_real)0.0;
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j) {
         mcq_real t = x[j] - u[j];
         s += (a[j] * a[j]) * (t * t);
@@ -39,10 +52,12 @@ inline mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
     return mcq_exp(-s);
 #elif defined(MCQ_GENZ_CONTINUOUS)
     mcq_real s = (mcq_real)0.0;
-    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * fabs(x[j] - u[j]);
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * mcq_fabs(x[j] - u[j]);
     return mcq_exp(-s);
 #elif defined(MCQ_GENZ_DISCONTINUOUS)
     mcq_real s = (mcq_real)0.0;
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
     mcq_mask inside = (mcq_mask)(x[0] <= u[0]);
 #if MCQ_D >= 2

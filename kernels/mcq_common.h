@@ -77,38 +77,26 @@ typedef MCQ_CAT(long, MCQ_W) mcq_mask; /* vector comparisons give -1 / 0 */
 #endif
 #define MCQ_BLOCK (1u << MCQ_LOG2_BLOCK)
 
+/* Functions on the per-sample path are forced inline: PoCL's inliner leaves a function
+ * called from two places (the hot and the masked loop of estimate.cl) out of line, and
+ * then the stream state round-trips through memory at every step. */
+#define MCQ_INLINE inline __attribute__((always_inline))
+
+/* Loops over the compile-time dimension are unrolled (PoCL leaves them rolled, with the
+ * point on the stack) while the unrolled body stays small. */
+#if defined(MCQ_D) && MCQ_D <= 32
+#define MCQ_UNROLL_D _Pragma("unroll")
+#else
+#define MCQ_UNROLL_D
+#endif
+
 /* ---- inline replacements for builtins (see the header comment) --------------------- */
 /* Lane-wise c ? b : a for a mask from a comparison of mcq_real (select(a, b, c)). */
 #define mcq_select_real(a, b, c) ((c) ? (b) : (a))
 
-inline mcq_real mcq_fabs(mcq_real x)
+MCQ_INLINE mcq_real mcq_fabs(mcq_real x)
 {
     return mcq_as_real(mcq_as_long(x) & (mcq_long)0x7fffffffffffffffL);
-}
-
-/* Whether any lane of a comparison mask is set: an OR tree over halves. */
-inline bool mcq_any(mcq_mask m)
-{
-#if MCQ_W == 1
-    return m != 0;
-#else
-#if MCQ_W == 16
-    const long8 m8 = m.lo | m.hi;
-#elif MCQ_W == 8
-    const long8 m8 = m;
-#endif
-#if MCQ_W >= 8
-    const long4 m4 = m8.lo | m8.hi;
-#elif MCQ_W == 4
-    const long4 m4 = m;
-#endif
-#if MCQ_W >= 4
-    const long2 m2 = m4.lo | m4.hi;
-#else
-    const long2 m2 = m;
-#endif
-    return (m2.x | m2.y) != 0;
-#endif
 }
 
 /* Largest double below one: every sampler clamps to it, so no point ever equals 1. */
@@ -116,19 +104,19 @@ inline bool mcq_any(mcq_mask m)
 
 /* The top 53 bits of a 64-bit fixed-point fraction as a double in [0, 1): exact, and
  * below one by construction (at most 1 - 2^-53). */
-inline mcq_real mcq_u64_to_unit(mcq_ulong v)
+MCQ_INLINE mcq_real mcq_u64_to_unit(mcq_ulong v)
 {
     return mcq_convert_real_long(mcq_convert_long(v >> 11)) * 0x1p-53;
 }
 
-inline mcq_real mcq_clamp_unit(mcq_real x)
+MCQ_INLINE mcq_real mcq_clamp_unit(mcq_real x)
 {
     return mcq_select_real((mcq_real)MCQ_ONE_MINUS_EPS, x, (mcq_mask)(x < MCQ_ONE_MINUS_EPS));
 }
 
 /* The 64-bit fraction hi:lo (hi the top 32 digits) as mcq_u64_to_unit gives it, from
  * 32-bit halves: hi 2^-32 + (lo >> 11) 2^-53 is exact, so the value is the same. */
-inline mcq_real mcq_u32x2_to_unit(mcq_uint hi, mcq_uint lo)
+MCQ_INLINE mcq_real mcq_u32x2_to_unit(mcq_uint hi, mcq_uint lo)
 {
     return mcq_convert_real_uint(hi) * 0x1p-32 + mcq_convert_real_uint(lo >> 11) * 0x1p-53;
 }
@@ -152,7 +140,7 @@ inline ulong mcq_hash4(ulong seed, uint trial, uint j, uint tag)
 }
 
 /* 32-bit lane-wise hash for values that differ per lane. */
-inline mcq_uint mcq_hash32(mcq_uint x)
+MCQ_INLINE mcq_uint mcq_hash32(mcq_uint x)
 {
     x ^= x >> 16; x *= 0x21f0aaadu;
     x ^= x >> 15; x *= 0x735a2d97u;
@@ -160,20 +148,33 @@ inline mcq_uint mcq_hash32(mcq_uint x)
     return x;
 }
 
-inline mcq_uint mcq_reverse_bits32(mcq_uint x)
-{
-    x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);
-    x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);
-    x = ((x >> 4) & 0x0f0f0f0fu) | ((x & 0x0f0f0f0fu) << 4);
-    x = ((x >> 8) & 0x00ff00ffu) | ((x & 0x00ff00ffu) << 8);
+/* Bit reversal of 32-bit words, for lanes and for scalars (LLVM turns both into its
+ * bitreverse, a few instructions with GFNI). */
+#define MCQ_REVERSE_BITS32_BODY(x)                                              \
+    x = ((x >> 1) & 0x55555555u) | ((x & 0x55555555u) << 1);                    \
+    x = ((x >> 2) & 0x33333333u) | ((x & 0x33333333u) << 2);                    \
+    x = ((x >> 4) & 0x0f0f0f0fu) | ((x & 0x0f0f0f0fu) << 4);                    \
+    x = ((x >> 8) & 0x00ff00ffu) | ((x & 0x00ff00ffu) << 8);                    \
     return (x >> 16) | (x << 16);
+
+MCQ_INLINE mcq_uint mcq_reverse_bits32(mcq_uint x) { MCQ_REVERSE_BITS32_BODY(x) }
+inline uint mcq_reverse_bits32_scalar(uint x) { MCQ_REVERSE_BITS32_BODY(x) }
+
+MCQ_INLINE mcq_ulong mcq_reverse_bits64(mcq_ulong x)
+{
+    x = ((x >> 1) & 0x5555555555555555UL) | ((x & 0x5555555555555555UL) << 1);
+    x = ((x >> 2) & 0x3333333333333333UL) | ((x & 0x3333333333333333UL) << 2);
+    x = ((x >> 4) & 0x0f0f0f0f0f0f0f0fUL) | ((x & 0x0f0f0f0f0f0f0f0fUL) << 4);
+    x = ((x >> 8) & 0x00ff00ff00ff00ffUL) | ((x & 0x00ff00ff00ff00ffUL) << 8);
+    x = ((x >> 16) & 0x0000ffff0000ffffUL) | ((x & 0x0000ffff0000ffffUL) << 16);
+    return (x >> 32) | (x << 32);
 }
 
 /* ---- compensated summation (Neumaier) ------------------------------------------------ */
 /* s + c carries the running sum; c collects the rounding error of every addition.
  * Built without -cl-fast-relaxed-math / -cl-unsafe-math-optimizations, which would
  * re-associate the compensation away. */
-inline void mcq_neumaier_add(mcq_real *s, mcq_real *c, mcq_real x)
+MCQ_INLINE void mcq_neumaier_add(mcq_real *s, mcq_real *c, mcq_real x)
 {
     const mcq_real t = *s + x;
     const mcq_mask s_big = (mcq_mask)(mcq_fabs(*s) >= mcq_fabs(x));
@@ -196,7 +197,7 @@ inline void mcq_neumaier_add(mcq_real *s, mcq_real *c, mcq_real x)
 #define MCQ_LN2_LO 0x1.a39ef35793c76p-33
 #define MCQ_ROUND_SHIFTER 0x1.8p52
 
-inline mcq_real mcq_exp(mcq_real x)
+MCQ_INLINE mcq_real mcq_exp(mcq_real x)
 {
     /* Beyond the clamps e^x is 0 or +inf already; they keep n in range. NaN passes. */
     x = mcq_select_real(x, (mcq_real)-746.0, (mcq_mask)(x < -746.0));
@@ -205,17 +206,16 @@ inline mcq_real mcq_exp(mcq_real x)
     const mcq_long n = mcq_as_long(kd) - mcq_as_long((mcq_real)MCQ_ROUND_SHIFTER);
     const mcq_real nd = kd - MCQ_ROUND_SHIFTER;
     const mcq_real r = (x - nd * MCQ_LN2_HI) - nd * MCQ_LN2_LO;
-    mcq_real q = (mcq_real)0x1.af38c67fbb53fp-26;
-    q = q * r + 0x1.28919ccaf9211p-22;
-    q = q * r + 0x1.71de0da24602dp-19;
-    q = q * r + 0x1.a019b8f9792eep-16;
-    q = q * r + 0x1.a01a01a7c73c0p-13;
-    q = q * r + 0x1.6c16c17890eb4p-10;
-    q = q * r + 0x1.11111111109afp-7;
-    q = q * r + 0x1.5555555553d56p-5;
-    q = q * r + 0x1.5555555555556p-3;
-    q = q * r + 0x1.0000000000001p-1;
-    const mcq_real p = 1.0 + ((r * r) * q + r);
+    /* Estrin's scheme: a shorter dependency chain than Horner's, which lets more samples
+     * overlap in the out-of-order window. */
+    const mcq_real r2 = r * r, r4 = r2 * r2;
+    const mcq_real q01 = 0x1.5555555555556p-3 * r + 0x1.0000000000001p-1;
+    const mcq_real q23 = 0x1.11111111109afp-7 * r + 0x1.5555555553d56p-5;
+    const mcq_real q45 = 0x1.a01a01a7c73c0p-13 * r + 0x1.6c16c17890eb4p-10;
+    const mcq_real q67 = 0x1.71de0da24602dp-19 * r + 0x1.a019b8f9792eep-16;
+    const mcq_real q89 = 0x1.af38c67fbb53fp-26 * r + 0x1.28919ccaf9211p-22;
+    const mcq_real q = (q23 * r2 + q01) + r4 * ((q67 * r2 + q45) + r4 * q89);
+    const mcq_real p = 1.0 + (r2 * q + r);
     /* 2^n = 2^n1 2^n2 with n1 = floor(n / 2): both factors normal for |n| <= 1077. */
     const mcq_long n1 = n >> 1;
     const mcq_real two_n1 = mcq_as_real((n1 + 1023) << 52);

@@ -5,7 +5,7 @@
 #define MCQ_SAMPLER_JITTERED_H
 #include "philox.h"
 
-inline mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
+MCQ_INLINE mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
     mcq_ulong q = i;
     for (uint t = 0; t < j; ++t) q /= ctx->k;
@@ -15,14 +15,15 @@ inline mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 }
 
 typedef struct { int unused; } mcq_stream;
-inline void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx) {}
-inline void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx) {}
+MCQ_INLINE void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx) {}
+MCQ_INLINE void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx) {}
 
 #ifdef MCQ_D
-inline void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
+MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
 {
     mcq_ulong q = i;
     const double k = (double)ctx->k;
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; j += 2) {
         mcq_real u0, u1;
         mcq_philox_uniform2(i, j >> 1, ctx->trial, ctx->seed, &u0, &u1);

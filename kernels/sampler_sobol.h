@@ -18,7 +18,7 @@
 #define MCQ_SOBOL_BITS 64
 
 /* Unrandomized digits of point i in dimension j. */
-inline mcq_ulong mcq_sobol_digits(mcq_ulong i, uint j, __global const ulong *v)
+MCQ_INLINE mcq_ulong mcq_sobol_digits(mcq_ulong i, uint j, __global const ulong *v)
 {
     mcq_ulong g = i ^ (i >> 1);
     mcq_ulong x = (mcq_ulong)0;
@@ -33,55 +33,115 @@ inline mcq_ulong mcq_sobol_digits(mcq_ulong i, uint j, __global const ulong *v)
 inline ulong mcq_sobol_shift(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 1u); }
 inline ulong mcq_sobol_owen_seed(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 2u); }
 
-inline mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
+MCQ_INLINE mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
     mcq_ulong x = mcq_sobol_digits(i, j, ctx->table);
+#if defined(MCQ_RANDOMIZE_OWEN)
+    const mcq_uint hi = mcq_convert_uint(x >> 32);
+    return mcq_owen_scramble_unit(hi, mcq_reverse_bits32(hi),
+                                  mcq_reverse_bits32(mcq_convert_uint(x)),
+                                  mcq_sobol_owen_seed(ctx, j));
+#else
 #if defined(MCQ_RANDOMIZE_SHIFT)
     x ^= (mcq_ulong)mcq_sobol_shift(ctx, j);
-#elif defined(MCQ_RANDOMIZE_OWEN)
-    x = mcq_owen_scramble64(x, mcq_sobol_owen_seed(ctx, j));
 #endif
     return mcq_u64_to_unit(x);
+#endif
 }
 
 #ifdef MCQ_D
-typedef struct {
-    mcq_ulong x[MCQ_D];      /* current digits (already digitally shifted) */
+/* The Gray-code steps inside a block flip direction numbers 0 .. MCQ_LOG2_BLOCK (the
+ * last only by the step past the block's end, which mcq_stream_next allows). */
+#define MCQ_SOBOL_STEP_BITS (MCQ_LOG2_BLOCK + 1)
+
 #if defined(MCQ_RANDOMIZE_OWEN)
+/* Owen: the digits as the scramble takes them (mcq_owen_scramble_unit): the top half,
+ * and both halves bit-reversed; bit reversal commutes with XOR, so the stream steps the
+ * reversed digits by reversed direction numbers, tabulated once per work-item. */
+typedef struct {
+    mcq_uint hi[MCQ_D], rhi[MCQ_D], rlo[MCQ_D];
     ulong seed[MCQ_D];
-#endif
+    uint v_hi[MCQ_D][MCQ_SOBOL_STEP_BITS];
+    uint v_rhi[MCQ_D][MCQ_SOBOL_STEP_BITS];
+    uint v_rlo[MCQ_D][MCQ_SOBOL_STEP_BITS];
 } mcq_stream;
 
-inline void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx)
+MCQ_INLINE void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx)
+{
+    for (uint j = 0; j < MCQ_D; ++j) {
+        const mcq_ulong x = mcq_sobol_digits(i0, j, ctx->table);
+        s->hi[j] = mcq_convert_uint(x >> 32);
+        s->rhi[j] = mcq_reverse_bits32(s->hi[j]);
+        s->rlo[j] = mcq_reverse_bits32(mcq_convert_uint(x));
+        s->seed[j] = mcq_sobol_owen_seed(ctx, j);
+        for (uint b = 0; b < MCQ_SOBOL_STEP_BITS; ++b) {
+            const ulong v = ctx->table[(size_t)j * MCQ_SOBOL_BITS + b];
+            s->v_hi[j][b] = (uint)(v >> 32);
+            s->v_rhi[j][b] = mcq_reverse_bits32_scalar((uint)(v >> 32));
+            s->v_rlo[j][b] = mcq_reverse_bits32_scalar((uint)v);
+        }
+    }
+}
+
+/* Move from local offset k_next - 1 to k_next inside an aligned block (k_next <= B). */
+MCQ_INLINE void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx)
+{
+    const uint bit = (uint)__builtin_ctz(k_next);
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_D; ++j) {
+        s->hi[j] ^= (mcq_uint)s->v_hi[j][bit];
+        s->rhi[j] ^= (mcq_uint)s->v_rhi[j][bit];
+        s->rlo[j] ^= (mcq_uint)s->v_rlo[j][bit];
+    }
+}
+
+MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
+{
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_D; ++j)
+        x[j] = mcq_owen_scramble_unit(s->hi[j], s->rhi[j], s->rlo[j], s->seed[j]);
+}
+
+#else /* none, shift */
+/* The digits below the top 53 never reach the double: the stream keeps them cleared, so
+ * a coordinate is one exact unsigned conversion and a scaling (the same value as
+ * mcq_u64_to_unit), and steps by direction numbers cleared likewise. */
+#define MCQ_SOBOL_TOP53 0xfffffffffffff800UL
+
+typedef struct {
+    mcq_ulong x[MCQ_D];      /* current top 53 digits (already digitally shifted) */
+    ulong v[MCQ_D][MCQ_SOBOL_STEP_BITS];
+} mcq_stream;
+
+MCQ_INLINE void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx)
 {
     for (uint j = 0; j < MCQ_D; ++j) {
         s->x[j] = mcq_sobol_digits(i0, j, ctx->table);
 #if defined(MCQ_RANDOMIZE_SHIFT)
         /* A digital shift commutes with the Gray-code XOR steps: apply it once. */
         s->x[j] ^= (mcq_ulong)mcq_sobol_shift(ctx, j);
-#elif defined(MCQ_RANDOMIZE_OWEN)
-        s->seed[j] = mcq_sobol_owen_seed(ctx, j);
 #endif
+        s->x[j] &= (mcq_ulong)MCQ_SOBOL_TOP53;
+        for (uint b = 0; b < MCQ_SOBOL_STEP_BITS; ++b)
+            s->v[j][b] = ctx->table[(size_t)j * MCQ_SOBOL_BITS + b] & MCQ_SOBOL_TOP53;
     }
 }
 
-/* Move from local offset k_next - 1 to k_next inside an aligned block. */
-inline void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx)
+/* Move from local offset k_next - 1 to k_next inside an aligned block (k_next <= B). */
+MCQ_INLINE void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx)
 {
     const uint bit = (uint)__builtin_ctz(k_next);
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j)
-        s->x[j] ^= (mcq_ulong)ctx->table[(size_t)j * MCQ_SOBOL_BITS + bit];
+        s->x[j] ^= (mcq_ulong)s->v[j][bit];
 }
 
-inline void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
+MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
 {
-    for (uint j = 0; j < MCQ_D; ++j) {
-#if defined(MCQ_RANDOMIZE_OWEN)
-        x[j] = mcq_u64_to_unit(mcq_owen_scramble64(s->x[j], s->seed[j]));
-#else
-        x[j] = mcq_u64_to_unit(s->x[j]);
-#endif
-    }
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_D; ++j)
+        x[j] = mcq_convert_real_ulong(s->x[j]) * 0x1p-64;
 }
+#endif
 #endif
 #endif

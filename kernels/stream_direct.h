@@ -8,12 +8,13 @@
 
 typedef struct { int unused; } mcq_stream;
 
-inline void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx) {}
-inline void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx) {}
+MCQ_INLINE void mcq_stream_begin(mcq_stream *s, mcq_ulong i0, const mcq_ctx *ctx) {}
+MCQ_INLINE void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx) {}
 
 #ifdef MCQ_D
-inline void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
+MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
 {
+    MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j)
         x[j] = mcq_sampler_coord(i, j, ctx);
 }

@@ -21,7 +21,10 @@ from .device import Device, McqclBuildError, get_device, require_fp64
 from .registry import SAMPLERS, Integrand, McqclError
 
 BLOCK = 1 << LOG2_BLOCK
-DEFAULT_LANES = 8
+DEFAULT_LANES = 16
+"""Lanes per work-item (doubleN). On PoCL with AVX-512, 16 lanes beat 8 for every
+sampler (1.1-1.7x): twice the independent work per instruction stream hides the latency
+of the exp and hash chains, and 32-bit hashes fill whole registers."""
 
 
 # ---- double-double tree ------------------------------------------------------------
@@ -102,6 +105,8 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
 
     Returns the sums at n_total and, when ``report_powers``, at every power of two
     below it that the block tree or block 0's prefix record can give exactly.
+    ``local_size`` None leaves the work-group size to the driver, except on CPU devices
+    (one work-item per group, see below); the results do not depend on it.
     """
     require_fp64(dev)
     if n_total < 1:
@@ -110,6 +115,13 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
         raise ValueError("max_blocks_per_launch must be a power of two")
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
     kernel = cl.Kernel(prg, "mcq_estimate")
+    group = local_size
+    if group is None and dev.device.type & cl.device_type.CPU:
+        # A CPU runtime's own choice can put thousands of work-items in a group, and PoCL
+        # keeps every work-item's private memory (the sampler streams' tables, up to a
+        # few hundred KiB) on the stack of the thread that runs the group: it overflows.
+        # A work-item runs for ~0.1 ms, so one per group costs nothing.
+        group = 1
     ctx, queue = dev.context, dev.queue
     mf = cl.mem_flags
     table = _table_buffer(dev, sampler, d)
@@ -131,9 +143,9 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
             gsize = (gx, nt)
-            lsize = None if local_size is None else (local_size, 1)
+            lsize = None if group is None else (group, 1)
             if lsize is not None:
-                gsize = (-(-gx // local_size) * local_size, nt)
+                gsize = (-(-gx // group) * group, nt)
             kernel(queue, gsize, lsize, np.uint64(n_total), np.uint64(b0), np.uint32(nb),
                    np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
                    table, params, partials, prefix)
