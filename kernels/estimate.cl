@@ -26,6 +26,9 @@ MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const
         mcq_real x[MCQ_D];
         mcq_stream_point(st, i, x, ctx);
         mcq_real f = mcq_integrand(x, params);
+#ifdef MCQ_SAMPLER_WEIGHTED
+        f *= mcq_stream_weight(st);  /* quadrature: N w_i, see sampler_tensor.h */
+#endif
         if (masked) f = mcq_select_real((mcq_real)0.0, f, (mcq_mask)(i < n_total));
         mcq_neumaier_add(s, c, f);
         mcq_stream_next(st, k + 1, ctx);

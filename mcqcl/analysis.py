@@ -433,6 +433,26 @@ _RATE_TABLE = {
 }
 
 
+def _quadrature_rate(sampler: str, integrand: str, d: int) -> tuple[float, str] | None:
+    """Tensor rules: O(N^-r/d) for smooth f; spectral rules have no power law."""
+    from .quadrature import RULES
+
+    rule = RULES.get(sampler)
+    if rule is None:
+        return None
+    smooth = _NONSMOOTH.get(integrand, "smooth")
+    if smooth == "discontinuous":
+        return (-1.0 / d, f"tensor {sampler}, discontinuous f: N^-1/d (a jump costs the order)")
+    if rule.order is None:
+        if smooth == "kink":
+            return (-2.0 / d, f"tensor {sampler}, kinked f: ~N^-2/d (no longer spectral)")
+        return (math.nan, f"tensor {sampler}: geometric in N^(1/d) on analytic f; "
+                          "the log-log slope keeps steepening (no power law)")
+    r = rule.order if smooth == "smooth" else min(rule.order, 2)
+    what = "" if smooth == "smooth" else " (kink caps the order at 2)"
+    return (-r / d, f"tensor {sampler}: N^-{r}/{d}{what}")
+
+
 def _norm_randomize(randomize) -> str:
     if randomize is None:
         return "none"
@@ -469,6 +489,9 @@ def theory_rate(sampler: str, randomize: str, integrand: str, d: int) -> tuple[f
     as a plain RQMC randomization.
     """
     s = str(sampler).strip().lower()
+    rule = _quadrature_rate(s, str(integrand).strip().lower(), max(int(d), 1))
+    if rule is not None:
+        return rule
     fam = _SAMPLER_FAMILY.get(s)
     if fam is None:
         return (math.nan, "unknown")

@@ -12,7 +12,7 @@ import pandas as pd
 
 from . import engine
 from .device import get_device
-from .registry import SAMPLERS, McqclError, resolve_integrand
+from .registry import SAMPLERS, Design, McqclError, resolve_integrand
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                  "estimate", "exact", "error", "seconds"]
@@ -62,16 +62,16 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
     start = _int(start, "start")
     if d > 0:
         s.check_d(d)
-    strata_k = 0
+    design = None
     if s.grid and n > 0:
-        k, size = engine.grid_size(n, max(d, 1))
-        if size != n or start != 0:
-            raise McqclError(f"n: jittered needs n = k^d with start 0 (d={d}); "
-                             f"the nearest design has n = {size} (k = {k})")
-        strata_k = k
+        design = s.design(n, max(d, 1))
+        if design.n != n or start != 0:
+            raise McqclError(f"n: {sampler} needs n = k^d with start 0 (d={d}); "
+                             f"the nearest design has n = {design.n} (k = {design.k})")
     return engine.generate_points(get_device(device), sampler, randomize, n, d, seed=seed,
                                   trial=_int(trial, "trial"), start=start, set_n=n,
-                                  strata_k=strata_k)
+                                  strata_k=design.k if design else 0,
+                                  design_table=design.table if design else None)
 
 
 def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: str = "none",
@@ -117,26 +117,25 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     f = resolve_integrand(integrand, d)
     dev = get_device(device)
 
-    # requested N -> (N used, strata k); then group the N used into passes.
-    used = {}
-    for req in ns:
-        used[req] = engine.grid_size(req, d) if s.grid else (0, req)
+    # requested N -> the design actually used; then group the N used into passes.
+    used = {req: s.design(req, d) if s.grid else Design(0, req, req) for req in ns}
     results: dict[int, tuple[np.ndarray, float]] = {}
-    todo = sorted({u[1] for u in used.values()})
+    todo = sorted({u.n for u in used.values()})
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
                     local_size=local_size)
     while todo:
         n_pass = todo[-1]
-        k = next(u[0] for u in used.values() if u[1] == n_pass)
+        design = next(u for u in used.values() if u.n == n_pass)
         res = engine.run_pass(dev, sampler, randomize, f, d, n_pass, trials, seed,
-                              strata_k=k, report_powers=s.extensible, **geometry)
+                              strata_k=design.k, design_table=design.table,
+                              report_powers=s.extensible, **geometry)
         for n_got, sums in res.sums.items():
             if n_got in todo:
                 results[n_got] = (sums / n_got, res.seconds * n_got / n_pass / trials)
                 todo.remove(n_got)
     rows = []
     for req in ns:
-        n_used = used[req][1]
+        n_used = used[req].n
         est, sec = results[n_used]
         for t in range(trials):
             rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,

@@ -16,7 +16,6 @@ from typing import Any
 
 import yaml
 
-from . import engine
 from .registry import (INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, McqclError,
                        resolve_integrand)
 
@@ -342,7 +341,7 @@ def plan_cells(study: Study) -> list[Cell]:
                     resolve_integrand(spec, d, gpath)
                     if sampler.grid:
                         for n in ns:
-                            engine.grid_size(n, d)
+                            sampler.design(n, d)
                 except McqclError as exc:
                     raise StudyError(str(exc)) from None
                 if ns:

@@ -70,9 +70,14 @@ class PassResult:
     n_total: int
 
 
-def _table_buffer(dev: Device, sampler: str, d: int) -> cl.Buffer:
+def _table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Buffer:
     s = SAMPLERS[sampler]
-    host = s.table(d) if s.table is not None else np.zeros(1, dtype=np.uint64)
+    if design_table is not None:
+        host = design_table
+    elif s.table is not None:
+        host = s.table(d)
+    else:
+        host = np.zeros(1, dtype=np.uint64)
     return cl.Buffer(dev.context, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                      hostbuf=np.ascontiguousarray(host, dtype=np.uint64))
 
@@ -98,7 +103,8 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
 
 
 def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
-             n_total: int, trials: int, seed: int, *, strata_k: int = 0, trial_first: int = 0,
+             n_total: int, trials: int, seed: int, *, strata_k: int = 0, design_table=None,
+             trial_first: int = 0,
              lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
              local_size: int | None = 1, report_powers: bool = True) -> PassResult:
     """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
@@ -124,7 +130,7 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
         group = 1
     ctx, queue = dev.context, dev.queue
     mf = cl.mem_flags
-    table = _table_buffer(dev, sampler, d)
+    table = _table_buffer(dev, sampler, d, design_table)
     params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                        hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
     nb_total = -(-n_total // BLOCK)
@@ -191,7 +197,7 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
 
 def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *,
                     seed: int = 0, trial: int = 0, start: int = 0, set_n: int = 0,
-                    strata_k: int = 0) -> np.ndarray:
+                    strata_k: int = 0, design_table=None) -> np.ndarray:
     """Points [start, start + n) of one trial, shape (n, d), float64."""
     require_fp64(dev)
     variant = codegen.points_variant(sampler, randomize)
@@ -200,25 +206,9 @@ def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *
     if n == 0 or d == 0:
         return out
     buf = cl.Buffer(dev.context, cl.mem_flags.WRITE_ONLY, size=out.nbytes)
-    table = _table_buffer(dev, sampler, d)
+    table = _table_buffer(dev, sampler, d, design_table)
     cl.Kernel(prg, "mcq_points")(dev.queue, (n, d), None, np.uint64(n), np.uint32(d), np.uint64(start),
                    np.uint32(trial), np.uint64(seed), np.uint64(set_n), np.uint64(strata_k),
                    table, buf)
     cl.enqueue_copy(dev.queue, out, buf)
     return out
-
-
-def grid_size(n: int, d: int) -> tuple[int, int]:
-    """The k^d design nearest to n (in log scale, ties to the larger): (k, k^d)."""
-    if n < 1:
-        raise McqclError(f"n must be >= 1, got {n}")
-    k = max(1, int(round(n ** (1.0 / d))))
-    best = None
-    for kk in {max(1, k - 1), k, k + 1}:
-        dist = abs(math.log(kk ** d) - math.log(n))
-        if best is None or dist < best[0] - 1e-12 or (abs(dist - best[0]) <= 1e-12 and kk > best[1]):
-            best = (dist, kk)
-    k = best[1]
-    if k ** d >= 1 << 63:
-        raise McqclError(f"jittered: k^d = {k}^{d} overflows 64-bit indices")
-    return k, k ** d

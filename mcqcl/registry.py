@@ -6,12 +6,13 @@ code generator all read these tables and nothing else.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
 
-from . import genz, tables
+from . import genz, quadrature, tables
 
 
 class McqclError(Exception):
@@ -40,13 +41,67 @@ RANDOMIZATIONS: Mapping[str, Randomization] = {
 
 
 @dataclass(frozen=True)
+class Design:
+    """A fixed-size point set chosen for a requested N.
+
+    k: strata or nodes per axis (the kernel's ctx->k); n: points used, k^d;
+    size: the design's own size parameter (panels, nodes) for reports;
+    table: per-design tables (quadrature nodes and scaled weights), uint64 bits.
+    """
+
+    k: int
+    n: int
+    size: int
+    table: np.ndarray | None = field(default=None, compare=False)
+
+
+def grid_size(n: int, d: int) -> tuple[int, int]:
+    """The k^d grid nearest to n (in log scale, ties to the larger): (k, k^d)."""
+    if n < 1:
+        raise McqclError(f"n must be >= 1, got {n}")
+    k = max(1, int(round(n ** (1.0 / d))))
+    best = None
+    for kk in sorted({max(1, k - 1), k, k + 1}):
+        dist = abs(math.log(kk) * d - math.log(n))
+        if best is None or dist <= best[0] + 1e-12:
+            best = (dist, kk)
+    k = best[1]
+    if k ** d >= 1 << 63:
+        raise McqclError(f"a grid of {k}^{d} points overflows 64-bit indices")
+    return k, k ** d
+
+
+def _jittered_design(n: int, d: int) -> Design:
+    k, size = grid_size(n, d)
+    return Design(k, size, k)
+
+
+def _rule_design(name: str) -> Callable[[int, int], Design]:
+    rule = quadrature.RULES[name]
+
+    def design(n: int, d: int) -> Design:
+        m, size = rule.nearest(n, d)
+        x, w = rule.sizes(m)
+        k = len(x)
+        if k ** d >= 1 << 63:
+            raise McqclError(f"{name}: a grid of {k}^{d} nodes overflows 64-bit indices")
+        # Weights scaled by k: the product over d axes is N w_i (see sampler_tensor.h).
+        table = np.concatenate([x, w * k]).view(np.uint64)
+        return Design(k, k ** d, m, table)
+
+    return design
+
+
+@dataclass(frozen=True)
 class Sampler:
     """A point family (i, j, trial) -> u in [0, 1).
 
     extensible: prefixes of one run are the point sets of every smaller N (one pass
         serves the whole N ladder); otherwise the design is rebuilt per N.
-    grid: N must be k^d (stratified designs); the planner maps N to the nearest k^d.
-    table: host tables uploaded for the sampler, as uint64, for dimension d.
+    design: for fixed-size designs (stratified grids, quadrature rules), the design
+        nearest a requested N in dimension d; the planner reports the N actually used.
+    table: host tables uploaded for an extensible sampler, as uint64, for dimension d.
+    weighted: a quadrature rule (points carry weights; deterministic unless shifted).
     """
 
     name: str
@@ -55,11 +110,16 @@ class Sampler:
     extensible: bool
     order: str
     description: str
-    grid: bool = False
+    design: Callable[[int, int], Design] | None = None
     max_d: int | None = None
     always_random: bool = False
     table: Callable[[int], np.ndarray] | None = None
     halton_bases: bool = False
+    weighted: bool = False
+
+    @property
+    def grid(self) -> bool:
+        return self.design is not None
 
     def check_randomize(self, randomize: str, where: str = "randomize") -> None:
         if randomize not in self.randomizations:
@@ -88,8 +148,8 @@ SAMPLERS: Mapping[str, Sampler] = {
         Sampler("random", "sampler_random.h", ("none",), extensible=True, always_random=True,
                 order="index order; u_ij = Philox4x32-10(counter=(i, j/2, trial), key=seed)",
                 description="iid uniform (plain Monte Carlo)"),
-        Sampler("jittered", "sampler_jittered.h", ("none",), extensible=False, grid=True,
-                always_random=True,
+        Sampler("jittered", "sampler_jittered.h", ("none",), extensible=False,
+                design=_jittered_design, always_random=True,
                 order="stratum i = sum_j i_j k^j (dimension 0 fastest), one jitter each",
                 description="stratified: k^d strata, one uniform point in each"),
         Sampler("halton", "sampler_halton.h", ("none", "permute_digits"), extensible=True,
@@ -100,6 +160,14 @@ SAMPLERS: Mapping[str, Sampler] = {
                 max_d=tables.SOBOL_MAX_DIM, table=_sobol_table,
                 order="Gray-code order, point 0 is the origin (as scipy.stats.qmc.Sobol)",
                 description="Sobol' sequence, Joe-Kuo new-joe-kuo-6.21201 direction numbers"),
+    ] + [
+        Sampler(rule.name, "sampler_tensor.h",
+                ("none", "shift") if rule.name == "midpoint" else ("none",),
+                extensible=False, design=_rule_design(rule.name), weighted=True,
+                order="tensor grid, index i = sum_j i_j k^j (dimension 0 fastest), "
+                      "nodes ascending",
+                description=f"tensor {rule.description}")
+        for rule in quadrature.RULES.values()
     ]
 }
 
