@@ -37,10 +37,14 @@ __all__ = [
     "efficiency",
     "accuracy_vs_time",
     "check_expectations",
+    "crossover",
 ]
 
 #: Columns identifying a cell of the convergence study.
 CELL_KEYS: list[str] = ["sampler", "randomize", "integrand", "d"]
+
+ROUNDING_FLOOR = 32 * np.finfo(float).eps
+"""Relative error below which an estimate is at double rounding: excluded from fits."""
 
 _SUMMARY_COLUMNS = [
     "n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se",
@@ -317,9 +321,18 @@ def fit_slopes(
         mse = np.array([q.mean() for q in sq_list])
         nan_n = [int(u) for u, m in zip(uniq, mse) if not np.isfinite(m)]
         zero_n = [int(u) for u, m in zip(uniq, mse) if m == 0]
-        use = np.isfinite(mse) & (mse > 0)
+        # Errors at the level of double rounding measure arithmetic, not convergence
+        # (spectral rules and exact designs reach them): a fit through them would lie.
+        exact_abs = float(np.nanmax(np.abs(sub["exact"].to_numpy(dtype=float)))) \
+            if "exact" in sub and np.isfinite(sub["exact"].to_numpy(dtype=float)).any() else 0.0
+        floor = ROUNDING_FLOOR * exact_abs
+        floor_n = [int(u) for u, m in zip(uniq, mse) if 0 < m and np.sqrt(m) <= floor]
+        use = np.isfinite(mse) & (mse > 0) & (np.sqrt(mse) > floor)
         if zero_n:
             notes.append(f"dropped N with zero RMSE: {zero_n}")
+        if floor_n:
+            notes.append(f"dropped N at the rounding floor (RMSE <= {ROUNDING_FLOOR:.0e} |I|): "
+                         f"{floor_n}")
         if nan_n:
             notes.append(f"dropped N with NaN error (exact unknown?): {nan_n}")
         k_use = int(use.sum())
@@ -815,3 +828,86 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
     out = pd.DataFrame(rows, columns=cols)
     out["passed"] = out["passed"].astype(bool)
     return out
+
+
+# ----------------------------------------------------------------------------
+# where a baseline (Monte Carlo) overtakes another sampler
+# ----------------------------------------------------------------------------
+def crossover(summary: pd.DataFrame, slopes: pd.DataFrame, *, baseline: str = "random",
+              cell_keys: Sequence[str] | None = None) -> pd.DataFrame:
+    """The N at which the baseline sampler's RMSE crosses each other sampler's.
+
+    For every (integrand, d) holding the baseline and another cell, the two error curves
+    are interpolated in log-log on their common N range and the first crossing is
+    reported (``extrapolated`` False); without a crossing inside the measured range the
+    fitted power laws are intersected instead (``extrapolated`` True), when their slopes
+    differ. ``baseline_wins_above`` says which side of the crossing the baseline is the
+    more accurate: True for a flatter sampler (a tensor rule in high dimension), which
+    Monte Carlo overtakes as N grows.
+
+    Returns one row per (integrand, d, sampler, randomize) other than the baseline, with
+    ``n_crossover``, ``baseline_slope``, ``slope``, ``extrapolated``, ``baseline_wins_above``.
+    """
+    keys = _keys(summary, cell_keys)
+    rows = []
+    group_keys = [k for k in keys if k not in ("sampler", "randomize")]
+    for gkey, grp in summary.groupby(group_keys, sort=True):
+        gkey = _as_tuple(gkey)
+        base = grp[grp["sampler"] == baseline]
+        if base.empty:
+            continue
+        base = base.sort_values("n")
+        sel = dict(zip(group_keys, gkey))
+        bsl = slopes
+        for k, v in sel.items():
+            bsl = bsl[bsl[k] == v]
+        b_fit = bsl[bsl["sampler"] == baseline]
+        for (smp, rnd), other in grp[grp["sampler"] != baseline].groupby(["sampler", "randomize"]):
+            other = other.sort_values("n")
+            o_fit = bsl[(bsl["sampler"] == smp) & (bsl["randomize"] == rnd)]
+            row = dict(sel, sampler=smp, randomize=rnd, n_crossover=math.nan,
+                       baseline_slope=float(b_fit["slope"].iloc[0]) if len(b_fit) else math.nan,
+                       slope=float(o_fit["slope"].iloc[0]) if len(o_fit) else math.nan,
+                       extrapolated=False, baseline_wins_above=None, note="")
+            bx, by = np.log(base["n"].to_numpy(float)), base["rmse"].to_numpy(float)
+            ox, oy = np.log(other["n"].to_numpy(float)), other["rmse"].to_numpy(float)
+            ok_b, ok_o = by > 0, oy > 0
+            bx, by, ox, oy = bx[ok_b], np.log(by[ok_b]), ox[ok_o], np.log(oy[ok_o])
+            lo, hi = max(bx.min(initial=np.inf), ox.min(initial=np.inf)), \
+                min(bx.max(initial=-np.inf), ox.max(initial=-np.inf))
+            found = False
+            better_everywhere = None
+            if len(bx) >= 2 and len(ox) >= 2 and lo < hi:
+                grid = np.linspace(lo, hi, 512)
+                diff = np.interp(grid, bx, by) - np.interp(grid, ox, oy)
+                sign = np.sign(diff)
+                change = np.nonzero(sign[1:] * sign[:-1] < 0)[0]
+                if len(change):
+                    i = change[0]
+                    t = diff[i] / (diff[i] - diff[i + 1])
+                    row["n_crossover"] = float(np.exp(grid[i] + t * (grid[i + 1] - grid[i])))
+                    row["baseline_wins_above"] = bool(diff[i + 1] < 0)
+                    winner = baseline if diff[i + 1] < 0 else smp
+                    row["note"] = f"{winner} more accurate above the crossover"
+                    found = True
+                else:
+                    better_everywhere = baseline if diff[0] < 0 else smp
+                    row["note"] = f"{better_everywhere} more accurate at every measured N"
+            if not found and len(b_fit) and len(o_fit):
+                bs, bi = float(b_fit["slope"].iloc[0]), float(b_fit["intercept"].iloc[0])
+                os_, oi = float(o_fit["slope"].iloc[0]), float(o_fit["intercept"].iloc[0])
+                if np.isfinite([bs, bi, os_, oi]).all() and abs(bs - os_) > 1e-9:
+                    x = (oi - bi) / (bs - os_)
+                    # Only a crossing ahead of the measured range is a prediction worth
+                    # reporting; one behind it contradicts nothing measured.
+                    if not np.isfinite(hi) or x > hi:
+                        row["n_crossover"] = float(np.exp(x))
+                        row["extrapolated"] = True
+                        row["baseline_wins_above"] = bool(bs < os_)
+                        winner = baseline if bs < os_ else smp
+                        row["note"] = (row.get("note", "") + "; " if row.get("note") else "") + \
+                            f"fitted slopes predict {winner} more accurate above the crossover"
+            rows.append(row)
+    cols = group_keys + ["sampler", "randomize", "n_crossover", "baseline_slope", "slope",
+                         "extrapolated", "baseline_wins_above", "note"]
+    return pd.DataFrame(rows, columns=cols)

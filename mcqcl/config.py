@@ -341,7 +341,12 @@ def plan_cells(study: Study) -> list[Cell]:
                     resolve_integrand(spec, d, gpath)
                     if sampler.grid:
                         for n in ns:
-                            sampler.design(n, d)
+                            try:
+                                sampler.design(n, d)
+                            except McqclError as exc:
+                                raise StudyError(f"{spath}.n: {exc}") from None
+                except StudyError:
+                    raise
                 except McqclError as exc:
                     raise StudyError(str(exc)) from None
                 if ns:

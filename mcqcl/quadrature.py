@@ -41,10 +41,15 @@ class Rule:
     make: Callable[[int], tuple[np.ndarray, np.ndarray]]
     description: str
     min_m: int = 1
+    max_nodes: int | None = None
 
     def sizes(self, m: int) -> tuple[np.ndarray, np.ndarray]:
         if not self.valid(m):
             raise ValueError(f"{self.name}: size {m} is not allowed")
+        if self.max_nodes is not None and self.nodes_for(m) > self.max_nodes:
+            raise ValueError(f"{self.name}: at most {self.max_nodes} nodes per axis "
+                             f"(asked for {self.nodes_for(m)}); a spectral rule reaches "
+                             "rounding long before")
         return self.make(m)
 
     def nearest(self, n: int, d: int) -> tuple[int, int]:
@@ -64,6 +69,10 @@ class Rule:
                     break
             m += 1
         m = best[1]
+        if self.max_nodes is not None and self.nodes_for(m) > self.max_nodes:
+            raise ValueError(f"{self.name}: N = {n} in d = {d} needs {self.nodes_for(m)} "
+                             f"nodes per axis; at most {self.max_nodes} are offered "
+                             "(a spectral rule reaches rounding long before)")
         return m, self.nodes_for(m) ** d
 
 
@@ -200,6 +209,10 @@ def _gauss(n: int):
     return 0.5 * (t + 1.0), 0.5 * w
 
 
+MAX_SPECTRAL_NODES = 2049
+"""Gauss–Legendre and Clenshaw–Curtis nodes per axis are O(n^2) to build here and reach
+rounding error on smooth integrands with a few dozen nodes; larger requests are refused."""
+
 GAUSS_PANEL = 3  # nodes per panel of composite Gauss (order 2 * 3 = 6)
 
 
@@ -216,14 +229,11 @@ def _clenshaw_curtis(m: int):
         return np.array([0.0, 1.0]), np.array([0.5, 0.5])
     theta = np.pi * np.arange(m + 1) / m
     x = 0.5 * (1.0 - np.cos(theta))
-    w = np.zeros(m + 1)
-    for k in range(m + 1):
-        s = 0.0
-        for j in range(1, m // 2 + 1):
-            b = 1.0 if 2 * j == m else 2.0
-            s += b * np.cos(2 * j * theta[k]) / (4 * j * j - 1)
-        c = 1.0 if k in (0, m) else 2.0
-        w[k] = c / m * (1.0 - s)
+    j = np.arange(1, m // 2 + 1)
+    b = np.where(2 * j == m, 1.0, 2.0) / (4.0 * j * j - 1.0)
+    s = np.cos(2.0 * np.outer(theta, j)) @ b
+    c = np.where((np.arange(m + 1) == 0) | (np.arange(m + 1) == m), 1.0, 2.0)
+    w = c / m * (1.0 - s)
     return x, 0.5 * w
 
 
@@ -238,10 +248,11 @@ RULES: dict[str, Rule] = {r.name: r for r in [
          _newton_cotes([7, 32, 12, 32, 7], 5), "composite Boole, m panels (m a multiple of 4)",
          min_m=4),
     Rule("gauss_legendre", None, lambda m: 2 * m - 1, lambda m: m, lambda m: m >= 1, _gauss,
-         "Gauss–Legendre, m nodes (exact to degree 2m-1)"),
+         "Gauss–Legendre, m nodes (exact to degree 2m-1)", max_nodes=MAX_SPECTRAL_NODES),
     Rule("composite_gauss", 2 * GAUSS_PANEL, lambda m: 2 * GAUSS_PANEL - 1,
          lambda m: GAUSS_PANEL * m, lambda m: m >= 1, _composite_gauss,
          f"composite Gauss–Legendre, m panels of {GAUSS_PANEL} nodes"),
     Rule("clenshaw_curtis", None, lambda m: m if m % 2 else m + 1, lambda m: m + 1,
-         lambda m: m >= 1, _clenshaw_curtis, "Clenshaw–Curtis, m + 1 nodes (nested)"),
+         lambda m: m >= 1, _clenshaw_curtis, "Clenshaw–Curtis, m + 1 nodes (nested)",
+         max_nodes=MAX_SPECTRAL_NODES),
 ]}

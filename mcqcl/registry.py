@@ -80,8 +80,11 @@ def _rule_design(name: str) -> Callable[[int, int], Design]:
     rule = quadrature.RULES[name]
 
     def design(n: int, d: int) -> Design:
-        m, size = rule.nearest(n, d)
-        x, w = rule.sizes(m)
+        try:
+            m, size = rule.nearest(n, d)
+            x, w = rule.sizes(m)
+        except ValueError as exc:
+            raise McqclError(str(exc)) from None
         k = len(x)
         if k ** d >= 1 << 63:
             raise McqclError(f"{name}: a grid of {k}^{d} nodes overflows 64-bit indices")

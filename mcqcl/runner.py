@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from . import __version__, analysis, api, codegen, plots
@@ -52,7 +53,45 @@ def run_cell(cell: Cell, seed: int, dev) -> pd.DataFrame:
     df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
                       trials=cell.trials, randomize=cell.randomize, seed=seed, device=dev)
     df["integrand"] = cell.integrand
-    return df[TRIAL_COLUMNS]
+    # Fixed-size designs map several requested N to one design: keep one row per N used.
+    df = df.drop_duplicates(subset=["n", "trial"], keep="first")
+    return df[TRIAL_COLUMNS].reset_index(drop=True)
+
+
+def _rule_window_slope(cell, summary: pd.DataFrame) -> float:
+    """For a tensor rule of order r: the slope the model error = C h^r (h = 1/m, m the
+    panels) predicts over the cell's fit window, where N = nodes(m)^d. Far from the
+    asymptotic -r/d when the grid per axis is small (high d)."""
+    from .quadrature import RULES
+
+    rule = RULES.get(cell.sampler)
+    if rule is None or rule.order is None or not np.isfinite(cell.n_lo):
+        return float("nan")
+    sel = summary[(summary.sampler == cell.sampler) & (summary.randomize == cell.randomize)
+                  & (summary.integrand == cell.integrand) & (summary.d == cell.d)
+                  & (summary.n >= cell.n_lo) & (summary.n <= cell.n_hi)]
+    ns = np.unique(sel.n.to_numpy())
+    if len(ns) < 2:
+        return float("nan")
+    ms = []
+    for n in ns:
+        k = round(n ** (1.0 / cell.d))
+        ms.append(next(m for m in range(rule.min_m, k + 2) if rule.nodes_for(m) == k))
+    return float(np.polyfit(np.log(ns), -rule.order * np.log(ms), 1)[0])
+
+
+def _local_slopes(cell, summary: pd.DataFrame) -> str:
+    """Spectral rules: the first and last local log-log slopes above the rounding floor
+    (a steepening sequence says "geometric", which no single power law describes)."""
+    sel = summary[(summary.sampler == cell.sampler) & (summary.randomize == cell.randomize)
+                  & (summary.integrand == cell.integrand) & (summary.d == cell.d)]
+    sel = sel[sel.rmse > analysis.ROUNDING_FLOOR * sel.exact.abs()].sort_values("n")
+    if len(sel) < 3:
+        return "geometric convergence: too few N above the rounding floor for local slopes"
+    x, y = np.log(sel.n.to_numpy(float)), np.log(sel.rmse.to_numpy(float))
+    local = np.diff(y) / np.diff(x)
+    return (f"geometric convergence: local slope {local[0]:.2f} at N={int(sel.n.iloc[1])} "
+            f"to {local[-1]:.2f} at N={int(sel.n.iloc[-1])}")
 
 
 def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataFrame]:
@@ -66,6 +105,12 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
               for r in slopes.itertuples()]
     slopes["theory_slope"] = [t[0] for t in theory]
     slopes["theory"] = [t[1] for t in theory]
+    slopes["window_slope"] = [_rule_window_slope(r, summary) for r in slopes.itertuples()]
+    for i, r in enumerate(slopes.itertuples()):
+        if "geometric" in r.theory:
+            slopes.loc[slopes.index[i], "note"] = "; ".join(
+                x for x in [str(r.note) if isinstance(r.note, str) else "",
+                            _local_slopes(r, summary)] if x)
     slopes["expectation"] = ""
     slopes["passed"] = pd.Series([pd.NA] * len(slopes), dtype="boolean")
     if not checks.empty:
@@ -75,6 +120,9 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
             slopes.loc[mask, "expectation"] = "; ".join(grp["condition"])
             slopes.loc[mask, "passed"] = bool(grp["passed"].all())
     acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets)
+    cross = analysis.crossover(summary, slopes)
+    if not cross.empty:
+        _atomic_csv(out / "crossover.csv", cross)
     _atomic_csv(out / "summary.csv", summary)
     _atomic_csv(out / "slopes.csv", slopes)
     _atomic_csv(out / "accuracy_time.csv", acc)

@@ -411,3 +411,41 @@ def test_end_to_end_expectation_from_fit():
         {"sampler": "sobol", "randomize": "owen", "slope_below": -1.3},
     ])
     assert res["passed"].all()
+
+
+def test_rounding_floor_is_excluded_from_fits():
+    import pandas as pd
+
+    from mcqcl.analysis import fit_slopes
+
+    ns = [2**k for k in range(4, 12)]
+    errs = [1e-2 * n**-4.0 for n in ns]  # the last N is below the rounding floor
+    df = pd.DataFrame({"sampler": "gauss_legendre", "randomize": "none", "integrand": "f",
+                       "d": 1, "n": ns, "trial": 0, "exact": 1.0, "error": errs,
+                       "estimate": [1 + e for e in errs], "seconds": 1e-3})
+    fit = fit_slopes(df).iloc[0]
+    assert fit.slope == pytest.approx(-4.0, abs=1e-9) and fit.n_hi == 1024
+    assert "rounding floor" in fit.note
+
+
+def test_crossover_of_monte_carlo_and_a_flat_rule():
+    import numpy as np
+    import pandas as pd
+
+    from mcqcl.analysis import crossover, fit_slopes, summarize
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for n in [2**k for k in range(4, 15)]:
+        for t in range(16):
+            rows.append(("random", "none", n, t, n**-0.5 * rng.standard_normal()))
+        rows.append(("trapezoid", "none", n, 0, 0.05 * n**-0.25))  # flat: MC wins later
+    df = pd.DataFrame(rows, columns=["sampler", "randomize", "n", "trial", "error"])
+    df["integrand"], df["d"], df["exact"], df["seconds"] = "f", 8, 1.0, 1e-3
+    df["estimate"] = 1.0 + df.error
+    summary = summarize(df)
+    cross = crossover(summary, fit_slopes(df))
+    row = cross.iloc[0]
+    # 0.05 N^-1/4 = N^-1/2 at N = 20^4 = 160000, beyond the data: extrapolated.
+    assert row.sampler == "trapezoid" and row.extrapolated and row.baseline_wins_above
+    assert 3e4 < row.n_crossover < 1e6
