@@ -55,19 +55,23 @@ class Rule:
     def nearest(self, n: int, d: int) -> tuple[int, int]:
         """The size m whose tensor grid nodes_for(m)^d is nearest n in log scale."""
         target = math.log(max(n, 1)) / d
+        # nodes_for is increasing: bisect for the first m with log(nodes) >= target,
+        # then compare the valid sizes around it (validity repeats with period <= 4).
+        lo, hi = self.min_m, self.min_m
+        while math.log(self.nodes_for(hi)) < target:
+            hi *= 2
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if math.log(self.nodes_for(mid)) < target:
+                lo = mid + 1
+            else:
+                hi = mid
         best = None
-        m = self.min_m
-        while True:
+        for m in range(max(self.min_m, lo - 8), lo + 9):
             if self.valid(m):
-                k = self.nodes_for(m)
-                dist = abs(math.log(k) - target)
+                dist = abs(math.log(self.nodes_for(m)) - target)
                 if best is None or dist < best[0] - 1e-12:
                     best = (dist, m)
-                if math.log(k) > target and best[1] != m:
-                    break
-                if math.log(k) > target + 1.0:
-                    break
-            m += 1
         m = best[1]
         if self.max_nodes is not None and self.nodes_for(m) > self.max_nodes:
             raise ValueError(f"{self.name}: N = {n} in d = {d} needs {self.nodes_for(m)} "
