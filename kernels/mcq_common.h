@@ -99,6 +99,35 @@ MCQ_INLINE mcq_real mcq_fabs(mcq_real x)
     return mcq_as_real(mcq_as_long(x) & (mcq_long)0x7fffffffffffffffL);
 }
 
+/* Reductions of lane masks without the builtins all() / any(): the halves are combined
+ * down to one scalar by swizzles, which compile inline. mcq_all_uint_mask / mcq_any_uint_mask
+ * take a comparison of mcq_uint values, mcq_any_mask one of mcq_ulong or mcq_real values. */
+#if MCQ_W == 1
+typedef int mcq_uint_mask;
+#define mcq_all_uint_mask(c) ((c) != 0)
+#define mcq_any_uint_mask(c) ((c) != 0)
+#define mcq_any_mask(c) ((c) != 0)
+#else
+typedef MCQ_CAT(int, MCQ_W) mcq_uint_mask;
+#if MCQ_W == 16
+#define MCQ_REDUCE_LANES(T, c, op)                                                      \
+    const MCQ_CAT(T, 8) c8 = c.lo op c.hi; const MCQ_CAT(T, 4) c4 = c8.lo op c8.hi;    \
+    const MCQ_CAT(T, 2) c2 = c4.lo op c4.hi; return (c2.x op c2.y) != 0;
+#elif MCQ_W == 8
+#define MCQ_REDUCE_LANES(T, c, op)                                                      \
+    const MCQ_CAT(T, 4) c4 = c.lo op c.hi;                                              \
+    const MCQ_CAT(T, 2) c2 = c4.lo op c4.hi; return (c2.x op c2.y) != 0;
+#elif MCQ_W == 4
+#define MCQ_REDUCE_LANES(T, c, op)                                                      \
+    const MCQ_CAT(T, 2) c2 = c.lo op c.hi; return (c2.x op c2.y) != 0;
+#else
+#define MCQ_REDUCE_LANES(T, c, op) return (c.x op c.y) != 0;
+#endif
+MCQ_INLINE bool mcq_all_uint_mask(mcq_uint_mask c) { MCQ_REDUCE_LANES(int, c, &) }
+MCQ_INLINE bool mcq_any_uint_mask(mcq_uint_mask c) { MCQ_REDUCE_LANES(int, c, |) }
+MCQ_INLINE bool mcq_any_mask(mcq_mask c) { MCQ_REDUCE_LANES(long, c, |) }
+#endif
+
 /* Largest double below one: every sampler clamps to it, so no point ever equals 1. */
 #define MCQ_ONE_MINUS_EPS 0x1.fffffffffffffp-1
 

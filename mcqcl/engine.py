@@ -40,6 +40,11 @@ def _dd_add(x, y):
     e = e + (x[..., 1] + y[..., 1])
     hi = s + e
     lo = e - (hi - s)
+    # An infinite sum (a singular integrand hit exactly) has no error term: keep it inf
+    # instead of letting inf - inf turn it into NaN.
+    inf = np.isinf(s)
+    hi = np.where(inf, s, hi)
+    lo = np.where(inf, 0.0, lo)
     return np.stack([hi, lo], axis=-1)
 
 
@@ -159,6 +164,10 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
             cl.enqueue_copy(queue, host, partials)
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[tf:tf + nt], prefix)
+                pre = prefix_host[tf:tf + nt]
+                pre[..., 1] = np.where(np.isinf(pre[..., 0]), 0.0, pre[..., 1])
+            # A block that met +-inf has compensation inf - inf = NaN: the sum is the inf.
+            host[..., 1] = np.where(np.isinf(host[..., 0]), 0.0, host[..., 1])
             levels = tree_levels(host if nb == m else np.concatenate(
                 [host, np.zeros((nt, m - nb, 2))], axis=1))
             roots[tf:tf + nt, li] = levels[-1][:, 0]
@@ -173,7 +182,8 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
     sums: dict[int, np.ndarray] = {}
 
     def value(pairs: np.ndarray) -> np.ndarray:
-        return pairs[..., 0] + pairs[..., 1]
+        hi = pairs[..., 0]
+        return np.where(np.isinf(hi), hi, hi + pairs[..., 1])
 
     upper = tree_levels(roots)
     total = upper[-1][:, 0]

@@ -82,12 +82,12 @@ def _rule_design(name: str) -> Callable[[int, int], Design]:
     def design(n: int, d: int) -> Design:
         try:
             m, size = rule.nearest(n, d)
+            k = rule.nodes_for(m)
+            if k ** d >= 1 << 63:
+                raise McqclError(f"{name}: a grid of {k}^{d} nodes overflows 64-bit indices")
             x, w = rule.sizes(m)
         except ValueError as exc:
             raise McqclError(str(exc)) from None
-        k = len(x)
-        if k ** d >= 1 << 63:
-            raise McqclError(f"{name}: a grid of {k}^{d} nodes overflows 64-bit indices")
         # Weights scaled by k: the product over d axes is N w_i (see sampler_tensor.h).
         table = np.concatenate([x, w * k]).view(np.uint64)
         return Design(k, k ** d, m, table)
