@@ -150,6 +150,14 @@ MCQ_INLINE mcq_real mcq_u32x2_to_unit(mcq_uint hi, mcq_uint lo)
     return mcq_convert_real_uint(hi) * 0x1p-32 + mcq_convert_real_uint(lo >> 11) * 0x1p-53;
 }
 
+/* Cranley-Patterson rotation: frac(x + u) for x, u in [0, 1), clamped below one. The sum
+ * rounds once; subtracting one from a sum in [1, 2) is exact. */
+MCQ_INLINE mcq_real mcq_cp_shift(mcq_real x, double u)
+{
+    const mcq_real y = x + u;
+    return mcq_clamp_unit(mcq_select_real(y, y - 1.0, (mcq_mask)(y >= 1.0)));
+}
+
 /* ---- hashing ---------------------------------------------------------------------- */
 /* 64-bit finalizer (splitmix64 / Stafford mix13): derives per-(seed, trial, dimension)
  * randomization parameters. Scalar: parameters are the same in every lane. */

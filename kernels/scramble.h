@@ -6,7 +6,9 @@
  *   Bit k of the result depends only on digits 1..k of the input, so every
  *   elementary-interval property of a (t,m,s)-net survives.
  * - mcq_permute: a random permutation of [0, l) chosen by p, evaluated at i, by cycle
- *   walking a hash (Kensler 2013, "Correlated Multi-Jittered Sampling", Pixar TM 13-01).
+ *   walking a hash (Kensler 2013, "Correlated Multi-Jittered Sampling", Pixar TM 13-01);
+ *   mcq_perm_of / mcq_permute_by split it so a stream prepares a permutation once.
+ * - mcq_faure_perm: Faure's (1992) deterministic permutations of the digits of base b.
  */
 #ifndef MCQ_SCRAMBLE_H
 #define MCQ_SCRAMBLE_H
@@ -56,38 +58,111 @@ inline uint mcq_permute_mask(uint l)
     return w;
 }
 
+/* A permutation of [0, l) chosen by p, with what its evaluation needs: the bit mask
+ * w >= l - 1 and p mod l. The last step of Kensler's permute, (y + p) mod l, is taken as
+ * y + (p mod l) folded once: the same value whenever y + p does not wrap around 2^32
+ * (where the unsigned sum of the paper's code stops being a bijection), and no division
+ * per lane. A stream builds its permutations once (mcq_perm_of divides). */
+typedef struct { uint l, w, p, pm; } mcq_perm;
+
+inline mcq_perm mcq_perm_of(uint l, uint p)
+{
+    mcq_perm q;
+    q.l = l;
+    q.w = mcq_permute_mask(l);
+    q.p = p;
+    q.pm = p % l;
+    return q;
+}
+
+/* Cycle walking: a hash that lands outside [0, l) hashes again; over lanes, until every
+ * lane has landed (a landed lane keeps its value while the others walk on). The input
+ * must lie in [0, l): from outside, the walk need not come back. */
+MCQ_INLINE mcq_uint mcq_permute_by(mcq_uint i, const mcq_perm *q)
+{
+    const uint p = q->p, w = q->w, l = q->l;
+    mcq_uint y = i;
+#if MCQ_W == 1
+    do {
+        MCQ_KENSLER_ROUND(y, p, w)
+    } while (y >= l);
+#else
+    mcq_uint result = (mcq_uint)0;
+    mcq_uint_mask done = (mcq_uint_mask)0;
+    for (;;) {
+        MCQ_KENSLER_ROUND(y, p, w)
+        const mcq_uint_mask ok = (y < (mcq_uint)l) & ~done;
+        result = ok ? y : result;
+        done |= ok;
+        if (mcq_all_uint_mask(done)) break;
+    }
+    y = result;
+#endif
+    return y >= (mcq_uint)(l - q->pm) ? y - (l - q->pm) : y + q->pm;
+}
+
+/* A random permutation of [0, l) chosen by p (the same in every lane), evaluated at i. */
+MCQ_INLINE mcq_uint mcq_permute(mcq_uint i, uint l, uint p)
+{
+    const mcq_perm q = mcq_perm_of(l, p);
+    return mcq_permute_by(i, &q);
+}
+
 /* mcq_permute for one value (the same permutation as the lane version). */
 inline uint mcq_permute_scalar(uint i, uint l, uint p)
 {
     const uint w = mcq_permute_mask(l);
     uint y = i;
-    /* Cycle walking: a hash that lands outside [0, l) hashes again. */
     do {
         MCQ_KENSLER_ROUND(y, p, w)
     } while (y >= l);
-    return (y + p) % l;
+    const uint pm = p % l;
+    return y >= l - pm ? y - (l - pm) : y + pm;
 }
 
-MCQ_INLINE mcq_uint mcq_permute(mcq_uint i, uint l, uint p)
-{
-#if MCQ_W == 1
-    return mcq_permute_scalar(i, l, p);
-#else
-    const uint w = mcq_permute_mask(l);
-    mcq_uint x = i;
-    mcq_uint result = (mcq_uint)0;
-    MCQ_CAT(int, MCQ_W) done = (MCQ_CAT(int, MCQ_W))0;
-    /* Cycle walking: lanes whose hash lands outside [0, l) hash again. */
-    for (;;) {
-        mcq_uint y = x;
-        MCQ_KENSLER_ROUND(y, p, w)
-        MCQ_CAT(int, MCQ_W) ok = (y < (mcq_uint)l) & ~done;
-        result = select(result, y, MCQ_CAT(as_uint, MCQ_W)(ok));
-        done |= ok;
-        if (all(done != 0)) break;
-        x = y;
-    }
-    return (result + p) % l;
-#endif
-}
+/* ---- Faure's permutations ---------------------------------------------------------
+ * sigma_b of [0, b) (H. Faure, "Good permutations for extreme discrepancy", J. Number
+ * Theory 42 (1992) 47-56): sigma_1 = (0); for even b = 2c, sigma_b(k) = 2 sigma_c(k mod c)
+ * + [k >= c]; for odd b = 2c + 1, sigma_b(c) = c and, for k != c, with v = sigma_2c(k -
+ * [k > c]), sigma_b(k) = v + [v >= c]. sigma_b(0) = 0, so a scrambled radical inverse
+ * stays a finite sum. The sizes b, b - 1 or b / 2, ... down to 1 depend on b only, so
+ * every lane walks the same levels: down, recording the bits of the even levels and the
+ * first (topmost) odd level that hits its middle; then up. Deterministic: the same for
+ * every trial. */
+#define MCQ_FAURE_MAX_LEVELS 66
+#define MCQ_FAURE_BODY(T)                                                               \
+    uint size[MCQ_FAURE_MAX_LEVELS];                                                   \
+    uint levels = 0, evens = 0, s = b;                                                  \
+    T bits = (T)0, hit = (T)MCQ_FAURE_MAX_LEVELS;                                      \
+    while (s > 1) {                                                                     \
+        size[levels] = s;                                                               \
+        const uint c = s >> 1;                                                          \
+        if (s & 1u) {                                                                   \
+            hit = (k == (T)c && hit == (T)MCQ_FAURE_MAX_LEVELS) ? (T)levels : hit;      \
+            k = (k > (T)c) ? k - (T)1 : k;                                              \
+            s -= 1;                                                                     \
+        } else {                                                                        \
+            const T upper = (k >= (T)c) ? (T)1 : (T)0;                                  \
+            bits |= upper << evens;                                                     \
+            k -= upper * (T)c;                                                          \
+            ++evens;                                                                    \
+            s = c;                                                                      \
+        }                                                                               \
+        ++levels;                                                                       \
+    }                                                                                   \
+    T v = (T)0;                                                                         \
+    while (levels-- > 0) {                                                              \
+        const uint c = size[levels] >> 1;                                               \
+        if (size[levels] & 1u) {                                                        \
+            const T up = v + ((v >= (T)c) ? (T)1 : (T)0);                               \
+            v = (hit == (T)levels) ? (T)c : up;                                         \
+        } else {                                                                        \
+            --evens;                                                                    \
+            v = (v << 1) | ((bits >> evens) & (T)1);                                    \
+        }                                                                               \
+    }                                                                                   \
+    return v;
+
+inline uint mcq_faure_perm_scalar(uint k, uint b) { MCQ_FAURE_BODY(uint) }
+MCQ_INLINE mcq_uint mcq_faure_perm(mcq_uint k, uint b) { MCQ_FAURE_BODY(mcq_uint) }
 #endif

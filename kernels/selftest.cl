@@ -18,3 +18,11 @@ __kernel void mcq_permute_table(const uint l, __global const uint *seeds, __glob
     const size_t s = get_global_id(1);
     if (i < l) out[s * l + i] = mcq_permute((uint)i, l, seeds[s]);
 }
+
+__kernel void mcq_faure_table(const uint width, __global const uint *bases, __global uint *out)
+{
+    const size_t k = get_global_id(0);
+    const size_t r = get_global_id(1);
+    const uint b = bases[r];
+    out[r * width + k] = k < b ? mcq_faure_perm_scalar((uint)k, b) : 0u;
+}

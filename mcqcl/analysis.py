@@ -411,6 +411,7 @@ _RANDOMIZE_CLASS = {
     "none": "none",
     "": "none",
     "shift": "rqmc",
+    "shift_baker": "rqmc",
     "permute_digits": "rqmc",
     "faure": "rqmc",
     "owen": "scramble",

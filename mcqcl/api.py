@@ -37,7 +37,8 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
     Parameters
     ----------
     sampler : str
-        A sampler name (``mcqcl list``): random, jittered, halton, sobol.
+        A sampler name (``mcqcl list``): random, jittered, latin_hypercube, multi_jittered,
+        halton, hammersley, sobol, lattice, or a quadrature rule.
     n, d : int
         Number of points and dimension.
     randomize : str
@@ -47,7 +48,9 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
         The randomization of trial ``trial`` of a study seeded with ``seed``: the same
         numbers the estimator uses.
     start : int
-        Index of the first point (64-bit). For ``jittered``, n must be k^d and start 0.
+        Index of the first point (64-bit). For a fixed-size design (jittered,
+        latin_hypercube, multi_jittered, hammersley, quadrature rules) the n points are the
+        whole design and start must be 0; jittered and the rules need n = k^d.
     device : str, pyopencl.Context, pyopencl.CommandQueue or mcqcl Device, optional
         Defaults to MCQCL_DEVICE or PoCL's CPU device.
 
@@ -65,9 +68,12 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
     design = None
     if s.grid and n > 0:
         design = s.design(n, max(d, 1))
-        if design.n != n or start != 0:
+        if design.n != n:
             raise McqclError(f"n: {sampler} needs n = k^d with start 0 (d={d}); "
                              f"the nearest design has n = {design.n} (k = {design.k})")
+        if start != 0:
+            raise McqclError(f"start: {sampler} is a point set of fixed size n; "
+                             f"its points are asked for from start 0, got {start}")
     return engine.generate_points(get_device(device), sampler, randomize, n, d, seed=seed,
                                   trial=_int(trial, "trial"), start=start, set_n=n,
                                   strata_k=design.k if design else 0,
@@ -85,13 +91,14 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         A family with parameters, e.g. ``{"name": "genz_gaussian", "a": 5.0, "u": 0.5}``,
         or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``.
     sampler : str
-        random, jittered, halton or sobol.
+        A sampler name (``mcqcl list``).
     d : int
         Dimension.
     n : int or list of int
-        Sample sizes. Extensible samplers (random, halton, sobol) compute every N in one
-        pass to max(N) when the N are powers of two (other N cost a pass each); jittered
-        maps each N to the nearest k^d and reports both (``n``, ``n_requested``).
+        Sample sizes. Extensible samplers (random, halton, sobol, lattice) compute every N
+        in one pass to max(N) when the N are powers of two (other N cost a pass each);
+        fixed-size designs run one pass per N (jittered and the quadrature rules map each
+        N to the nearest k^d and report both, ``n`` and ``n_requested``).
     trials : int
         Independent randomizations (trial t uses the randomization of (seed, t)).
     randomize, seed : str, int

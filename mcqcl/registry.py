@@ -21,9 +21,12 @@ class McqclError(Exception):
 
 @dataclass(frozen=True)
 class Randomization:
+    """random: False for a deterministic choice (every trial gives the same points)."""
+
     name: str
     define: str
     description: str
+    random: bool = True
 
 
 RANDOMIZATIONS: Mapping[str, Randomization] = {
@@ -31,11 +34,23 @@ RANDOMIZATIONS: Mapping[str, Randomization] = {
     for r in [
         Randomization("none", "MCQ_RANDOMIZE_NONE", "the deterministic point set"),
         Randomization("shift", "MCQ_RANDOMIZE_SHIFT",
-                      "random digital shift (XOR) per trial and dimension"),
+                      "random shift per trial and dimension: digital (XOR) for sobol, "
+                      "Cranley-Patterson frac(x + U) for the others"),
         Randomization("owen", "MCQ_RANDOMIZE_OWEN",
-                      "hash-based nested uniform (Owen) scrambling per trial and dimension"),
+                      "hash-based nested (Owen) scrambling per trial and dimension: nested "
+                      "uniform on sobol's base-2 digits, nested random affine digit "
+                      "permutations in base b on halton and hammersley"),
+        Randomization("lms", "MCQ_RANDOMIZE_LMS",
+                      "random linear matrix scramble (lower-triangular, unit diagonal, "
+                      "over GF(2)) plus a digital shift, per trial and dimension"),
         Randomization("permute_digits", "MCQ_RANDOMIZE_PERMUTE_DIGITS",
                       "independent random digit permutations per dimension and digit"),
+        Randomization("faure", "MCQ_RANDOMIZE_FAURE",
+                      "Faure's deterministic digit permutations per base (the same for "
+                      "every trial: a structural choice, not a randomization)", random=False),
+        Randomization("shift_baker", "MCQ_RANDOMIZE_SHIFT_BAKER",
+                      "Cranley-Patterson shift, then the baker's (tent) transform "
+                      "1 - |2x - 1|"),
     ]
 }
 
@@ -44,7 +59,9 @@ RANDOMIZATIONS: Mapping[str, Randomization] = {
 class Design:
     """A fixed-size point set chosen for a requested N.
 
-    k: strata or nodes per axis (the kernel's ctx->k); n: points used, k^d;
+    k: the kernel's ctx->k: strata or nodes per axis (jittered, rules; n = k^d), the
+        columns m of the multi-jittered grid, N itself for the other point sets;
+    n: points used;
     size: the design's own size parameter (panels, nodes) for reports;
     table: per-design tables (quadrature nodes and scaled weights), uint64 bits.
     """
@@ -76,6 +93,33 @@ def _jittered_design(n: int, d: int) -> Design:
     return Design(k, size, k)
 
 
+def _set_design(name: str, max_n: int) -> Callable[[int, int], Design]:
+    """A point set of exactly the requested size N (any N up to max_n - 1)."""
+
+    def design(n: int, d: int) -> Design:
+        if n < 1:
+            raise McqclError(f"n must be >= 1, got {n}")
+        if n >= max_n:
+            raise McqclError(f"{name}: n must be below 2^{max_n.bit_length() - 1}, got {n}")
+        return Design(n, n, n)
+
+    return design
+
+
+def cmj_columns(n: int) -> int:
+    """Columns m of the correlated multi-jittered grid for N = n: the largest divisor of
+    n not above sqrt(n), so that m x (n / m) is exactly n cells (n prime: m = 1)."""
+    r = math.isqrt(n)
+    cand = np.arange(1, r + 1, dtype=np.int64)
+    return int(cand[n % cand == 0].max())
+
+
+def _cmj_design(n: int, d: int) -> Design:
+    base = _set_design("multi_jittered", 1 << 31)(n, d)
+    m = cmj_columns(n)
+    return Design(m, base.n, m)
+
+
 def _rule_design(name: str) -> Callable[[int, int], Design]:
     rule = quadrature.RULES[name]
 
@@ -101,8 +145,9 @@ class Sampler:
 
     extensible: prefixes of one run are the point sets of every smaller N (one pass
         serves the whole N ladder); otherwise the design is rebuilt per N.
-    design: for fixed-size designs (stratified grids, quadrature rules), the design
-        nearest a requested N in dimension d; the planner reports the N actually used.
+    design: for fixed-size designs (stratified grids and sets, point sets of a given N,
+        quadrature rules), the design nearest a requested N in dimension d; the planner
+        reports the N actually used.
     table: host tables uploaded for an extensible sampler, as uint64, for dimension d.
     weighted: a quadrature rule (points carry weights; deterministic unless shifted).
     """
@@ -145,6 +190,10 @@ def _prime_table(d: int) -> np.ndarray:
     return tables.first_primes(d).astype(np.uint64)
 
 
+def _lattice_table(d: int) -> np.ndarray:
+    return tables.lattice_generating_vector(d)
+
+
 SAMPLERS: Mapping[str, Sampler] = {
     s.name: s
     for s in [
@@ -155,14 +204,41 @@ SAMPLERS: Mapping[str, Sampler] = {
                 design=_jittered_design, always_random=True,
                 order="stratum i = sum_j i_j k^j (dimension 0 fastest), one jitter each",
                 description="stratified: k^d strata, one uniform point in each"),
-        Sampler("halton", "sampler_halton.h", ("none", "permute_digits"), extensible=True,
+        Sampler("latin_hypercube", "sampler_latin_hypercube.h", ("none",), extensible=False,
+                design=_set_design("latin_hypercube", 1 << 32), always_random=True,
+                order="index order; point i is in row pi_j(i) of N in dimension j, pi_j a "
+                      "hash permutation (Kensler 2013) per trial and dimension, one jitter",
+                description="Latin hypercube (N-rooks): one point per 1/N row in every "
+                            "dimension, any N"),
+        Sampler("multi_jittered", "sampler_multi_jittered.h", ("none",), extensible=False,
+                design=_cmj_design, always_random=True,
+                order="Kensler's correlated multi-jittered pattern on dimension pairs (0, 1), "
+                      "(2, 3), ... (an odd last dimension: Latin hypercube); sample order "
+                      "shuffled by a hash permutation",
+                description="correlated multi-jittered (Kensler 2013): m x N/m jittered cells "
+                            "and N-rooks in each dimension pair, any N"),
+        Sampler("halton", "sampler_halton.h",
+                ("none", "permute_digits", "faure", "owen", "shift"), extensible=True,
                 table=_prime_table, halton_bases=True,
                 order="index order, point 0 is the origin (as scipy.stats.qmc.Halton)",
                 description="radical inverses in the first d primes"),
-        Sampler("sobol", "sampler_sobol.h", ("none", "shift", "owen"), extensible=True,
+        Sampler("hammersley", "sampler_hammersley.h",
+                ("none", "permute_digits", "faure", "owen", "shift"), extensible=False,
+                design=_set_design("hammersley", 1 << 53), table=_prime_table,
+                halton_bases=True,
+                order="index order; point i is (i/N, radical inverses of i in the first "
+                      "d - 1 primes), point 0 is the origin",
+                description="Hammersley point set of N points, any N"),
+        Sampler("sobol", "sampler_sobol.h", ("none", "shift", "owen", "lms"), extensible=True,
                 max_d=tables.SOBOL_MAX_DIM, table=_sobol_table,
                 order="Gray-code order, point 0 is the origin (as scipy.stats.qmc.Sobol)",
                 description="Sobol' sequence, Joe-Kuo new-joe-kuo-6.21201 direction numbers"),
+        Sampler("lattice", "sampler_lattice.h", ("none", "shift", "shift_baker"),
+                extensible=True, max_d=tables.LATTICE_MAX_DIM, table=_lattice_table,
+                order="radical-inverse order: x_i = frac(phi_2(i) z), so every 2^m prefix "
+                      "is a lattice; point 0 is the origin",
+                description="rank-1 lattice sequence, Cools-Kuo-Nuyens "
+                            "lattice-32001-1024-1048576.3600 generating vector"),
     ] + [
         Sampler(rule.name, "sampler_tensor.h",
                 ("none", "shift") if rule.name == "midpoint" else ("none",),

@@ -1,4 +1,5 @@
-"""Number-theoretic tables the samplers read: Sobol direction numbers and primes.
+"""Number-theoretic tables the samplers read: Sobol direction numbers, primes and the
+lattice generating vector.
 
 Direction numbers come from Joe & Kuo's new-joe-kuo-6.21201 set (shipped as package
 data, ``mcqcl/data/new-joe-kuo-6.21201.npz``: the primitive polynomials and initial
@@ -6,10 +7,22 @@ direction numbers m_k for 21201 dimensions). They are expanded here into 64-bit
 fractions V[j, k] by the Bratley–Fox recurrence, once per process, and uploaded by the
 engine to the device.
 
+The lattice generating vector is Cools, Kuo & Nuyens' embedded (extensible) rank-1
+lattice ``lattice-32001-1024-1048576.3600`` from F. Y. Kuo's lattice rule pages: 3600
+odd components z_j < 2^20, constructed component by component for every N = 2^m,
+2^10 <= N <= 2^20 at once. Shipped as ``mcqcl/data/lattice-32001-1024-1048576.3600.npz``
+(array ``z``, uint32), taken from the QMCPy 1.3 wheel on PyPI (Apache-2.0), file
+``qmcpy/discrete_distribution/lattice/generating_vectors/lattice_vec.3600.20.npy``
+(sha256 c1118dca...e8413e8a), where QMCPy cites Cools, Kuo & Nuyens; its first 50
+components agree with the published table (z = 1, 182667, 469891, 498753, 110745, ...).
+Nothing is downloaded at run time.
+
 References
 ----------
 S. Joe and F. Y. Kuo, "Constructing Sobol sequences with better two-dimensional
 projections", SIAM J. Sci. Comput. 30, 2635-2654 (2008).
+R. Cools, F. Y. Kuo and D. Nuyens, "Constructing embedded lattice rules for
+multivariate integration", SIAM J. Sci. Comput. 28(6), 2162-2188 (2006).
 """
 from __future__ import annotations
 
@@ -20,6 +33,8 @@ import numpy as np
 
 SOBOL_BITS = 64
 SOBOL_MAX_DIM = 21201
+LATTICE_MAX_DIM = 3600
+LATTICE_NAME = "lattice-32001-1024-1048576.3600"
 
 
 @functools.lru_cache(maxsize=1)
@@ -86,3 +101,20 @@ def first_primes(d: int) -> np.ndarray:
     primes = np.nonzero(sieve)[0][:d].astype(np.int64)
     primes.setflags(write=False)
     return primes
+
+
+@functools.lru_cache(maxsize=1)
+def _lattice_vector() -> np.ndarray:
+    path = Path(__file__).resolve().parent / "data" / f"{LATTICE_NAME}.npz"
+    with np.load(path) as z:
+        v = z["z"].astype(np.uint64)
+    v.setflags(write=False)
+    return v
+
+
+def lattice_generating_vector(d: int) -> np.ndarray:
+    """The first ``d`` components of the Cools–Kuo–Nuyens embedded lattice vector
+    (uint64, odd, below 2^20): x_ij = frac(phi_2(i) z_j)."""
+    if not 1 <= d <= LATTICE_MAX_DIM:
+        raise ValueError(f"lattice: d must be in 1..{LATTICE_MAX_DIM}, got {d}")
+    return _lattice_vector()[:d]

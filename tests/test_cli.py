@@ -68,11 +68,11 @@ def test_check_fails_with_exit_1(dev, tmp_path, capsys):
 
 
 def test_bad_study_exits_2_and_writes_nothing(tmp_path, capsys):
-    data = dict(SMALL, samplers=[{"name": "halton", "randomize": "owen"}])
+    data = dict(SMALL, samplers=[{"name": "halton", "randomize": "lms"}])
     out = tmp_path / "out"
     assert cli.main(["run", str(write(tmp_path, data)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "samplers[0].randomize: 'owen' is not available for 'halton'" in err
+    assert "samplers[0].randomize: 'lms' is not available for 'halton'" in err
     assert "choose one of none, permute_digits" in err
     assert not out.exists()
 

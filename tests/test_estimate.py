@@ -166,7 +166,7 @@ def test_argument_errors(dev):
         mcqcl.estimate({"name": "genz_gaussian", "a": [1, 2, 3]}, "sobol", d=2, n=16,
                        device=dev)
     with pytest.raises(McqclError, match="choose one of none, permute_digits"):
-        mcqcl.estimate({"name": "genz_gaussian"}, "halton", d=2, n=16, randomize="owen",
+        mcqcl.estimate({"name": "genz_gaussian"}, "halton", d=2, n=16, randomize="lms",
                        device=dev)
     with pytest.raises(McqclError, match="trials"):
         mcqcl.estimate({"name": "genz_gaussian"}, "sobol", d=2, n=16, trials=0, device=dev)

@@ -262,7 +262,7 @@ def test_seeding(cls):
 def test_arguments(cls):
     assert isinstance(cls(2), qmc.QMCEngine)
     with pytest.raises(ValueError, match="not available"):
-        cls(2, randomize="lms")
+        cls(2, randomize="shift_baker")
     with pytest.raises(ValueError, match="contradicts"):
         cls(2, scramble=False, randomize=cls.default_randomize)
     with pytest.raises(ValueError, match="non-negative integer"):

@@ -1,0 +1,516 @@
+"""The sampler catalogue beyond random / jittered / plain Halton and Sobol: Latin
+hypercube, correlated multi-jittered, Hammersley, rank-1 lattices, and the randomizations
+lms, faure, owen (base b), shift and shift_baker.
+
+Exact things are pinned exactly (formulas with NumPy oracles in exact integer
+arithmetic; the per-trial randomization parameters through a Python copy of the
+kernel's hash), structure by counting (strata, elementary intervals), the rest by
+statistics at fixed seeds; estimates against the points they average and across lane
+widths, bit for bit."""
+import numpy as np
+import pyopencl as cl
+import pytest
+from scipy import stats
+from scipy.stats import qmc
+
+import mcqcl
+from mcqcl import codegen, genz, tables
+from mcqcl.registry import RANDOMIZATIONS, SAMPLERS, McqclError, cmj_columns
+
+M64 = (1 << 64) - 1
+
+
+# ---- oracles ---------------------------------------------------------------------------
+def _mix64(z: int) -> int:
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & M64
+    return z ^ (z >> 31)
+
+
+def _hash4(seed: int, trial: int, j: int, tag: int) -> int:
+    """mcq_hash4 of mcq_common.h: the randomization parameters of (seed, trial, j)."""
+    h = _mix64(seed ^ 0x9E3779B97F4A7C15)
+    h = _mix64(h ^ ((trial << 32) | tag))
+    return _mix64(h ^ ((j * 0xD1B54A32D192ED03) & M64))
+
+
+def _unit53(v: int) -> float:
+    return (v >> 11) * 2.0**-53
+
+
+def _cp_shift(x: np.ndarray, u: float) -> np.ndarray:
+    """mcq_cp_shift: frac(x + u) with one rounding, clamped below one."""
+    y = x + u
+    y = np.where(y >= 1.0, y - 1.0, y)
+    return np.minimum(y, 1.0 - 2.0**-53)
+
+
+def _bitreverse64(i: np.ndarray) -> np.ndarray:
+    i = i.astype(np.uint64)
+    out = np.zeros_like(i)
+    for b in range(64):
+        out |= ((i >> np.uint64(b)) & np.uint64(1)) << np.uint64(63 - b)
+    return out
+
+
+def _lattice_oracle(n, d, start=0, shifts=None, baker=False):
+    """frac(phi_2(i) z + Delta) in 64-bit fixed point: (rev(i) z + Delta) mod 2^64."""
+    z = tables.lattice_generating_vector(d)
+    rev = _bitreverse64(np.arange(start, start + n, dtype=np.uint64))
+    with np.errstate(over="ignore"):
+        x = rev[:, None] * z[None, :]
+        if shifts is not None:
+            x = x + np.array(shifts, dtype=np.uint64)[None, :]
+    u = (x >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    if baker:
+        u = np.minimum(2.0 * np.minimum(u, 1.0 - u), 1.0 - 2.0**-53)
+    return u
+
+
+def _faure(b: int) -> list[int]:
+    """Faure's permutation sigma_b by its recursive definition (Faure 1992)."""
+    if b == 1:
+        return [0]
+    c = b // 2
+    if b % 2 == 0:
+        s = _faure(c)
+        return [2 * v for v in s] + [2 * v + 1 for v in s]
+    s = [v + (v >= c) for v in _faure(2 * c)]
+    return s[:c] + [c] + s[c:]
+
+
+def _halton_digits(i: int, b: int, digit=lambda d: d) -> float:
+    """scipy's van der Corput loop (x += r * b2r; b2r /= b), with a digit map."""
+    x, b2r = 0.0, 1.0 / b
+    while i:
+        x += digit(i % b) * b2r
+        b2r /= b
+        i //= b
+    return min(x, 1.0 - 2.0**-53)
+
+
+def _net_ok(points: np.ndarray, m: int, base: int = 2) -> bool:
+    """One point in every elementary interval of volume base^-m of [0,1)^2."""
+    n = base**m
+    for a in range(m + 1):
+        bx, by = base**a, base ** (m - a)
+        cells = np.floor(points[:, 0] * bx).astype(np.int64) * by + np.floor(
+            points[:, 1] * by).astype(np.int64)
+        if np.bincount(cells, minlength=n).max() != 1:
+            return False
+    return True
+
+
+def _one_per_row(x: np.ndarray, n: int, grid: bool = False) -> bool:
+    """One value in each [k/n, (k+1)/n). grid: deterministic sets, whose values sit on a
+    grid that includes the left ends k/n, computed in floating point (a hair below)."""
+    k = np.floor(x * n + 1e-7) if grid else np.floor(x * n)
+    return np.array_equal(np.sort(k.astype(np.int64)), np.arange(n))
+
+
+# ---- the catalogue -----------------------------------------------------------------------
+NEW_RANDOMIZED = [("latin_hypercube", "none"), ("multi_jittered", "none"),
+                  ("hammersley", "shift"), ("hammersley", "permute_digits"),
+                  ("hammersley", "owen"), ("halton", "owen"), ("halton", "shift"),
+                  ("sobol", "lms"), ("lattice", "shift"), ("lattice", "shift_baker")]
+NEW_DETERMINISTIC = [("hammersley", "none"), ("hammersley", "faure"), ("halton", "faure"),
+                     ("lattice", "none")]
+
+
+def test_every_pair_works_or_is_refused_clearly(dev):
+    for name, s in SAMPLERS.items():
+        for rnd in RANDOMIZATIONS:
+            n = s.design(16, 2).n if s.grid else 16
+            if rnd in s.randomizations:
+                pts = mcqcl.points(name, n, 2, randomize=rnd, seed=1, device=dev)
+                assert pts.shape == (n, 2) and (pts >= 0).all()
+                assert s.weighted or (pts < 1).all()   # closed rules have nodes at 1
+            else:
+                with pytest.raises(McqclError, match=f"{rnd!r} is not available for "
+                                   f"{name!r}; choose one of {', '.join(s.randomizations)}"):
+                    mcqcl.points(name, n, 2, randomize=rnd, device=dev)
+
+
+def test_faure_is_deterministic_and_flagged(dev):
+    assert not RANDOMIZATIONS["faure"].random
+    a = mcqcl.points("halton", 64, 4, randomize="faure", seed=1, trial=0, device=dev)
+    b = mcqcl.points("halton", 64, 4, randomize="faure", seed=2, trial=5, device=dev)
+    np.testing.assert_array_equal(a, b)
+
+
+# ---- Latin hypercube and multi-jittered ------------------------------------------------------
+@pytest.mark.parametrize("n", [1, 2, 7, 64, 1000, 4099])
+@pytest.mark.parametrize("d", [1, 3, 8])
+def test_latin_hypercube_one_point_per_row(dev, n, d):
+    for trial in range(3):
+        pts = mcqcl.points("latin_hypercube", n, d, seed=5, trial=trial, device=dev)
+        for j in range(d):
+            assert _one_per_row(pts[:, j], n), (n, d, trial, j)
+    other = mcqcl.points("latin_hypercube", n, d, seed=5, trial=3, device=dev)
+    assert n == 1 or not np.array_equal(pts, other)
+
+
+@pytest.mark.parametrize("n", [1, 16, 97, 100, 1000, 4096, 6000])
+@pytest.mark.parametrize("d", [2, 3, 5])
+def test_multi_jittered_cells_and_rooks(dev, n, d):
+    m = cmj_columns(n)
+    rows = n // m
+    assert m * rows == n and m <= rows
+    for trial in range(3):
+        pts = mcqcl.points("multi_jittered", n, d, seed=8, trial=trial, device=dev)
+        for q in range(d // 2):
+            x, y = pts[:, 2 * q], pts[:, 2 * q + 1]
+            assert _one_per_row(x, n) and _one_per_row(y, n), (n, d, trial, q)
+            cells = np.floor(x * m).astype(np.int64) * rows + np.floor(y * rows).astype(np.int64)
+            np.testing.assert_array_equal(np.sort(cells), np.arange(n))
+        if d % 2:
+            assert _one_per_row(pts[:, -1], n)
+        # independent patterns on the pairs
+        if d >= 4 and n > 16:
+            assert not np.array_equal(pts[:, 0], pts[:, 2])
+
+
+def test_multi_jittered_grid_is_near_square():
+    assert cmj_columns(2**18) == 512 and cmj_columns(1000) == 25 and cmj_columns(97) == 1
+    assert cmj_columns(2**17) == 256 and cmj_columns(12) == 3
+
+
+def test_stratified_designs_reject_impossible_n(dev):
+    with pytest.raises(McqclError, match="below 2\\^31"):
+        SAMPLERS["multi_jittered"].design(2**31, 2)
+    with pytest.raises(McqclError, match="below 2\\^32"):
+        SAMPLERS["latin_hypercube"].design(2**32, 2)
+    with pytest.raises(McqclError, match="start must be 0|from start 0"):
+        mcqcl.points("latin_hypercube", 16, 2, start=3, device=dev)
+
+
+# ---- Hammersley -----------------------------------------------------------------------
+@pytest.mark.parametrize("n,d", [(1, 1), (1000, 1), (4096, 2), (1000, 8), (777, 40)])
+def test_hammersley_equals_formula(dev, n, d):
+    pts = mcqcl.points("hammersley", n, d, device=dev)
+    np.testing.assert_array_equal(pts[:, 0], np.arange(n) / n)
+    if d > 1:
+        np.testing.assert_array_equal(pts[:, 1:], qmc.Halton(d - 1, scramble=False).random(n))
+
+
+def test_hammersley_shift_equals_formula(dev):
+    n, d, seed, trial = 500, 4, 3, 2
+    pts = mcqcl.points("hammersley", n, d, randomize="shift", seed=seed, trial=trial,
+                       device=dev)
+    ref = np.empty((n, d))
+    ref[:, 0] = _cp_shift(np.arange(n) / n, _unit53(_hash4(seed, trial, 0, 15)))
+    halton = qmc.Halton(d - 1, scramble=False).random(n)
+    for j in range(1, d):
+        ref[:, j] = _cp_shift(halton[:, j - 1], _unit53(_hash4(seed, trial, j - 1, 5)))
+    np.testing.assert_array_equal(pts, ref)
+
+
+@pytest.mark.parametrize("randomize", ["permute_digits", "owen", "faure", "shift"])
+def test_hammersley_randomizations_keep_strata(dev, randomize):
+    n, d = 3**6, 4
+    for trial in range(3):
+        pts = mcqcl.points("hammersley", n, d, randomize=randomize, seed=4, trial=trial,
+                           device=dev)
+        if randomize == "faure":
+            np.testing.assert_array_equal(pts[:, 0], np.arange(n) / n)
+        else:
+            assert _one_per_row(pts[:, 0], n)
+        for j, b in zip(range(1, d), [2, 3, 5]):
+            k = int(np.floor(np.log(n) / np.log(b) + 1e-9))
+            assert _one_per_row(pts[: b**k, j], b**k, randomize == "faure"), (randomize, j)
+
+
+# ---- Halton: faure, owen, shift -------------------------------------------------------------
+def test_faure_permutations_published_values(dev):
+    published = {2: [0, 1], 3: [0, 1, 2], 4: [0, 2, 1, 3], 5: [0, 3, 2, 1, 4],
+                 6: [0, 2, 4, 1, 3, 5], 7: [0, 2, 5, 3, 1, 4, 6], 8: [0, 4, 2, 6, 1, 5, 3, 7]}
+    for b, sigma in published.items():
+        assert _faure(b) == sigma
+    prg = dev.program(("test_faure", codegen.kernels_version()),
+                      "#define MCQ_W 1\n" + codegen.expand("selftest.cl"),
+                      codegen.BUILD_OPTIONS)
+    bases = np.arange(2, 260, dtype=np.uint32)
+    width = int(bases.max())
+    mf = cl.mem_flags
+    bb = cl.Buffer(dev.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=bases)
+    ob = cl.Buffer(dev.context, mf.WRITE_ONLY, size=len(bases) * width * 4)
+    cl.Kernel(prg, "mcq_faure_table")(dev.queue, (width, len(bases)), None, np.uint32(width),
+                                      bb, ob)
+    out = np.empty((len(bases), width), dtype=np.uint32)
+    cl.enqueue_copy(dev.queue, out, ob)
+    for row, b in zip(out, bases):
+        assert row[:b].tolist() == _faure(int(b)), b
+
+
+def test_halton_faure_equals_formula(dev):
+    # The first b points of the dimension of base b are sigma_b(i) / b: every prime base
+    # up to 1223 (d = 200) through the direct formula, and the whole formula below.
+    d = 200
+    primes = tables.first_primes(d)
+    pts = mcqcl.points("halton", int(primes[-1]), d, randomize="faure", device=dev)
+    for j, b in enumerate(primes):
+        np.testing.assert_array_equal(np.round(pts[:b, j] * b).astype(int), _faure(int(b)))
+    n, d = 2000, 6
+    pts = mcqcl.points("halton", n, d, randomize="faure", start=3**20, device=dev)
+    for j, b in enumerate(tables.first_primes(d)):
+        sigma = _faure(int(b))
+        ref = [_halton_digits(i, int(b), lambda r: sigma[r]) for i in range(3**20, 3**20 + n)]
+        np.testing.assert_array_equal(pts[:, j], ref)
+
+
+def test_halton_shift_equals_formula(dev):
+    n, d, seed, trial = 1000, 5, 9, 4
+    pts = mcqcl.points("halton", n, d, randomize="shift", seed=seed, trial=trial, device=dev)
+    ref = qmc.Halton(d, scramble=False).random(n)
+    for j in range(d):
+        ref[:, j] = _cp_shift(ref[:, j], _unit53(_hash4(seed, trial, j, 5)))
+    np.testing.assert_array_equal(pts, ref)
+
+
+@pytest.mark.parametrize("randomize", ["owen", "faure", "shift", "permute_digits"])
+def test_halton_randomizations_keep_van_der_corput_strata(dev, randomize):
+    bases = [2, 3, 5, 7, 11]
+    for trial in range(3):
+        pts = mcqcl.points("halton", 5**5, len(bases), randomize=randomize, seed=3,
+                           trial=trial, device=dev)
+        for j, b in enumerate(bases):
+            for k in range(1, int(np.log(len(pts)) / np.log(b) + 1e-9) + 1):
+                grid = randomize == "faure"
+                assert _one_per_row(pts[: b**k, j], b**k, grid), (randomize, trial, b, k)
+                # the next aligned block of b^k points too
+                if 2 * b**k <= len(pts):
+                    blk = pts[b**k: 2 * b**k, j]
+                    assert _one_per_row(blk, b**k, grid), (randomize, trial, b, k)
+
+
+def test_halton_owen_is_nested_random_and_far_indices_distinct(dev):
+    a = mcqcl.points("halton", 512, 6, randomize="owen", seed=1, trial=0, device=dev)
+    b = mcqcl.points("halton", 512, 6, randomize="owen", seed=1, trial=1, device=dev)
+    assert not np.array_equal(a, b)
+    # Beyond 2^32 the digits past K_b are hashed with the index's higher digits, so points
+    # b^K apart differ.
+    far = mcqcl.points("halton", 64, 4, randomize="owen", seed=1, start=2**40, device=dev)
+    far2 = mcqcl.points("halton", 64, 4, randomize="owen", seed=1, start=2**40 + 3**21,
+                        device=dev)
+    assert len(np.unique(far[:, 1])) == 64 and not np.any(far[:, 1] == far2[:, 1])
+    assert far.max() < 1.0 and far.min() >= 0.0
+
+
+# ---- Sobol LMS -----------------------------------------------------------------------------
+def test_sobol_lms_prefixes_are_0_m_2_nets(dev):
+    for trial in range(4):
+        pts = mcqcl.points("sobol", 1 << 12, 3, randomize="lms", seed=11, trial=trial,
+                           device=dev)
+        for m in range(13):
+            assert _net_ok(pts[: 1 << m, :2], m), (trial, m)
+            assert _net_ok(pts[(1 << m): (2 << m), :2], m) or m == 12, (trial, m)
+
+
+def test_sobol_lms_equals_matrix_formula(dev):
+    """y = M x ^ e on 64 digits, M from the columns (mix64(key + l golden) | 2^63) >> l."""
+    d, n, seed, trial = 3, 64, 2, 7
+    pts = mcqcl.points("sobol", n, d, randomize="lms", seed=seed, trial=trial, device=dev)
+    v = tables.sobol_direction_numbers(d)
+    for j in range(d):
+        key = _hash4(seed, trial, j, 13)
+        cols = [((_mix64((key + l * 0x9E3779B97F4A7C15) & M64) | (1 << 63)) >> l)
+                for l in range(64)]
+        e = _hash4(seed, trial, j, 1)
+        for i in range(n):
+            g, x = i ^ (i >> 1), 0
+            for k in range(64):
+                if g >> k & 1:
+                    x ^= int(v[j, k])
+            y = e
+            for l in range(64):
+                if x >> (63 - l) & 1:
+                    y ^= cols[l]
+            assert pts[i, j] == _unit53(y), (j, i)
+
+
+# ---- lattice -------------------------------------------------------------------------------
+@pytest.mark.parametrize("n,d,start", [(4096, 8, 0), (1000, 100, 0), (64, 3600, 0),
+                                       (256, 5, 2**33 + 17), (128, 4, 2**62 + 5)])
+def test_lattice_equals_formula(dev, n, d, start):
+    pts = mcqcl.points("lattice", n, d, start=start, device=dev)
+    np.testing.assert_array_equal(pts, _lattice_oracle(n, d, start))
+
+
+@pytest.mark.parametrize("randomize", ["shift", "shift_baker"])
+def test_lattice_shift_equals_formula(dev, randomize):
+    n, d, seed, trial = 2048, 6, 21, 3
+    pts = mcqcl.points("lattice", n, d, randomize=randomize, seed=seed, trial=trial,
+                       device=dev)
+    shifts = [_hash4(seed, trial, j, 14) for j in range(d)]
+    np.testing.assert_array_equal(
+        pts, _lattice_oracle(n, d, shifts=shifts, baker=randomize == "shift_baker"))
+
+
+def test_lattice_prefixes_are_rank_1_lattices(dev):
+    """The first 2^m points are {k z / 2^m mod 1 : k < 2^m} (exact integer arithmetic)."""
+    d = 10
+    z = tables.lattice_generating_vector(d).astype(object)
+    pts = mcqcl.points("lattice", 1 << 14, d, device=dev)
+    for m in range(15):
+        n = 1 << m
+        got = sorted(map(tuple, (pts[:n] * n).astype(np.int64).tolist()))
+        ref = sorted(tuple(int(k * zj % n) for zj in z) for k in range(n))
+        assert got == ref, m
+        # a shift keeps every coordinate of a prefix one per 1/2^m
+    sh = mcqcl.points("lattice", 1 << 12, d, randomize="shift", seed=3, device=dev)
+    for m in range(13):
+        for j in range(d):
+            assert _one_per_row(sh[: 1 << m, j], 1 << m)
+
+
+def test_lattice_vector_provenance():
+    z = tables.lattice_generating_vector(tables.LATTICE_MAX_DIM)
+    assert z.shape == (3600,) and (z % 2 == 1).all() and z.max() < 2**20
+    # the published first components of lattice-32001-1024-1048576.3600
+    assert z[:12].tolist() == [1, 182667, 469891, 498753, 110745, 446247, 250185, 118627,
+                               245333, 283199, 408519, 391023]
+    with pytest.raises(McqclError, match="d <= 3600"):
+        SAMPLERS["lattice"].check_d(3601)
+
+
+# ---- uniformity -------------------------------------------------------------------------------
+@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED)
+def test_first_point_is_uniform_over_trials(dev, sampler, randomize):
+    n = 16 if SAMPLERS[sampler].grid else 1
+    d = 3
+    firsts = np.array([mcqcl.points(sampler, n, d, randomize=randomize, seed=5, trial=t,
+                                    device=dev)[0] for t in range(300)])
+    for j in range(d):
+        assert stats.kstest(firsts[:, j], "uniform").pvalue > 1e-3, j
+
+
+# ---- estimates -------------------------------------------------------------------------------
+def _spec(name, d):
+    a = list(np.linspace(1.0, 3.0, d))
+    u = list(np.linspace(0.3, 0.7, d))
+    return {"name": name, "a": a, "u": u}
+
+
+@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED)
+@pytest.mark.parametrize("family", ["genz_gaussian", "genz_oscillatory"])
+@pytest.mark.parametrize("d", [2, 8])
+def test_mean_over_trials_is_unbiased(dev, sampler, randomize, family, d):
+    trials = 32
+    df = mcqcl.estimate(_spec(family, d), sampler, d=d, n=1024, trials=trials,
+                        randomize=randomize, seed=2026, device=dev)
+    est = df.estimate.to_numpy()
+    se = est.std(ddof=1) / np.sqrt(trials)
+    exact = df.exact.iloc[0]
+    assert abs(est.mean() - exact) <= 4 * se + 1e-15 * abs(exact), (est.mean(), exact, se)
+
+
+@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED + NEW_DETERMINISTIC)
+def test_estimate_equals_mean_of_points(dev, sampler, randomize):
+    spec = _spec("genz_gaussian", 5)
+    a, u = genz.broadcast_params("genz_gaussian", 5, spec["a"], spec["u"])
+    grid = SAMPLERS[sampler].grid
+    ns = [3 * 4096 + 5] if grid else [1, 16, 4096, 3 * 4096 + 5, 32768]
+    trials = 1 if randomize in ("none", "faure") and not SAMPLERS[sampler].always_random else 2
+    for n in ns if grid else [ns]:
+        df = mcqcl.estimate(spec, sampler, d=5, n=n, trials=trials, randomize=randomize,
+                            seed=8, device=dev)
+        for t in range(trials):
+            top = n if grid else max(ns)
+            x = mcqcl.points(sampler, top, 5, randomize=randomize, seed=8, trial=t,
+                             device=dev)
+            f = genz.evaluate("genz_gaussian", x, a, u)
+            for m in ([n] if grid else ns):
+                got = df[(df.n == m) & (df.trial == t)].estimate.item()
+                assert got == pytest.approx(np.sum(f[:m]) / m, rel=1e-13), (m, t)
+
+
+@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED + NEW_DETERMINISTIC)
+def test_bit_identical_across_lane_widths(dev, sampler, randomize):
+    spec = {"name": "genz_oscillatory", "a": 1.5, "u": 0.2}
+    if SAMPLERS[sampler].grid:
+        ns = [3 * 4096 + 17]
+    else:
+        ns = [2**k for k in range(0, 16)] + [3 * 4096 + 17]
+    runs = [mcqcl.estimate(spec, sampler, d=5, n=ns, trials=3, randomize=randomize, seed=5,
+                           device=dev, lanes=lanes).estimate.to_numpy()
+            for lanes in (1, 4, 16)]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_array_equal(runs[0], runs[2])
+
+
+# ---- streams against the direct formulas, bit for bit -------------------------------------------
+_PROBE = """
+__kernel void mcq_stream_probe(const ulong first_block, const uint steps, const uint trial,
+                               const ulong seed, const ulong set_n, const ulong strata_k,
+                               __global const ulong *table, __global double *out)
+{
+    mcq_ctx ctx;
+    ctx.seed = seed; ctx.trial = trial; ctx.d = MCQ_D; ctx.n = set_n; ctx.k = strata_k;
+    ctx.table = table;
+    const mcq_ulong i0 = (first_block + MCQ_LANE_IOTA) << MCQ_LOG2_BLOCK;
+    mcq_stream st;
+    mcq_stream_begin(&st, i0, &ctx);
+    for (uint k = 0; k < steps; ++k) {
+        mcq_real x[MCQ_D];
+        mcq_stream_point(&st, i0 + k, x, &ctx);
+        for (uint j = 0; j < MCQ_D; ++j) {
+            double xl[MCQ_W];
+#if MCQ_W == 1
+            xl[0] = x[j];
+#else
+            MCQ_CAT(vstore, MCQ_W)(x[j], 0, xl);
+#endif
+            for (uint l = 0; l < MCQ_W; ++l) out[((size_t)l * steps + k) * MCQ_D + j] = xl[l];
+        }
+        mcq_stream_next(&st, k + 1, &ctx);
+    }
+}
+"""
+
+
+def _stream(dev, sampler, randomize, d, lanes, first_block, seed, trial, set_n=0, k=0):
+    s = SAMPLERS[sampler]
+    variant = codegen.Variant("estimate", sampler, randomize, d, lanes)
+    seen: set = set()
+    src = "".join(f"#define {a} {b}\n" for a, b in variant.defines().items())
+    src += codegen.expand("mcq_common.h", seen) + codegen.expand(s.header, seen) + _PROBE
+    prg = dev.program(("test_samplers_stream", variant, codegen.kernels_version()), src,
+                      codegen.BUILD_OPTIONS)
+    steps = 1 << codegen.LOG2_BLOCK
+    mf = cl.mem_flags
+    table = s.table(d) if s.table is not None else np.zeros(1, dtype=np.uint64)
+    tb = cl.Buffer(dev.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                   hostbuf=np.ascontiguousarray(table, dtype=np.uint64))
+    ob = cl.Buffer(dev.context, mf.WRITE_ONLY, size=lanes * steps * d * 8)
+    cl.Kernel(prg, "mcq_stream_probe")(dev.queue, (1,), (1,), np.uint64(first_block),
+                                       np.uint32(steps), np.uint32(trial), np.uint64(seed),
+                                       np.uint64(set_n), np.uint64(k), tb, ob)
+    out = np.empty((lanes, steps, d))
+    cl.enqueue_copy(dev.queue, out, ob)
+    return out
+
+
+@pytest.mark.parametrize("sampler,randomize", [("lattice", "none"), ("lattice", "shift"),
+                                                ("lattice", "shift_baker"), ("sobol", "lms"),
+                                                ("halton", "faure"), ("halton", "shift")])
+@pytest.mark.parametrize("d,lanes", [(8, 16), (3, 1), (40, 4)])
+def test_extensible_streams_equal_direct_formula(dev, sampler, randomize, d, lanes):
+    for first_block in [0, 77, (2**32 >> 12) - 1, (2**53 >> 12) - 2, (2**60 >> 12) + 7]:
+        got = _stream(dev, sampler, randomize, d, lanes, first_block, 11, 3)
+        for lane in range(lanes):
+            ref = mcqcl.points(sampler, got.shape[1], d, randomize=randomize, seed=11,
+                               trial=3, start=(first_block + lane) << codegen.LOG2_BLOCK,
+                               device=dev)
+            np.testing.assert_array_equal(got[lane], ref, err_msg=f"block {first_block + lane}")
+
+
+@pytest.mark.parametrize("sampler,randomize", [("hammersley", r) for r in
+                                                SAMPLERS["hammersley"].randomizations]
+                         + [("latin_hypercube", "none"), ("multi_jittered", "none")])
+@pytest.mark.parametrize("d,lanes", [(8, 16), (3, 1), (5, 4)])
+def test_design_streams_equal_direct_formula(dev, sampler, randomize, d, lanes):
+    n = lanes * 4096
+    design = SAMPLERS[sampler].design(n, d)
+    got = _stream(dev, sampler, randomize, d, lanes, 0, 11, 3, design.n, design.k)
+    ref = mcqcl.points(sampler, n, d, randomize=randomize, seed=11, trial=3, device=dev)
+    np.testing.assert_array_equal(got.reshape(n, d), ref)
