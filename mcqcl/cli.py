@@ -16,7 +16,7 @@ def _cmd_run(args) -> int:
 
     study = load_study(args.study)  # validates before anything is written
     out = run_study(study, args.out, device=args.device, resume=args.resume,
-                    quiet=args.quiet)
+                    quiet=args.quiet, scheduler=args.scheduler)
     from .check import check_results, format_checks
 
     checks = check_results(out)
@@ -137,6 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--device", help="OpenCL device selector, e.g. 0:0 or pocl")
     r.add_argument("--resume", action="store_true", help="skip cells already complete")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    r.add_argument("--scheduler", metavar="ADDR",
+                   help="run on Dask (pip install 'mcqcl[dask]'): a scheduler address such "
+                        "as tcp://host:8786, or local:N for a LocalCluster of N worker "
+                        "processes here; 'local' runs in-process (the default, unless the "
+                        "study's executor says otherwise)")
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("check", help="check a finished study's expectations")

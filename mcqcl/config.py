@@ -37,6 +37,8 @@ TOP_KEYS = {
     "fit": "slope-fit window {n_min, n_max} (optional)",
     "expect": "list of slope expectations checked by 'mcqcl check'",
     "targets": "RMSE targets of the accuracy-vs-time table (default [1e-2, 1e-3, 1e-4])",
+    "executor": "where the cells run: {type: local} (default, in-process) or {type: dask, "
+                "address: tcp://host:8786 | local:N, unit_samples}",
 }
 ENTRY_OVERRIDES = ("dims", "trials", "n")
 SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES
@@ -44,6 +46,14 @@ EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d")
 EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above")
 DEFAULT_TRIALS = 16
 DEFAULT_TARGETS = [1e-2, 1e-3, 1e-4]
+EXECUTOR_TYPES = ("local", "dask")
+EXECUTOR_KEYS = ("type", "address", "unit_samples")
+DEFAULT_UNIT_SAMPLES = 1 << 26
+"""A Dask work unit's size: a cell above it is split into trial ranges (and, when one
+trial's pass is above it, into aligned block ranges)."""
+MIN_UNIT_SAMPLES = 1 << 12
+SCHEDULER_FORMS = ("local (in-process), local:N (a LocalCluster of N worker processes) "
+                   "or a Dask scheduler address such as tcp://host:8786")
 
 
 def _err(path: str, msg: str) -> StudyError:
@@ -156,6 +166,7 @@ class Study:
     description: str = ""
     source: str = ""
     cells: list[Cell] = field(default_factory=list)
+    executor: dict = field(default_factory=lambda: {"type": "local"})
 
     def resolved(self) -> dict:
         return {"name": self.name, "description": self.description, "seed": self.seed,
@@ -259,6 +270,61 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
     return dict(raw)
 
 
+def check_scheduler(value, path: str) -> str:
+    """A scheduler: ``local``, ``local:N`` or a Dask address (``tcp://host:8786``,
+    ``host:8786``); returns it normalized."""
+    if not isinstance(value, str) or not value.strip():
+        raise _err(path, f"expected {SCHEDULER_FORMS}, got {value!r}")
+    value = value.strip()
+    if value == "local":
+        return value
+    if value.startswith("local:"):
+        n = value[len("local:"):]
+        if not n.isdigit() or int(n) < 1:
+            raise _err(path, f"local:N needs a number of workers N >= 1, got {value!r}")
+        return f"local:{int(n)}"
+    if "://" in value:
+        protocol, rest = value.split("://", 1)
+        if protocol.isidentifier() and rest:
+            return value
+    else:
+        host, _, port = value.rpartition(":")
+        if host and port.isdigit():
+            return value
+    raise _err(path, f"expected {SCHEDULER_FORMS}, got {value!r}")
+
+
+def executor_spec(raw, path: str = "executor") -> dict:
+    """Validate an executor mapping: {type: local} or {type: dask, address, unit_samples}."""
+    if raw is None:
+        return {"type": "local"}
+    if not isinstance(raw, dict):
+        raise _err(path, f"expected a mapping {{type, address, unit_samples}}, got {raw!r}")
+    _check_keys(raw, EXECUTOR_KEYS, path)
+    kind = raw.get("type", "dask" if "address" in raw else "local")
+    if kind not in EXECUTOR_TYPES:
+        raise _err(f"{path}.type", f"unknown executor {kind!r}; choose one of "
+                   f"{', '.join(EXECUTOR_TYPES)}")
+    out = {"type": kind}
+    if kind == "local":
+        extra = [k for k in ("address", "unit_samples") if k in raw]
+        if extra:
+            raise _err(f"{path}.{extra[0]}", "only for type dask; the local executor runs "
+                       "every cell in this process")
+        return out
+    if "address" not in raw:
+        raise _err(f"{path}.address", "missing; type dask needs a scheduler address "
+                   "such as tcp://host:8786, or local:N for N worker processes here")
+    address = check_scheduler(raw["address"], f"{path}.address")
+    if address == "local":
+        raise _err(f"{path}.address", "'local' is the in-process executor; for Dask give "
+                   "local:N or a scheduler address such as tcp://host:8786")
+    out["address"] = address
+    out["unit_samples"] = _pos_int(raw.get("unit_samples", DEFAULT_UNIT_SAMPLES),
+                                   f"{path}.unit_samples", MIN_UNIT_SAMPLES)
+    return out
+
+
 def parse_study(data: Any) -> Study:
     """Validate a study mapping (the parsed YAML) and plan its cells."""
     if not isinstance(data, dict):
@@ -306,10 +372,12 @@ def parse_study(data: Any) -> Study:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise _err("description", "expected a string")
+    executor = executor_spec(data.get("executor"))
 
     study = Study(name=name, seed=int(seed), trials=trials, ns=ns, dims=dims,
                   samplers=samplers, integrands=integrands, fit=fit, expect=expect,
-                  targets=[float(t) for t in targets], description=description)
+                  targets=[float(t) for t in targets], description=description,
+                  executor=executor)
     study.cells = plan_cells(study)
     return study
 

@@ -4,7 +4,10 @@ Data flow: a resolved (sampler, randomize, integrand, d) and the N values -> one
 per distinct pass length (extensible samplers: one pass to N_max) -> per-block
 compensated sums from the device -> a fixed binary tree of double-double additions on
 the host -> estimates. The tree is fixed by the block size alone, so the numbers are
-bit-identical whatever the lane width, work-group size or launch slicing.
+bit-identical whatever the lane width, work-group size or launch slicing. A pass can
+also be computed in pieces elsewhere (:func:`run_blocks`: trial ranges, aligned ranges of
+2^q blocks, each a node of that tree) and merged exactly (:func:`merge_slices`); the
+Dask executor does that for cells too big for one work unit.
 """
 from __future__ import annotations
 
@@ -107,23 +110,68 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
             f"(use x[0] .. x[{d - 1}], d, and OpenCL math functions):\n{exc}") from None
 
 
-def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
-             n_total: int, trials: int, seed: int, *, strata_k: int = 0, design_table=None,
-             trial_first: int = 0,
-             lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
-             local_size: int | None = 1, report_powers: bool = True) -> PassResult:
-    """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
+@dataclass
+class BlockSlice:
+    """Per-trial partial sums of one aligned slice of a pass's blocks.
 
-    Returns the sums at n_total and, when ``report_powers``, at every power of two
-    below it that the block tree or block 0's prefix record can give exactly.
-    ``local_size`` None leaves the work-group size to the driver, except on CPU devices
-    (one work-item per group, see below); the results do not depend on it.
+    The slice covers blocks [block_first, block_first + 2^log2_blocks) of a pass of
+    ``n_total`` points (blocks past the pass's end count as zero), so ``root`` is the
+    node of the pass's fixed block tree at level ``log2_blocks``, bit for bit. The slice
+    at block 0 also carries the tree's left edge (``edge[p]``: blocks [0, 2^p),
+    p = 0 .. log2_blocks) and block 0's prefix record, which give the N ladder.
+    Slices of one pass merge exactly with :func:`merge_slices`.
+    """
+
+    n_total: int
+    block_first: int
+    log2_blocks: int
+    trial_first: int
+    root: np.ndarray                  # (trials, 2) double-double
+    edge: list[np.ndarray] | None     # block 0 only: log2_blocks + 1 arrays (trials, 2)
+    prefix: np.ndarray | None         # block 0 only: (trials, LOG2_BLOCK, 2)
+    seconds: float
+
+    @property
+    def trials(self) -> int:
+        return self.root.shape[0]
+
+
+def pass_blocks(n_total: int) -> int:
+    """Blocks of a pass of n_total points."""
+    return -(-n_total // BLOCK)
+
+
+def pass_log2_tree(n_total: int) -> int:
+    """Levels of a pass's block tree: the blocks padded to 2^levels."""
+    return max(0, (pass_blocks(n_total) - 1).bit_length())
+
+
+def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
+               n_total: int, trials: int, seed: int, *, block_first: int = 0,
+               log2_blocks: int | None = None, strata_k: int = 0, design_table=None,
+               trial_first: int = 0, lanes: int = DEFAULT_LANES,
+               max_blocks_per_launch: int = 1 << 14,
+               local_size: int | None = 1) -> BlockSlice:
+    """The block-tree node over blocks [block_first, block_first + 2^log2_blocks) of a
+    pass of ``n_total`` points, for trials [trial_first, trial_first + trials).
+
+    ``log2_blocks`` None is the whole pass (the tree's root). ``block_first`` must be a
+    multiple of 2^log2_blocks and inside the pass. The sums depend only on the blocks,
+    never on the launch geometry.
     """
     require_fp64(dev)
     if n_total < 1:
         raise McqclError(f"n must be >= 1, got {n_total}")
-    if max_blocks_per_launch & (max_blocks_per_launch - 1):
+    if max_blocks_per_launch < 1 or max_blocks_per_launch & (max_blocks_per_launch - 1):
         raise ValueError("max_blocks_per_launch must be a power of two")
+    nb_total = pass_blocks(n_total)
+    q = pass_log2_tree(n_total) if log2_blocks is None else int(log2_blocks)
+    # A slice wider than the tree would add zero levels the pass's tree does not have.
+    if not 0 <= q <= pass_log2_tree(n_total) or block_first % (1 << q) or not (
+            0 <= block_first < nb_total):
+        raise ValueError(f"blocks [{block_first}, +2^{q}) are not an aligned slice of the "
+                         f"{nb_total} blocks' tree")
+    size = 1 << q
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
     kernel = cl.Kernel(prg, "mcq_estimate")
     group = local_size
@@ -138,19 +186,23 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
     table = _table_buffer(dev, sampler, d, design_table)
     params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                        hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
-    nb_total = -(-n_total // BLOCK)
-    m = min(max_blocks_per_launch, 1 << max(0, (nb_total - 1).bit_length()))
+    # Launches of m aligned blocks; m divides the slice, so each launch is a subtree.
+    m = min(max_blocks_per_launch, size)
+    level_m = m.bit_length() - 1
+    block_end = min(block_first + size, nb_total)
+    launches = range(block_first, block_end, m)
     # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
     trials_per_launch = max(1, min(trials, (1 << 20) // m))
-    prefix_host = np.zeros((trials, LOG2_BLOCK, 2))
-    roots = np.zeros((trials, -(-nb_total // m), 2))
+    at_zero = block_first == 0
+    prefix_host = np.zeros((trials, LOG2_BLOCK, 2)) if at_zero else None
+    roots = np.zeros((trials, size // m, 2))
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
         nt = min(trials_per_launch, trials - tf)
         partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * 16)
         prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * LOG2_BLOCK * 16)
-        for li, b0 in enumerate(range(0, nb_total, m)):
+        for li, b0 in enumerate(launches):
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
             gsize = (gx, nt)
@@ -173,36 +225,77 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
             roots[tf:tf + nt, li] = levels[-1][:, 0]
             if b0 == 0:
                 if first_levels is None:
-                    first_levels = [np.zeros((trials,) + lv.shape[1:]) for lv in levels]
+                    first_levels = [np.zeros((trials, 2)) for _ in levels]
                 for lv, full in zip(levels, first_levels):
-                    full[tf:tf + nt] = lv
+                    full[tf:tf + nt] = lv[:, 0]
     queue.finish()
     seconds = time.perf_counter() - t0
+    upper = tree_levels(roots)   # launch roots (zero past the pass) up to the slice root
+    edge = None
+    if at_zero:
+        edge = first_levels + [lv[:, 0] for lv in upper[1:]]
+    return BlockSlice(n_total, block_first, q, trial_first, upper[-1][:, 0], edge,
+                      prefix_host, seconds)
 
-    sums: dict[int, np.ndarray] = {}
+
+def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[int, np.ndarray]:
+    """Exact sums of a pass from its slices: N -> (trials,) float64.
+
+    The slices must share n_total, log2_blocks and trials and cover the pass's blocks
+    (in any order); their roots are added in the pass's fixed block tree, so the sums
+    equal :func:`run_pass`'s bit for bit. Returns the sum at n_total and, when
+    ``report_powers``, at every power of two below it.
+    """
+    if not slices:
+        raise ValueError("no slices to merge")
+    n_total, q, tr = slices[0].n_total, slices[0].log2_blocks, slices[0].trials
+    if any(s.n_total != n_total or s.log2_blocks != q or s.trials != tr for s in slices):
+        raise ValueError("slices of one pass must share n_total, log2_blocks and trials")
+    count = -(-pass_blocks(n_total) // (1 << q))
+    by_first = {s.block_first: s for s in slices}
+    want = [k << q for k in range(count)]
+    if len(slices) != len(by_first) or sorted(by_first) != want:
+        raise ValueError(f"slices cover blocks {sorted(s.block_first for s in slices)}, "
+                         f"expected {want}")
+    roots = np.stack([by_first[b].root for b in want], axis=1)
+    head = by_first[0]
 
     def value(pairs: np.ndarray) -> np.ndarray:
         hi = pairs[..., 0]
         return np.where(np.isinf(hi), hi, hi + pairs[..., 1])
 
     upper = tree_levels(roots)
-    total = upper[-1][:, 0]
-    sums[n_total] = value(total)
+    sums: dict[int, np.ndarray] = {n_total: value(upper[-1][:, 0])}
     if report_powers:
         for p in range(LOG2_BLOCK):
             n = 1 << p
             if n < n_total:
-                sums[n] = value(prefix_host[:, p])
-        level_m = m.bit_length() - 1
+                sums[n] = value(head.prefix[:, p])
         for p in range(0, 64):
             n = BLOCK << p
             if n >= n_total:
                 break
-            if p <= level_m:
-                sums[n] = value(first_levels[p][:, 0])
-            else:
-                sums[n] = value(upper[p - level_m][:, 0])
-    return PassResult(sums, seconds, n_total)
+            sums[n] = value(head.edge[p] if p <= q else upper[p - q][:, 0])
+    return sums
+
+
+def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
+             n_total: int, trials: int, seed: int, *, strata_k: int = 0, design_table=None,
+             trial_first: int = 0,
+             lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
+             local_size: int | None = 1, report_powers: bool = True) -> PassResult:
+    """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
+
+    Returns the sums at n_total and, when ``report_powers``, at every power of two
+    below it that the block tree or block 0's prefix record can give exactly.
+    ``local_size`` None leaves the work-group size to the driver, except on CPU devices
+    (one work-item per group, see below); the results do not depend on it.
+    """
+    whole = run_blocks(dev, sampler, randomize, integrand, d, n_total, trials, seed,
+                       strata_k=strata_k, design_table=design_table,
+                       trial_first=trial_first, lanes=lanes,
+                       max_blocks_per_launch=max_blocks_per_launch, local_size=local_size)
+    return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total)
 
 
 def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *,

@@ -18,8 +18,9 @@ import numpy as np
 import pandas as pd
 
 from . import __version__, analysis, api, codegen, plots
-from .config import Cell, Study, load_study, parse_study
-from .device import get_device
+from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
+                     parse_study)
+from .executor import make_executor
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                  "exact", "error", "seconds", "n_requested"]
@@ -52,6 +53,11 @@ def run_cell(cell: Cell, seed: int, dev) -> pd.DataFrame:
     """The trials of one cell, as the trials.csv rows."""
     df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
                       trials=cell.trials, randomize=cell.randomize, seed=seed, device=dev)
+    return cell_frame(cell, df)
+
+
+def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
+    """:func:`mcqcl.api.estimate`'s rows of a cell as its trials.csv rows."""
     df["integrand"] = cell.integrand
     # Fixed-size designs map several requested N to one design: keep one row per N used.
     df = df.drop_duplicates(subset=["n", "trial"], keep="first")
@@ -129,18 +135,46 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     return {"summary": summary, "slopes": slopes, "accuracy": acc, "checks": checks}
 
 
+def executor_spec(study: Study, scheduler: str | None = None) -> dict:
+    """The study's executor, or the one ``scheduler`` names (``--scheduler``): ``local``
+    (in-process), ``local:N`` or a Dask scheduler address."""
+    spec = dict(study.executor)
+    if scheduler is None:
+        return spec
+    address = check_scheduler(scheduler, "--scheduler")
+    if address == "local":
+        return {"type": "local"}
+    return {"type": "dask", "address": address,
+            "unit_samples": spec.get("unit_samples", DEFAULT_UNIT_SAMPLES)}
+
+
 def run_study(study, out: str | Path | None = None, *, device=None, resume: bool = False,
-              quiet: bool = False, make_plots: bool = True) -> Path:
+              quiet: bool = False, make_plots: bool = True,
+              scheduler: str | None = None) -> Path:
     """Run a study (a path, a parsed mapping or a :class:`Study`) and write its results.
 
-    Returns the output directory (default ``results/<name>/``).
+    ``scheduler`` overrides the study's ``executor``: ``"local"`` runs in this process,
+    ``"local:N"`` on a Dask LocalCluster of N worker processes, and an address such as
+    ``"tcp://host:8786"`` on an existing Dask cluster (``pip install mcqcl[dask]``); the
+    results are the same bit for bit. Returns the output directory (default
+    ``results/<name>/``).
     """
     if isinstance(study, (str, Path)):
         study = load_study(study)
     elif isinstance(study, dict):
         study = parse_study(study)
     out = Path(out) if out is not None else Path("results") / study.name
-    dev = get_device(device)
+    # Connect (or start the cluster) before anything is written: a missing Dask or an
+    # unreachable scheduler leaves no trace.
+    executor = make_executor(executor_spec(study, scheduler), device)
+    try:
+        return _run(study, out, executor, resume, quiet, make_plots)
+    finally:
+        executor.close()
+
+
+def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
+         make_plots: bool) -> Path:
     cells_dir = out / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     wanted = {c.cell_id for c in study.cells}
@@ -149,43 +183,56 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
             stale.unlink()
     if study.source:
         _atomic_write_text(out / "study.yaml", study.source)
+    devices = executor.devices()
     run = {"mcqcl_version": __version__, "kernels_version": codegen.kernels_version(),
-           "device": dev.describe(), "python": sys.version.split()[0],
+           "device": devices[0] if devices else None, "python": sys.version.split()[0],
            "platform": platform.platform(), "seed": study.seed, "start": _now(),
            "end": None, "status": "running", "resumed": resume,
+           "executor": executor.describe(),
            "cells": len(study.cells), "study": study.resolved()}
     _atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
 
-    frames: list[pd.DataFrame] = []
+    frames: dict[str, pd.DataFrame] = {}
     todo: list[Cell] = []
     for cell in study.cells:
         path = cells_dir / f"{cell.cell_id}.csv"
         if resume and path.exists():
-            frames.append(pd.read_csv(path))
+            frames[cell.cell_id] = pd.read_csv(path)
         else:
             todo.append(cell)
+
+    def combined() -> pd.DataFrame:
+        # Plan order, whatever order the cells completed (or were resumed) in.
+        return pd.concat([frames[c.cell_id] for c in study.cells if c.cell_id in frames],
+                         ignore_index=True)
+
     bar = _progress(sum(c.samples for c in todo), len(study.cells), quiet)
     done = len(study.cells) - len(todo)
     t_start = time.perf_counter()
     try:
-        for cell in todo:
-            df = run_cell(cell, study.seed, dev)
+        for cell, df in executor.run(todo, study.seed,
+                                     bar.update if bar is not None else lambda n: None):
             _atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
-            frames.append(df)
-            _atomic_csv(out / "trials.csv", pd.concat(frames, ignore_index=True))
+            frames[cell.cell_id] = df
+            _atomic_csv(out / "trials.csv", combined())
             done += 1
             if bar is not None:
                 bar.set_description(f"cells {done}/{len(study.cells)}")
-                bar.update(cell.samples)
     finally:
         if bar is not None:
             bar.close()
-    trials = pd.concat(frames, ignore_index=True)
+    devices = executor.devices()
+    executor.close()  # free the workers before the analysis
+    trials = combined()
     _atomic_csv(out / "trials.csv", trials)
     results = analyse(out, study, trials)
     if make_plots:
         plots.write_study_plots(results["summary"], results["slopes"], out / "plots")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))
+    if devices:
+        run["device"] = devices[0]
+    if len(devices) > 1:
+        run["devices"] = devices
     _atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
     return out
