@@ -46,11 +46,13 @@ def expand(name: str, seen: set[str] | None = None) -> str:
     if name in seen:
         return ""
     seen.add(name)
+    return f"/* ---- {name} ---- */\n" + expand_text(_read(name), seen)
 
-    def sub(m: re.Match) -> str:
-        return expand(m.group(1), seen)
 
-    return f"/* ---- {name} ---- */\n" + _INCLUDE.sub(sub, _read(name))
+def expand_text(text: str, seen: set[str] | None = None) -> str:
+    """Generated kernel text with its quoted includes expanded (each file once)."""
+    seen = set() if seen is None else seen
+    return _INCLUDE.sub(lambda m: expand(m.group(1), seen), text)
 
 
 @functools.lru_cache(maxsize=1)
@@ -91,7 +93,11 @@ class Variant:
         seen: set[str] = set()
         body = [expand("mcq_common.h", seen), expand(SAMPLERS[self.sampler].header, seen)]
         if self.kernel == "estimate":
-            body.append(expand(self.integrand[0], seen))
+            header, _, _, code = self.integrand
+            if code is not None:
+                body.append(f"/* ---- generated: {header} ---- */\n" + expand_text(code, seen))
+            else:
+                body.append(expand(header, seen))
             body.append(expand("estimate.cl", seen))
         elif self.kernel == "points":
             body.append(expand("points.cl", seen))

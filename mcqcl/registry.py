@@ -279,10 +279,19 @@ class Integrand:
     params: np.ndarray = field(compare=False)
     exact: float
     expr: str | None = None
+    code: str | None = None
+    """Generated OpenCL text defining ``mcq_integrand`` (estimators, scenes): compiled
+    after the sampler header, its quoted ``#include`` lines expanded like any kernel
+    file's. ``header`` is then a label, not a file."""
+    dim: int | None = None
+    """The point dimension the integrand needs (a composed estimator consumes a fixed
+    number of uniforms), or None: any d."""
+    exact_kind: str = "exact"
+    """``exact`` (analytic) or ``estimated`` (a long reference run, see reports)."""
 
     @property
     def structural_key(self) -> tuple:
-        return (self.header, self.define, self.expr)
+        return (self.header, self.define, self.expr, self.code)
 
 
 def resolve_integrand(spec, d: int, where: str = "integrand") -> Integrand:
