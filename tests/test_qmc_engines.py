@@ -323,3 +323,229 @@ def test_qmc_quad_genz_gaussian(cls):
     assert res2.integral == res.integral and res2.standard_error == res.standard_error
     rebuilt = cls(seed=np.random.default_rng(0), **qrng._init_quad)
     assert type(rebuilt) is cls and rebuilt.randomize == qrng.randomize
+
+
+# -- LatinHypercube -----------------------------------------------------------------
+
+class TestMcqclLatinHypercube(_McqclEngineTests):
+    qmce = mq.LatinHypercube
+    can_scramble = True
+
+    # As scipy's TestLHS: LHS is not a sequence, and its reference values are
+    # implementation dependent (our own draw-by-draw semantics are tested below).
+    def test_continuing(self, *args):
+        pytest.skip("Not applicable: not a sequence (each random(n) is a new Latin "
+                    "hypercube); see test_lhs_fast_forward_like_scipy")
+
+    def test_fast_forward(self, *args):
+        pytest.skip("Not applicable: not a sequence (fast_forward(n) skips one draw, as "
+                    "scipy's LatinHypercube); see test_lhs_fast_forward_like_scipy")
+
+    def test_sample(self, *args):
+        pytest.skip("Not applicable: scipy's TestLHS has no reference sample (the values "
+                    "are implementation dependent); see test_lhs_unscrambled_equals_scipy")
+
+    def test_optimization_not_implemented(self):
+        for name in ("random-cd", "lloyd", "Random-CD"):
+            with pytest.raises(ValueError, match=r"optimization=.* only optimization=None"):
+                self.qmce(2, optimization=name)
+
+    # scipy's TestLHS methods, on our class (scipy's hard-code qmc.LatinHypercube),
+    # for what we support: strength=1, optimization=None.
+    @pytest.mark.parametrize("scramble", [False, True])
+    def test_sample_stratified(self, scramble):
+        rng = np.random.default_rng(37511836202578819870665127532742111260)
+        n, d = 25, 6
+        engine = mq.LatinHypercube(d=d, scramble=scramble, strength=1, rng=rng)
+        sample = engine.random(n=n)
+        assert sample.shape == (n, d)
+        assert engine.num_generated == n
+        expected1d = (np.arange(n) + 0.5) / n
+        expected = np.broadcast_to(expected1d, (d, n)).T
+        assert np.any(sample != expected)
+        sorted_sample = np.sort(sample, axis=0)
+        tol = 0.5 / n if scramble else 0
+        assert_allclose(sorted_sample, expected, atol=tol)
+        assert np.any(sample - expected > tol)
+
+    def test_raises(self):
+        with pytest.raises(ValueError, match=r"strength=3 is not supported.*only "
+                                             r"strength=1"):
+            mq.LatinHypercube(1, strength=3)
+        with pytest.raises(ValueError, match=r"strength=2 is not supported.*only "
+                                             r"strength=1"):
+            mq.LatinHypercube(2, strength=2)
+        with pytest.raises(ValueError, match=r"strength=\[1\] is not supported"):
+            mq.LatinHypercube(2, strength=[1])
+        assert mq.LatinHypercube(2, strength=1).strength == 1
+
+
+def _rows(x):
+    n = len(x)
+    return np.floor(x * n).astype(np.int64)
+
+
+def _assert_latin(x):
+    """Exactly one point in every 1/n row of every dimension."""
+    n, d = x.shape
+    assert x.dtype == np.float64
+    assert np.all(x >= 0) and np.all(x < 1)
+    rows = _rows(x)
+    assert_array_equal(np.sort(rows, axis=0),
+                       np.broadcast_to(np.arange(n)[:, None], (n, d)))
+
+
+@pytest.mark.parametrize("scramble", SCRAMBLE, ids=IDS)
+def test_lhs_every_draw_is_latin_and_new(scramble):
+    for n, d in [(1, 3), (2, 1), (7, 5), (64, 2), (997, 20), (4096, 3)]:
+        e = mq.LatinHypercube(d, scramble=scramble, seed=n)
+        draws = [e.random(n) for _ in range(3)]
+        assert e.num_generated == 3 * n and e.num_draws == 3
+        for x in draws:
+            assert x.shape == (n, d)
+            _assert_latin(x)
+        if n > 2:  # successive draws are new, independent Latin hypercubes
+            assert not np.array_equal(draws[0], draws[1])
+            assert not np.array_equal(draws[1], draws[2])
+            assert not np.array_equal(_rows(draws[0]), _rows(draws[1]))
+        # reset returns to the first draw, and reproduces every following one
+        e.reset()
+        assert e.num_generated == 0 and e.num_draws == 0
+        for x in draws:
+            assert_array_equal(e.random(n), x)
+    # draws of different sizes are Latin hypercubes of their own size
+    e = mq.LatinHypercube(4, scramble=scramble, seed=5)
+    for n in (3, 10, 1, 50):
+        _assert_latin(e.random(n))
+
+
+@pytest.mark.parametrize("n,d", [(1, 1), (2, 3), (10, 4), (25, 6), (1000, 7), (1 << 14, 2)])
+def test_lhs_unscrambled_equals_scipy(n, d):
+    ours = mq.LatinHypercube(d, scramble=False, seed=3).random(n)
+    theirs = qmc.LatinHypercube(d, scramble=False, seed=3).random(n)
+    assert ours.shape == theirs.shape and ours.dtype == theirs.dtype
+    # equal up to the row permutation: the sorted columns are scipy's, bit for bit,
+    # and exactly (i + 0.5) / n
+    assert_array_equal(np.sort(ours, axis=0), np.sort(theirs, axis=0))
+    assert_array_equal(np.sort(ours, axis=0),
+                       np.broadcast_to(((np.arange(n) + 0.5) / n)[:, None], (n, d)))
+
+
+def test_lhs_points_match_mcqcl_points():
+    n, d = 37, 5
+    e = mq.LatinHypercube(d, seed=11, trial=4)
+    assert e.scramble and e.randomize == "none"
+    u = mq.LatinHypercube(d, scramble=False, seed=11, trial=4)
+    assert not u.scramble and u.mcqcl_seed == e.mcqcl_seed
+    for k in range(3):
+        ref = mcqcl.points("latin_hypercube", n, d, seed=e.mcqcl_seed, trial=4 + k)
+        assert_array_equal(e.random(n), ref)
+        # unscrambled: the same rows (the same permutations), centered
+        c = u.random(n)
+        assert_array_equal(_rows(c), _rows(ref))
+        assert_array_equal(c, (np.floor(ref * n) + 0.5) / n)
+
+
+def test_lhs_fast_forward_like_scipy():
+    # scipy's base fast_forward(n) is random(n): one draw skipped, n points counted
+    ref = mq.LatinHypercube(3, seed=8)
+    draws = [ref.random(6) for _ in range(3)]
+    e = mq.LatinHypercube(3, seed=8)
+    assert e.fast_forward(6) is e
+    assert e.num_generated == 6 and e.num_draws == 1
+    assert_array_equal(e.random(6), draws[1])
+    e.fast_forward(0)  # skips nothing, as scipy's random(0)
+    e.random(0)
+    assert_array_equal(e.random(6), draws[2])
+    # the counters follow scipy's for any mix of calls
+    ours, theirs = mq.LatinHypercube(2, seed=1), qmc.LatinHypercube(2, seed=1)
+    for call in [lambda e: e.random(3), lambda e: e.fast_forward(5), lambda e: e.random(0),
+                 lambda e: e.fast_forward(0), lambda e: e.random(),
+                 lambda e: e.integers(4, n=7), lambda e: e.reset()] * 2:
+        call(ours), call(theirs)
+        assert ours.num_generated == theirs.num_generated
+    # and scipy's own check: random(n) after fast_forward(n) is the second draw
+    for cls in (mq.LatinHypercube, qmc.LatinHypercube):
+        a = cls(2, seed=2)
+        a.random(4)
+        second = a.random(4)
+        b = cls(2, seed=2).fast_forward(4)
+        assert_array_equal(b.random(4), second)
+
+
+def test_lhs_small_draws_like_scipy():
+    for scramble in SCRAMBLE:
+        for d, n in [(0, 0), (0, 1), (0, 4), (2, 0), (2, 1), (3, 2)]:
+            ours = mq.LatinHypercube(d, scramble=scramble, seed=1)
+            theirs = qmc.LatinHypercube(d, scramble=scramble, seed=1)
+            x, y = ours.random(n), theirs.random(n)
+            assert x.shape == y.shape == (n, d) and x.dtype == y.dtype
+            assert ours.num_generated == theirs.num_generated == n
+            if not scramble:
+                assert_array_equal(np.sort(x, axis=0), np.sort(y, axis=0))
+        x = mq.LatinHypercube(2, scramble=scramble).random()
+        assert x.shape == (1, 2)
+        if not scramble:
+            assert_array_equal(x, [[0.5, 0.5]])
+
+
+def test_lhs_seeding_and_arguments():
+    cls = mq.LatinHypercube
+    a = cls(3, seed=123).random(16)
+    assert_array_equal(a, cls(3, seed=123).random(16))
+    assert_array_equal(a, cls(3, rng=123).random(16))
+    assert not np.array_equal(a, cls(3, seed=124).random(16))
+    rng = np.random.default_rng(7)
+    xs = [cls(3, seed=rng).random(16) for _ in range(3)]
+    assert not np.array_equal(xs[0], xs[1]) and not np.array_equal(xs[1], xs[2])
+    assert_array_equal(cls(3, rng=np.random.default_rng(7)).random(16), xs[0])
+    assert not np.array_equal(cls(3).random(16), cls(3).random(16))
+    # unscrambled LHS still permutes its rows at random, as scipy's: it follows the seed
+    assert_array_equal(cls(3, scramble=False, seed=1).random(8),
+                       cls(3, scramble=False, seed=1).random(8))
+    assert not np.array_equal(cls(3, scramble=False, seed=1).random(64),
+                              cls(3, scramble=False, seed=2).random(64))
+    with pytest.raises(TypeError, match="multiple values"):
+        cls(2, seed=1, rng=2)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        cls(-1)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        cls(2).random(-1)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        cls(2).fast_forward(-1)
+    with pytest.raises(ValueError, match="not a valid optimization"):
+        cls(2, optimization="toto")
+    with pytest.raises(ValueError, match="At most 4294967295 points"):
+        cls(2).random(2**32)
+    last = cls(2, seed=1, trial=2**32 - 1)
+    last.random(3)
+    with pytest.raises(ValueError, match="Latin hypercubes can be drawn"):
+        last.random(3)
+    with pytest.raises(ValueError, match="Latin hypercubes can be drawn"):
+        last.fast_forward(3)
+    assert last.num_generated == 3
+    assert isinstance(cls(2), qmc.QMCEngine)
+    assert "LatinHypercube" in mq.__all__ and "num_draws=0" in repr(cls(2))
+
+
+@pytest.mark.parametrize("scramble", SCRAMBLE, ids=IDS)
+def test_lhs_qmc_quad_genz(scramble):
+    d = 4
+    for name, difficulty in [("genz_gaussian", 3.0), ("genz_oscillatory", 1.0)]:
+        a, u = genz.broadcast_params(name, d, difficulty, 0.4)
+        exact = genz.exact(name, a, u)
+
+        def f(x):  # qmc_quad passes x of shape (d, n_points), or (d,) for one point
+            return genz.evaluate(name, np.atleast_2d(np.asarray(x).T), a, u)
+
+        qrng = mq.LatinHypercube(d, scramble=scramble, seed=2026)
+        res = qmc_quad(f, np.zeros(d), np.ones(d), n_estimates=16, n_points=1024,
+                       qrng=qrng)
+        assert 0 < res.standard_error < 0.01 * abs(exact)
+        assert abs(res.integral - exact) < 4 * res.standard_error
+        res2 = qmc_quad(f, np.zeros(d), np.ones(d), n_estimates=16, n_points=1024,
+                        qrng=mq.LatinHypercube(d, scramble=scramble, seed=2026))
+        assert res2.integral == res.integral
+        # the replicates qmc_quad builds, as scipy's: scrambled, same trial and device
+        rebuilt = mq.LatinHypercube(seed=np.random.default_rng(0), **qrng._init_quad)
+        assert rebuilt.scramble and rebuilt.trial == qrng.trial
