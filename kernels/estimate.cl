@@ -13,6 +13,14 @@
  */
 #include "mcq_common.h"
 
+/* Channels: sums per sample. 1 (the estimate) unless the integrand layer defines more
+ * (a control variate with an estimated coefficient sums f, g, f g and g^2) and the
+ * function mcq_integrand_channels(x, params, out[MCQ_K]). Channel q of trial t is row
+ * t * MCQ_K + q of the partial and prefix arrays, so the host adds rows alike. */
+#ifndef MCQ_K
+#define MCQ_K 1
+#endif
+
 /* Samples at local offsets [k, end) of every lane, in order, into the lanes' sums; the
  * stream steps after each sample (to end at most, which may be MCQ_BLOCK). With `masked`
  * (a constant at each call, so the check folds away where it is false), lanes add 0 for
@@ -25,12 +33,20 @@ MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const
         const mcq_ulong i = i0 + k;
         mcq_real x[MCQ_D];
         mcq_stream_point(st, i, x, ctx);
-        mcq_real f = mcq_integrand(x, params);
-#ifdef MCQ_SAMPLER_WEIGHTED
-        f *= mcq_stream_weight(st);  /* quadrature: N w_i, see sampler_tensor.h */
+        mcq_real f[MCQ_K];
+#if MCQ_K == 1
+        f[0] = mcq_integrand(x, params);
+#else
+        mcq_integrand_channels(x, params, f);
 #endif
-        if (masked) f = mcq_select_real((mcq_real)0.0, f, (mcq_mask)(i < n_total));
-        mcq_neumaier_add(s, c, f);
+#pragma unroll
+        for (uint q = 0; q < MCQ_K; ++q) {
+#ifdef MCQ_SAMPLER_WEIGHTED
+            f[q] *= mcq_stream_weight(st);  /* quadrature: N w_i, see sampler_tensor.h */
+#endif
+            if (masked) f[q] = mcq_select_real((mcq_real)0.0, f[q], (mcq_mask)(i < n_total));
+            mcq_neumaier_add(&s[q], &c[q], f[q]);
+        }
         mcq_stream_next(st, k + 1, ctx);
     }
 }
@@ -44,8 +60,8 @@ __kernel void mcq_estimate(
     const ulong strata_k,          /* strata per axis (jittered), else 0 */
     __global const ulong *table,   /* sampler tables */
     __global const double *params, /* integrand parameters */
-    __global double *partials,     /* [trial][n_blocks][2]: block sum, compensation */
-    __global double *prefix)       /* [trial][MCQ_LOG2_BLOCK][2]: block 0 at 2^p points */
+    __global double *partials,     /* [trial][channel][n_blocks][2]: sum, compensation */
+    __global double *prefix)       /* [trial][channel][MCQ_LOG2_BLOCK][2]: block 0 at 2^p */
 {
     const uint g = get_global_id(0);
     const uint t = get_global_id(1);
@@ -65,11 +81,13 @@ __kernel void mcq_estimate(
 
     mcq_stream st;
     mcq_stream_begin(&st, i0, &ctx);
-    mcq_real s = (mcq_real)0.0, c = (mcq_real)0.0;
+    mcq_real s[MCQ_K], c[MCQ_K];
+#pragma unroll
+    for (uint q = 0; q < MCQ_K; ++q) s[q] = c[q] = (mcq_real)0.0;
     const ulong remaining = n_total - first_index;
     if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {
         /* Every lane's block is whole and nothing is recorded: the hot loop. */
-        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, &s, &c, &ctx, params);
+        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, s, c, &ctx, params);
     } else {
         /* Block 0 (which records its sum after 2^p samples, p < MCQ_LOG2_BLOCK) and the
          * work-item that holds n_total: in segments [2^(p-1), 2^p), masked. */
@@ -78,32 +96,38 @@ __kernel void mcq_estimate(
         for (uint p = 0; k < steps; ++p) {
             const bool record = record_prefix && p < MCQ_LOG2_BLOCK;
             const uint end = (record && (1u << p) < steps) ? (1u << p) : steps;
-            mcq_accumulate(&st, i0, k, end, true, n_total, &s, &c, &ctx, params);
+            mcq_accumulate(&st, i0, k, end, true, n_total, s, c, &ctx, params);
             k = end;
             if (record && k == (1u << p)) {
-                __global double *out = prefix + ((size_t)t * MCQ_LOG2_BLOCK + p) * 2;
+                for (uint q = 0; q < MCQ_K; ++q) {
+                    __global double *out =
+                        prefix + (((size_t)t * MCQ_K + q) * MCQ_LOG2_BLOCK + p) * 2;
 #if MCQ_W == 1
-                out[0] = s; out[1] = c;
+                    out[0] = s[q]; out[1] = c[q];
 #else
-                out[0] = s.s0; out[1] = c.s0;
+                    out[0] = s[q].s0; out[1] = c[q].s0;
 #endif
+                }
             }
         }
     }
 
-    double sl[MCQ_W], cl[MCQ_W];
+    for (uint q = 0; q < MCQ_K; ++q) {
+        double sl[MCQ_W], cl[MCQ_W];
 #if MCQ_W == 1
-    sl[0] = s; cl[0] = c;
+        sl[0] = s[q]; cl[0] = c[q];
 #else
-    MCQ_CAT(vstore, MCQ_W)(s, 0, sl);
-    MCQ_CAT(vstore, MCQ_W)(c, 0, cl);
+        MCQ_CAT(vstore, MCQ_W)(s[q], 0, sl);
+        MCQ_CAT(vstore, MCQ_W)(c[q], 0, cl);
 #endif
-    for (uint l = 0; l < MCQ_W; ++l) {
-        const ulong b = first_block + l - block_first;
-        if (b < n_blocks) {
-            __global double *out = partials + ((size_t)t * n_blocks + b) * 2;
-            out[0] = sl[l];
-            out[1] = cl[l];
+        for (uint l = 0; l < MCQ_W; ++l) {
+            const ulong b = first_block + l - block_first;
+            if (b < n_blocks) {
+                __global double *out =
+                    partials + (((size_t)t * MCQ_K + q) * n_blocks + b) * 2;
+                out[0] = sl[l];
+                out[1] = cl[l];
+            }
         }
     }
 }

@@ -11,20 +11,25 @@
 #ifndef MCQ_D
 #error "integrand_genz.h needs the compile-time dimension MCQ_D"
 #endif
+/* The integrand's dimension: the point's, unless an estimator (mcqcl/estimators.py)
+ * composes it with a warp and defines it. */
+#ifndef MCQ_XD
+#define MCQ_XD MCQ_D
+#endif
 
 MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 {
     __global const double *a = prm;
-    __global const double *u = prm + MCQ_D;
+    __global const double *u = prm + MCQ_XD;
 #if defined(MCQ_GENZ_OSCILLATORY)
     mcq_real s = (mcq_real)(2.0 * M_PI * u[0]);
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    for (uint j = 0; j < MCQ_XD; ++j) s += a[j] * x[j];
     return cos(s);
 #elif defined(MCQ_GENZ_PRODUCT_PEAK)
     mcq_real p = (mcq_real)1.0;
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) {
+    for (uint j = 0; j < MCQ_XD; ++j) {
         mcq_real t = x[j] - u[j];
         p *= 1.0 / (1.0 / (a[j] * a[j]) + t * t);
     }
@@ -32,12 +37,12 @@ MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 #elif defined(MCQ_GENZ_CORNER_PEAK)
     mcq_real s = (mcq_real)1.0;
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    for (uint j = 0; j < MCQ_XD; ++j) s += a[j] * x[j];
     /* s^-(d+1) by repeated squaring (the exponent is a compile-time constant) and one
      * division: pown() is an out-of-line call on PoCL, 4x slower here. */
     mcq_real p = (mcq_real)1.0;
 #pragma unroll
-    for (uint e = MCQ_D + 1; e != 0; e >>= 1) {
+    for (uint e = MCQ_XD + 1; e != 0; e >>= 1) {
         if (e & 1) p *= s;
         s *= s;
     }
@@ -45,7 +50,7 @@ MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 #elif defined(MCQ_GENZ_GAUSSIAN)
     mcq_real s = (mcq_real)0.0;
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) {
+    for (uint j = 0; j < MCQ_XD; ++j) {
         mcq_real t = x[j] - u[j];
         s += (a[j] * a[j]) * (t * t);
     }
@@ -53,14 +58,14 @@ MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 #elif defined(MCQ_GENZ_CONTINUOUS)
     mcq_real s = (mcq_real)0.0;
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * mcq_fabs(x[j] - u[j]);
+    for (uint j = 0; j < MCQ_XD; ++j) s += a[j] * mcq_fabs(x[j] - u[j]);
     return mcq_exp(-s);
 #elif defined(MCQ_GENZ_DISCONTINUOUS)
     mcq_real s = (mcq_real)0.0;
     MCQ_UNROLL_D
-    for (uint j = 0; j < MCQ_D; ++j) s += a[j] * x[j];
+    for (uint j = 0; j < MCQ_XD; ++j) s += a[j] * x[j];
     mcq_mask inside = (mcq_mask)(x[0] <= u[0]);
-#if MCQ_D >= 2
+#if MCQ_XD >= 2
     inside &= (mcq_mask)(x[1] <= u[1]);
 #endif
     return mcq_select_real((mcq_real)0.0, mcq_exp(s), inside);

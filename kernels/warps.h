@@ -12,7 +12,7 @@
  *
  * Families:
  *  - inversion: exponential, affine (the simplest change of variables), normal (Wichura
- *    1988, AS241), tabulated piecewise-constant 1-D pdf;
+ *    1988, AS241), power (a x^(a-1) family on [0, 1)), tabulated piecewise-constant 1-D pdf;
  *  - transformation: disk_polar, concentric_disk (Shirley & Chiu 1997), uniform and
  *    cosine hemisphere, uniform sphere, uniform cone;
  *  - rejection: disk_rejection (the unit disk from candidates in the square) and
@@ -192,6 +192,52 @@ MCQ_INLINE mcq_real mcq_normal_pdf(mcq_real x)
 MCQ_INLINE mcq_real mcq_invert_normal(mcq_real x)
 {
     return mcq_clamp_unit(0.5 * erfc(-x * MCQ_SQRT1_2));
+}
+
+/* ---- power: density (a + 1) x^a on [0, 1), a > -1 ------------------------------------
+ * The CDF is x^(a+1), so x = u^(1/(a+1)) (clamped below one: for u near one the root can
+ * round up to 1). a < 0 puts mass near 0 (the pdf is infinite at x = 0, reached only
+ * by u = 0 exactly), a > 0 near 1. A proposal of this family for f(x) = x^b on [0, 1]
+ * has finite variance iff 2b - a > -1: the lecture's "a bad pdf makes it infinite". */
+/* log x for x >= 0, lane-exact (no vector log builtin, whose lanes differ from the scalar
+ * log by an ulp on PoCL): x = m 2^e with m in [1/2, 1), log x = e ln 2 + log1p(m - 1),
+ * m - 1 exact (Sterbenz). Subnormals are scaled by 2^100 first. 0 gives -inf. */
+MCQ_INLINE mcq_real mcq_log_(mcq_real x)
+{
+    const mcq_mask tiny = (mcq_mask)(x < 0x1p-1000);
+    const mcq_real xs = mcq_select_real(x, x * 0x1p+100, tiny);
+    const mcq_long bits = mcq_as_long(xs);
+    const mcq_long e = ((bits >> 52) & (mcq_long)0x7ffL) - (mcq_long)1022L;
+    const mcq_real m = mcq_as_real((bits & (mcq_long)0x800fffffffffffffL)
+                                   | (mcq_long)0x3fe0000000000000L);
+    const mcq_real k = mcq_convert_real_long(e) - mcq_select_real((mcq_real)0.0,
+                                                                  (mcq_real)100.0, tiny);
+    const mcq_real r = k * MCQ_LN2_HI + (log1p(m - 1.0) + k * MCQ_LN2_LO);
+    return mcq_select_real(r, (mcq_real)(-INFINITY), (mcq_mask)(x == 0.0));
+}
+
+/* x^e for x >= 0 as exp(e log x): x = 0 gives 0 (e > 0) or inf (e < 0), e = 0 gives 1.
+ * Inline exp and log (mcq_exp, mcq_log_): PoCL's vector pow gave wrong lanes here. */
+MCQ_INLINE mcq_real mcq_pow_(mcq_real x, double e)
+{
+    const mcq_real v = mcq_exp(e * mcq_log_(x));
+    return e == 0.0 ? (mcq_real)1.0 : v;
+}
+
+MCQ_INLINE mcq_real mcq_sample_power(mcq_real u, double a)
+{
+    return mcq_clamp_unit(mcq_pow_(u, 1.0 / (a + 1.0)));
+}
+
+MCQ_INLINE mcq_real mcq_power_pdf(mcq_real x, double a)
+{
+    const mcq_mask inside = (mcq_mask)(x >= 0.0) & (mcq_mask)(x < 1.0);
+    return mcq_select_real((mcq_real)0.0, (a + 1.0) * mcq_pow_(x, a), inside);
+}
+
+MCQ_INLINE mcq_real mcq_invert_power(mcq_real x, double a)
+{
+    return mcq_clamp_unit(mcq_pow_(x, a + 1.0));
 }
 
 /* ---- tabulated piecewise-constant pdf on [0, 1) --------------------------------------

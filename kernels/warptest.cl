@@ -20,6 +20,7 @@
 #define MCQ_WARP_COSINE_HEMISPHERE 6
 #define MCQ_WARP_UNIFORM_SPHERE 7
 #define MCQ_WARP_UNIFORM_CONE 8        /* p0 = cos_theta_max */
+#define MCQ_WARP_POWER 9               /* p0 = exponent a */
 
 #if MCQ_W == 1
 #define MCQ_LOAD(p, g) ((p)[g])
@@ -39,6 +40,7 @@ MCQ_INLINE mcq_real mcq_warptest_pdf_(uint which, double p0, double p1, mcq_vec3
     switch (which) {
     case MCQ_WARP_EXPONENTIAL: return mcq_exponential_pdf(w.x, p0);
     case MCQ_WARP_AFFINE: return mcq_affine_pdf(w.x, p0, p1);
+    case MCQ_WARP_POWER: return mcq_power_pdf(w.x, p0);
     case MCQ_WARP_NORMAL: return mcq_normal_pdf(w.x);
     case MCQ_WARP_DISK_POLAR: return mcq_disk_polar_pdf(d);
     case MCQ_WARP_CONCENTRIC_DISK: return mcq_concentric_disk_pdf(d);
@@ -81,6 +83,7 @@ __kernel void mcq_warp_apply(const uint which,               /* MCQ_WARP_* */
     switch (which) {
     case MCQ_WARP_EXPONENTIAL: w = mcq_vec3_from_x_(mcq_sample_exponential(u0, p0)); break;
     case MCQ_WARP_AFFINE: w = mcq_vec3_from_x_(mcq_sample_affine(u0, p0, p1)); break;
+    case MCQ_WARP_POWER: w = mcq_vec3_from_x_(mcq_sample_power(u0, p0)); break;
     case MCQ_WARP_NORMAL: w = mcq_vec3_from_x_(mcq_sample_normal(u0)); break;
     case MCQ_WARP_DISK_POLAR: w = mcq_vec3_from_disk_(mcq_sample_disk_polar(u0, u1)); break;
     case MCQ_WARP_CONCENTRIC_DISK:
@@ -116,6 +119,7 @@ __kernel void mcq_warp_invert(const uint which, const double p0, const double p1
     switch (which) {
     case MCQ_WARP_EXPONENTIAL: r.x = mcq_invert_exponential(w.x, p0); break;
     case MCQ_WARP_AFFINE: r.x = mcq_invert_affine(w.x, p0, p1); break;
+    case MCQ_WARP_POWER: r.x = mcq_invert_power(w.x, p0); break;
     case MCQ_WARP_NORMAL: r.x = mcq_invert_normal(w.x); break;
     case MCQ_WARP_DISK_POLAR: r = mcq_invert_disk_polar(d); break;
     case MCQ_WARP_CONCENTRIC_DISK: r = mcq_invert_concentric_disk(d); break;

@@ -15,7 +15,7 @@ from .device import get_device
 from .registry import SAMPLERS, Design, McqclError, resolve_integrand
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
-                 "estimate", "exact", "error", "seconds"]
+                 "estimate", "exact", "error", "seconds", "estimator"]
 
 
 def _sampler(name: str):
@@ -81,19 +81,24 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
 
 
 def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: str = "none",
-             seed: int = 0, device=None, lanes: int = engine.DEFAULT_LANES,
+             seed: int = 0, device=None, estimator=None, lanes: int = engine.DEFAULT_LANES,
              max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1) -> pd.DataFrame:
-    """Per-trial estimates of an integral over [0, 1]^d at every N of a ladder.
+    """Per-trial estimates of an integral at every N of a ladder.
 
     Parameters
     ----------
     integrand : str or dict
         A family with parameters, e.g. ``{"name": "genz_gaussian", "a": 5.0, "u": 0.5}``,
-        or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``.
+        or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``,
+        optionally on another ``domain`` (``{"expr": "x[2]", "domain": "hemisphere",
+        "exact": math.pi}``: the integral of cos(theta) over the hemisphere in solid
+        angle; see :data:`mcqcl.estimators.DOMAINS`).
     sampler : str
         A sampler name (``mcqcl list``).
     d : int
-        Dimension.
+        Dimension of the integrand's domain (the cube's d; 2 for the disk, hemisphere
+        and sphere, 1 for the half line). The sampler's points have the dimension the
+        estimator needs (e.g. 2 d for multi-sample MIS of two strategies).
     n : int or list of int
         Sample sizes. Extensible samplers (random, halton, sobol, lattice) compute every N
         in one pass to max(N) when the N are powers of two (other N cost a pass each);
@@ -103,29 +108,42 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         Independent randomizations (trial t uses the randomization of (seed, t)).
     randomize, seed : str, int
         As in :func:`points`.
+    estimator : str or dict, optional
+        How points become samples (:mod:`mcqcl.estimators`): ``"mc"`` (default),
+        ``{"type": "is", "warp": "cosine_hemisphere"}``, ``{"type": "mis", "strategies":
+        [...], "heuristic": "power"}``, ``{"type": "control_variate", "g": {"expr": ...,
+        "exact": ...}, "coefficient": "optimal"}``, ``"antithetic"``. Overrides an
+        ``estimator`` key of the integrand spec.
     lanes, max_blocks_per_launch, local_size :
         Launch geometry; results are bit-identical whatever their values.
 
     Returns
     -------
     pandas.DataFrame with one row per N and trial and the columns ``sampler, randomize,
-    integrand, d, n, n_requested, trial, estimate, exact, error, seconds``. ``seconds`` is
-    the fused pass time attributed to the estimate: pass time x N / N_pass / trials.
+    integrand, d, n, n_requested, trial, estimate, exact, error, seconds, estimator``.
+    ``seconds`` is the fused pass time attributed to the estimate: pass time x N / N_pass
+    / trials.
     """
     s = _sampler(sampler)
     s.check_randomize(randomize)
     d = _int(d, "d", 1)
-    s.check_d(d)
     trials = _int(trials, "trials", 1)
     ns = [n] if isinstance(n, numbers.Integral) else list(n)
     if not ns:
         raise McqclError("n: expected at least one sample size")
     ns = [_int(v, "n", 1) for v in ns]
-    f = resolve_integrand(integrand, d)
+    spec = {"name": integrand} if isinstance(integrand, str) else integrand
+    if estimator is not None:
+        if not isinstance(spec, dict):
+            raise McqclError(f"integrand: expected a name or a mapping, got {spec!r}")
+        spec = dict(spec, estimator=estimator)
+    f = resolve_integrand(spec, d)
+    D = point_dim(spec, f, d)
+    s.check_d(D)
     dev = get_device(device)
 
     # requested N -> the design actually used; then group the N used into passes.
-    used = {req: s.design(req, d) if s.grid else Design(0, req, req) for req in ns}
+    used = {req: s.design(req, D) if s.grid else Design(0, req, req) for req in ns}
     results: dict[int, tuple[np.ndarray, float]] = {}
     todo = sorted({u.n for u in used.values()})
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
@@ -133,18 +151,39 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     while todo:
         n_pass = todo[-1]
         design = next(u for u in used.values() if u.n == n_pass)
-        res = engine.run_pass(dev, sampler, randomize, f, d, n_pass, trials, seed,
+        res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,
                               strata_k=design.k, design_table=design.table,
                               report_powers=s.extensible, **geometry)
         for n_got, sums in res.sums.items():
             if n_got in todo:
-                results[n_got] = (sums / n_got, res.seconds * n_got / n_pass / trials)
+                results[n_got] = (f.estimates(sums, n_got),
+                                  res.seconds * n_got / n_pass / trials)
                 todo.remove(n_got)
+    return trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
+                      results, trials)
+
+
+def point_dim(spec, f, d: int) -> int:
+    """The sampler's dimension for integrand ``f`` at domain dimension d (checked)."""
+    domain = spec.get("domain", "cube") if isinstance(spec, dict) else "cube"
+    if domain != "cube":
+        from .estimators import DOMAINS
+
+        dom = DOMAINS[domain]
+        if d != dom.uniforms:
+            raise McqclError(f"d: the {domain} domain has dimension {dom.uniforms}, got {d}")
+    return f.dim if f.dim is not None else d
+
+
+def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int],
+               results: dict[int, tuple[np.ndarray, float]], trials: int) -> pd.DataFrame:
+    """The rows of :func:`estimate` from per-N estimates: ``used`` maps each requested N
+    to the N of its design, ``results`` each N used to (estimates per trial, seconds)."""
     rows = []
     for req in ns:
-        n_used = used[req].n
+        n_used = used[req]
         est, sec = results[n_used]
         for t in range(trials):
             rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,
-                         est[t] - f.exact, sec))
+                         est[t] - f.exact, sec, f.estimator))
     return pd.DataFrame(rows, columns=TRIAL_COLUMNS)

@@ -1,4 +1,5 @@
-"""The ``mcqcl`` command line: run, check, list, devices, points, source."""
+"""The ``mcqcl`` command line: run, check, list, devices, points, quality, plot-points,
+plot-spectrum, source."""
 from __future__ import annotations
 
 import argparse
@@ -177,6 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--device")
     q.add_argument("--out", help="also write the table as CSV")
     q.set_defaults(func=_cmd_quality)
+
+    from .cli_plots import add_commands as add_plot_commands
+
+    add_plot_commands(sub)  # plot-points, plot-spectrum
 
     s = sub.add_parser("source", help="print the generated kernel source of a cell")
     s.add_argument("study")

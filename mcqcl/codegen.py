@@ -8,6 +8,7 @@ program text is complete (PoCL's cache keys on it, and ``mcqcl source`` can prin
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import re
@@ -86,7 +87,7 @@ class Variant:
         return out
 
     def source(self) -> str:
-        lines = [f"/* mcqcl variant: {self!r} */"]
+        lines = [f"/* mcqcl variant: {self.describe()} */"]
         lines += [f"#define {k} {v}" for k, v in self.defines().items()]
         if self.integrand is not None and self.integrand[2] is not None:
             lines.append(f"#define MCQ_USER_EXPR ({self.integrand[2]})")
@@ -104,6 +105,15 @@ class Variant:
         else:
             raise ValueError(self.kernel)
         return "\n".join(lines) + "\n" + "\n".join(body)
+
+    def describe(self) -> str:
+        """The variant in one line (generated integrand code by its hash)."""
+        integrand = self.integrand
+        if integrand is not None and integrand[3] is not None:
+            digest = hashlib.sha256(integrand[3].encode()).hexdigest()[:12]
+            integrand = integrand[:3] + (f"<generated {digest}>",)
+        text = repr(dataclasses.replace(self, integrand=integrand))
+        return text.replace("*/", "* /")
 
     def key(self) -> tuple:
         return (kernels_version(), self)

@@ -16,6 +16,8 @@ from typing import Any
 
 import yaml
 
+from .estimators import DOMAINS
+from .estimators import normalize as normalize_estimator
 from .registry import (INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, McqclError,
                        resolve_integrand)
 
@@ -33,17 +35,26 @@ TOP_KEYS = {
     "dims": "list of dimensions (default [2])",
     "samplers": "list of samplers: a name, or {name, randomize, dims, trials, n}",
     "integrands": "list of integrands: a name, {name, a, u, dims, trials, n}, or "
-                  "{name, expr, exact, dims, trials, n}",
+                  "{name, expr, exact, domain, dims, trials, n}; any may add "
+                  "estimator or estimators",
+    "estimators": "list of estimators applied to every integrand without its own "
+                  "(default [mc]); see mcqcl.estimators: mc, is, mis, control_variate, "
+                  "antithetic",
+    "estimator": "one estimator for every integrand (instead of 'estimators')",
     "fit": "slope-fit window {n_min, n_max} (optional)",
     "expect": "list of slope expectations checked by 'mcqcl check'",
     "targets": "RMSE targets of the accuracy-vs-time table (default [1e-2, 1e-3, 1e-4])",
     "executor": "where the cells run: {type: local} (default, in-process) or {type: dask, "
                 "address: tcp://host:8786 | local:N, unit_samples}",
+    "metrics": "point-set discrepancies written to quality.csv after the cells: a list of "
+               "l2_star, centered, wrap_around, mixture (default none; see mcqcl.metrics)",
+    "metrics_max_n": "largest N whose discrepancies 'metrics' computes (default 8192)",
+    "metrics_trials": "most trial point sets 'metrics' measures per N (default 16)",
 }
 ENTRY_OVERRIDES = ("dims", "trials", "n")
 SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES
-EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d")
-EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above")
+EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d", "estimator")
+EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
 DEFAULT_TRIALS = 16
 DEFAULT_TARGETS = [1e-2, 1e-3, 1e-4]
 EXECUTOR_TYPES = ("local", "dask")
@@ -131,10 +142,20 @@ class Cell:
     ns: tuple[int, ...]
     integrand_spec: dict = field(compare=False, hash=False)
     deterministic: bool = False
+    estimator: str = "mc"
+    """The estimator's label (trials.csv column ``estimator``)."""
+    point_d: int = 0
+    """The sampler's dimension (an estimator may need more uniforms than d); 0: d."""
 
     @property
     def key(self) -> tuple:
-        return (self.sampler, self.randomize, self.integrand, self.d)
+        if self.estimator == "mc":
+            return (self.sampler, self.randomize, self.integrand, self.d)
+        return (self.sampler, self.randomize, self.integrand, self.d, self.estimator)
+
+    @property
+    def sampler_d(self) -> int:
+        return self.point_d or self.d
 
     @property
     def cell_id(self) -> str:
@@ -142,6 +163,9 @@ class Cell:
                           sort_keys=True, default=str)
         h = hashlib.sha256(blob.encode()).hexdigest()[:10]
         name = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in self.integrand)
+        if self.estimator != "mc":
+            name += "-" + "".join(ch if ch.isalnum() or ch in "-_" else "_"
+                                  for ch in self.estimator)[:40]
         return f"{self.sampler}-{self.randomize}-{name}-d{self.d}-{h}"
 
     @property
@@ -167,12 +191,14 @@ class Study:
     source: str = ""
     cells: list[Cell] = field(default_factory=list)
     executor: dict = field(default_factory=lambda: {"type": "local"})
+    metrics: dict = field(default_factory=dict)  # mcqcl.metrics.metrics_spec
 
     def resolved(self) -> dict:
         return {"name": self.name, "description": self.description, "seed": self.seed,
                 "trials": self.trials, "n": self.ns, "dims": self.dims,
                 "samplers": self.samplers, "integrands": self.integrands, "fit": self.fit,
-                "expect": self.expect, "targets": self.targets}
+                "expect": self.expect, "targets": self.targets,
+                **({"metrics": self.metrics} if self.metrics else {})}
 
 
 def load_study(path: str | Path) -> Study:
@@ -217,14 +243,53 @@ def _sampler_entry(raw, i: int) -> dict:
     return entry
 
 
+# ---- scene integrands (issue 7, mcqcl/scene.py) -----------------------------------------
+def _scene_entry(entry: dict, path: str, i: int) -> dict:
+    """{name, scene, strategy, reference, trials, n}: validated without the device. The
+    strategy is the scene's estimator, so study-wide estimators do not apply to it."""
+    from .scene import check_entry
+
+    try:
+        check_entry(entry, path)
+    except McqclError as exc:
+        raise StudyError(str(exc)) from None
+    entry.setdefault("name", f"scene{i}")
+    entry["estimators"] = [{"type": "mc"}]
+    return entry
+
+
+def _scene_dims(g: dict, gpath: str) -> list[int] | None:
+    """[the fixed dimension] of a scene entry (the uniforms one sample of its strategy
+    uses; the study's dims do not apply), None for any other entry."""
+    if "scene" not in g:
+        return None
+    from .scene import entry_dim
+
+    try:
+        return [entry_dim({k: v for k, v in g.items() if k != "estimators"}, gpath)]
+    except McqclError as exc:
+        raise StudyError(str(exc)) from None
+# ---- end of scene integrands ---------------------------------------------------------------
+
+
 def _integrand_entry(raw, i: int) -> dict:
     path = f"integrands[{i}]"
     entry = {"name": raw} if isinstance(raw, str) else raw
     if not isinstance(entry, dict):
         raise _err(path, f"expected an integrand name or a mapping, got {raw!r}")
     entry = dict(entry)
+    if "scene" in entry:
+        return _scene_entry(entry, path, i)
+    _estimator_keys(entry, path)
     if "expr" in entry:
-        _check_keys(entry, ("name", "expr", "exact") + ENTRY_OVERRIDES, path)
+        _check_keys(entry, ("name", "expr", "exact", "domain") + ESTIMATOR_KEYS
+                    + ENTRY_OVERRIDES, path)
+        if "domain" in entry and entry["domain"] not in DOMAINS:
+            raise _err(f"{path}.domain", f"unknown domain {entry['domain']!r}; choose one "
+                       f"of {', '.join(DOMAINS)}")
+        if entry.get("domain", "cube") != "cube" and "dims" in entry:
+            raise _err(f"{path}.dims", f"the {entry['domain']} domain has a fixed "
+                       f"dimension ({DOMAINS[entry['domain']].uniforms}); drop 'dims'")
         entry.setdefault("name", f"expr{i}")
         if not isinstance(entry["name"], str):
             raise _err(f"{path}.name", f"expected a string, got {entry['name']!r}")
@@ -237,8 +302,30 @@ def _integrand_entry(raw, i: int) -> dict:
     if name not in INTEGRAND_FAMILIES:
         raise _err(f"{path}.name", f"unknown integrand {name!r}; choose one of "
                    f"{', '.join(INTEGRAND_FAMILIES)}, or give an 'expr'")
-    _check_keys(entry, ("name", *INTEGRAND_FAMILIES[name].params) + ENTRY_OVERRIDES, path)
+    _check_keys(entry, ("name", *INTEGRAND_FAMILIES[name].params) + ESTIMATOR_KEYS
+                + ENTRY_OVERRIDES, path)
     return entry
+
+
+ESTIMATOR_KEYS = ("estimator", "estimators")
+
+
+def _estimator_keys(entry: dict, path: str) -> None:
+    """``estimator: X`` and ``estimators: [X, ...]`` (not both) as a validated list."""
+    if "estimator" in entry and "estimators" in entry:
+        raise _err(path, "give 'estimator' or 'estimators', not both")
+    if "estimator" in entry:
+        entry["estimators"] = [entry.pop("estimator")]
+    if "estimators" not in entry:
+        return
+    raw = entry["estimators"]
+    if not isinstance(raw, list) or not raw:
+        raise _err(f"{path}.estimators", "expected a non-empty list of estimators")
+    try:
+        entry["estimators"] = [normalize_estimator(e, f"{path}.estimators[{i}]")
+                               for i, e in enumerate(raw)]
+    except McqclError as exc:
+        raise StudyError(str(exc)) from None
 
 
 def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
@@ -256,15 +343,27 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
         if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
                 and v[0] <= v[1]):
             raise _err(f"{path}.slope", f"expected [low, high] with low <= high, got {v!r}")
+    elif c == "heavy_tail":
+        if not isinstance(v, bool):
+            raise _err(f"{path}.heavy_tail", f"expected true or false, got {v!r}")
+    elif c == "status":
+        from .analysis import FIT_STATUSES
+        vs = [v] if isinstance(v, str) else v
+        if not (isinstance(vs, list) and vs and all(x in FIT_STATUSES for x in vs)):
+            raise _err(f"{path}.status", f"expected a fit status or a list of them, got "
+                       f"{v!r}; choose from {', '.join(FIT_STATUSES)}")
     elif not _is_num(v):
         raise _err(f"{path}.{c}", f"expected a number, got {v!r}")
     if "use" in raw and raw["use"] not in ("ci", "point"):
         raise _err(f"{path}.use", f"expected 'ci' or 'point', got {raw['use']!r}")
     names = {"sampler": {s["name"] for s in samplers},
              "randomize": {s["randomize"] for s in samplers},
-             "integrand": {g["name"] for g in integrands}, "d": set(dims)}
+             "integrand": {g["name"] for g in integrands},
+             "d": set(dims) | {DOMAINS[g["domain"]].uniforms for g in integrands
+                               if g.get("domain", "cube") != "cube"}}
+    # (estimator labels are known once the cells are planned: not checked here)
     for sel in EXPECT_SELECTORS:
-        if sel in raw and raw[sel] not in names[sel]:
+        if sel in raw and sel in names and raw[sel] not in names[sel]:
             raise _err(f"{path}.{sel}", f"{raw[sel]!r} matches nothing in this study; "
                        f"choose one of {', '.join(map(str, sorted(names[sel], key=str)))}")
     return dict(raw)
@@ -350,6 +449,11 @@ def parse_study(data: Any) -> Study:
         raise _err("integrands", "expected a non-empty list")
     samplers = [_sampler_entry(s, i) for i, s in enumerate(data["samplers"])]
     integrands = [_integrand_entry(g, i) for i, g in enumerate(data["integrands"])]
+    top = {k: data[k] for k in ESTIMATOR_KEYS if k in data}
+    _estimator_keys(top, "")
+    if "estimators" in top:
+        for g in integrands:
+            g.setdefault("estimators", top["estimators"])
     seen = set()
     for i, g in enumerate(integrands):
         if g["name"] in seen:
@@ -379,6 +483,9 @@ def parse_study(data: Any) -> Study:
                   targets=[float(t) for t in targets], description=description,
                   executor=executor)
     study.cells = plan_cells(study)
+    from .metrics import metrics_spec  # (mcqcl.metrics imports this module)
+
+    study.metrics = metrics_spec(data, ns)
     return study
 
 
@@ -402,26 +509,46 @@ def plan_cells(study: Study) -> list[Cell]:
             if deterministic:
                 trials = 1  # a deterministic point set: every trial would be the same
             ns = tuple(n for n in s_ns if n in g_ns)
-            for d in (x for x in s_dims if x in g_dims):
-                try:
-                    sampler.check_d(d, f"{spath} at d={d}")
-                    spec = {k: v for k, v in g.items() if k not in ENTRY_OVERRIDES}
-                    resolve_integrand(spec, d, gpath)
-                    if sampler.grid:
-                        for n in ns:
-                            try:
-                                sampler.design(n, d)
-                            except McqclError as exc:
-                                raise StudyError(f"{spath}.n: {exc}") from None
-                except StudyError:
-                    raise
-                except McqclError as exc:
-                    raise StudyError(str(exc)) from None
-                if ns:
-                    cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials, ns,
-                                      spec, deterministic))
+            domain = g.get("domain", "cube")
+            # A domain other than the cube has its own dimension, whatever the dims axis.
+            ds = ([DOMAINS[domain].uniforms] if domain != "cube"
+                  else _scene_dims(g, gpath) or [x for x in s_dims if x in g_dims])
+            base = {k: v for k, v in g.items()
+                    if k not in ENTRY_OVERRIDES and k != "estimators"}
+            for d in ds:
+                for ei, est in enumerate(g.get("estimators") or [None]):
+                    spec = dict(base) if est is None or est == {"type": "mc"} and \
+                        domain == "cube" else dict(base, estimator=est)
+                    epath = f"{gpath}.estimators[{ei}]" if est is not None else gpath
+                    try:
+                        f = resolve_integrand(spec, d, gpath)
+                        D = f.dim or d
+                        sampler.check_d(D, f"{spath} at d={D}")
+                        if sampler.grid:
+                            for n in ns:
+                                try:
+                                    sampler.design(n, D)
+                                except McqclError as exc:
+                                    raise StudyError(f"{spath}.n: {exc}") from None
+                    except StudyError:
+                        raise
+                    except McqclError as exc:
+                        raise StudyError(f"{epath}: {exc}" if est is not None
+                                         else str(exc)) from None
+                    if ns:
+                        cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials,
+                                          ns, spec, deterministic, f.estimator,
+                                          D if D != d else 0))
     if not cells:
         raise StudyError("samplers x integrands x dims: no cell to run (the entries' "
                          "dims and n overrides leave nothing in common)")
+    labels: dict[tuple, str] = {}
+    for c in cells:
+        k = (c.sampler, c.randomize, c.integrand, c.d, c.estimator)
+        if k in labels:
+            raise StudyError(f"integrands {c.integrand!r}: two estimators have the label "
+                             f"{c.estimator!r}; give one a 'name'")
+        labels[k] = c.estimator
     # Cells of one compiled variant (sampler, randomize, integrand code, d) are adjacent.
-    return sorted(cells, key=lambda c: (c.sampler, c.randomize, c.integrand, c.d))
+    return sorted(cells, key=lambda c: (c.sampler, c.randomize, c.integrand, c.d,
+                                        c.estimator))

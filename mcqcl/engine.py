@@ -126,14 +126,15 @@ class BlockSlice:
     block_first: int
     log2_blocks: int
     trial_first: int
-    root: np.ndarray                  # (trials, 2) double-double
-    edge: list[np.ndarray] | None     # block 0 only: log2_blocks + 1 arrays (trials, 2)
-    prefix: np.ndarray | None         # block 0 only: (trials, LOG2_BLOCK, 2)
+    root: np.ndarray                  # (rows, 2) double-double, rows = trials x channels
+    edge: list[np.ndarray] | None     # block 0 only: log2_blocks + 1 arrays (rows, 2)
+    prefix: np.ndarray | None         # block 0 only: (rows, LOG2_BLOCK, 2)
     seconds: float
+    channels: int = 1                 # row t * channels + q: channel q of trial t
 
     @property
     def trials(self) -> int:
-        return self.root.shape[0]
+        return self.root.shape[0] // self.channels
 
 
 def pass_blocks(n_total: int) -> int:
@@ -173,6 +174,7 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
                          f"{nb_total} blocks' tree")
     size = 1 << q
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    K = integrand.channels
     kernel = cl.Kernel(prg, "mcq_estimate")
     group = local_size
     if group is None and dev.device.type & cl.device_type.CPU:
@@ -192,16 +194,18 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     block_end = min(block_first + size, nb_total)
     launches = range(block_first, block_end, m)
     # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
-    trials_per_launch = max(1, min(trials, (1 << 20) // m))
+    trials_per_launch = max(1, min(trials, (1 << 20) // (m * K)))
     at_zero = block_first == 0
-    prefix_host = np.zeros((trials, LOG2_BLOCK, 2)) if at_zero else None
-    roots = np.zeros((trials, size // m, 2))
+    # Rows t * K + q (trial t, channel q), as the kernel writes them.
+    prefix_host = np.zeros((trials * K, LOG2_BLOCK, 2)) if at_zero else None
+    roots = np.zeros((trials * K, size // m, 2))
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
         nt = min(trials_per_launch, trials - tf)
-        partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * 16)
-        prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * LOG2_BLOCK * 16)
+        rows = slice(tf * K, (tf + nt) * K)
+        partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * m * 16)
+        prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * LOG2_BLOCK * 16)
         for li, b0 in enumerate(launches):
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
@@ -212,22 +216,22 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
             kernel(queue, gsize, lsize, np.uint64(n_total), np.uint64(b0), np.uint32(nb),
                    np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
                    table, params, partials, prefix)
-            host = np.empty((nt, nb, 2))
+            host = np.empty((nt * K, nb, 2))
             cl.enqueue_copy(queue, host, partials)
             if b0 == 0:
-                cl.enqueue_copy(queue, prefix_host[tf:tf + nt], prefix)
-                pre = prefix_host[tf:tf + nt]
+                cl.enqueue_copy(queue, prefix_host[rows], prefix)
+                pre = prefix_host[rows]
                 pre[..., 1] = np.where(np.isinf(pre[..., 0]), 0.0, pre[..., 1])
             # A block that met +-inf has compensation inf - inf = NaN: the sum is the inf.
             host[..., 1] = np.where(np.isinf(host[..., 0]), 0.0, host[..., 1])
             levels = tree_levels(host if nb == m else np.concatenate(
-                [host, np.zeros((nt, m - nb, 2))], axis=1))
-            roots[tf:tf + nt, li] = levels[-1][:, 0]
+                [host, np.zeros((nt * K, m - nb, 2))], axis=1))
+            roots[rows, li] = levels[-1][:, 0]
             if b0 == 0:
                 if first_levels is None:
-                    first_levels = [np.zeros((trials, 2)) for _ in levels]
+                    first_levels = [np.zeros((trials * K, 2)) for _ in levels]
                 for lv, full in zip(levels, first_levels):
-                    full[tf:tf + nt] = lv[:, 0]
+                    full[rows] = lv[:, 0]
     queue.finish()
     seconds = time.perf_counter() - t0
     upper = tree_levels(roots)   # launch roots (zero past the pass) up to the slice root
@@ -235,11 +239,12 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     if at_zero:
         edge = first_levels + [lv[:, 0] for lv in upper[1:]]
     return BlockSlice(n_total, block_first, q, trial_first, upper[-1][:, 0], edge,
-                      prefix_host, seconds)
+                      prefix_host, seconds, K)
 
 
 def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[int, np.ndarray]:
-    """Exact sums of a pass from its slices: N -> (trials,) float64.
+    """Exact sums of a pass from its slices: N -> (trials,) float64, or (trials, K) for
+    an integrand of K > 1 channels.
 
     The slices must share n_total, log2_blocks and trials and cover the pass's blocks
     (in any order); their roots are added in the pass's fixed block tree, so the sums
@@ -276,6 +281,9 @@ def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[i
             if n >= n_total:
                 break
             sums[n] = value(head.edge[p] if p <= q else upper[p - q][:, 0])
+    K = head.channels
+    if K > 1:
+        sums = {n: v.reshape(tr, K) for n, v in sums.items()}
     return sums
 
 

@@ -49,7 +49,7 @@ def cell_passes(cell: Cell) -> list[Pass]:
     still missing, which (for an extensible sampler) also reports every power of two
     below it."""
     s = SAMPLERS[cell.sampler]
-    used = {req: s.design(req, cell.d).n if s.grid else req for req in cell.ns}
+    used = {req: s.design(req, cell.sampler_d).n if s.grid else req for req in cell.ns}
     todo = sorted(set(used.values()))
     passes = []
     while todo:
@@ -152,9 +152,9 @@ def run_unit(unit: Unit, seed: int, device=None):
         return runner.run_cell(cell, seed, dev), _environment(dev)
     s = SAMPLERS[cell.sampler]
     n = unit.n_pass
-    design = s.design(unit.request, cell.d) if s.grid else Design(0, n, n)
+    design = s.design(unit.request, cell.sampler_d) if s.grid else Design(0, n, n)
     f = resolve_integrand(cell.integrand_spec, cell.d)
-    piece = engine.run_blocks(dev, cell.sampler, cell.randomize, f, cell.d, n,
+    piece = engine.run_blocks(dev, cell.sampler, cell.randomize, f, cell.sampler_d, n,
                               unit.trials, seed, block_first=unit.block_first,
                               log2_blocks=unit.log2_blocks, strata_k=design.k,
                               design_table=design.table, trial_first=unit.trial_first)
@@ -190,16 +190,13 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
         for n_got in merged[0]:
             if n_got not in results:
                 sums = np.concatenate([m[n_got] for m in merged])
-                results[n_got] = (sums / n_got, seconds * n_got / p.n / cell.trials)
+                results[n_got] = (f.estimates(sums, n_got),
+                                  seconds * n_got / p.n / cell.trials)
     # The rows of api.estimate, then run_cell's post-processing.
-    rows = []
-    for req in cell.ns:
-        n_used = s.design(req, cell.d).n if s.grid else req
-        est, sec = results[n_used]
-        for t in range(cell.trials):
-            rows.append((cell.sampler, cell.randomize, f.name, cell.d, n_used, req, t,
-                         est[t], f.exact, est[t] - f.exact, sec))
-    return runner.cell_frame(cell, pd.DataFrame(rows, columns=api.TRIAL_COLUMNS))
+    used = {req: s.design(req, cell.sampler_d).n if s.grid else req for req in cell.ns}
+    df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,
+                        cell.trials)
+    return runner.cell_frame(cell, df)
 
 
 # ---- executors -----------------------------------------------------------------------

@@ -77,7 +77,11 @@ def _select(frame: pd.DataFrame | None, integrand, d) -> pd.DataFrame:
 
 
 def _line_keys(frame: pd.DataFrame) -> list[str]:
-    return [k for k in _LINE_KEYS if k in frame.columns]
+    keys = [k for k in _LINE_KEYS if k in frame.columns]
+    # The estimator is a line key only where a study uses more than plain MC.
+    if "estimator" in frame.columns and set(frame["estimator"].dropna()) - {"mc"}:
+        keys.append("estimator")
+    return keys
 
 
 def _lines(frame: pd.DataFrame):

@@ -288,6 +288,19 @@ class Integrand:
     number of uniforms), or None: any d."""
     exact_kind: str = "exact"
     """``exact`` (analytic) or ``estimated`` (a long reference run, see reports)."""
+    channels: int = 1
+    """Sums per sample (``MCQ_K``): 1, or more for an estimator that combines several
+    sums per trial (a control variate with an estimated coefficient)."""
+    finish: Callable | None = field(default=None, compare=False)
+    """(sums (trials, channels), n) -> per-trial estimates, when channels > 1."""
+    estimator: str = "mc"
+    """The estimator's label (trials.csv column ``estimator``)."""
+
+    def estimates(self, sums: np.ndarray, n: int) -> np.ndarray:
+        """Per-trial estimates at N = n from the pass's sums."""
+        if self.finish is not None:
+            return self.finish(np.asarray(sums, dtype=np.float64), n)
+        return sums / n
 
     @property
     def structural_key(self) -> tuple:
@@ -295,17 +308,38 @@ class Integrand:
 
 
 def resolve_integrand(spec, d: int, where: str = "integrand") -> Integrand:
-    """Turn a user's integrand spec (a name, or a dict) into an :class:`Integrand` at d."""
+    """Turn a user's integrand spec (a name, or a dict) into an :class:`Integrand` at d.
+
+    An ``expr`` integrand may name its ``domain`` (cube, disk, hemisphere, sphere,
+    half_line; see :mod:`mcqcl.estimators`) and any integrand an ``estimator``; the result
+    is then the composed integrand the kernel sums (its ``dim`` is the point dimension).
+    """
     if isinstance(spec, str):
         spec = {"name": spec}
     if not isinstance(spec, Mapping):
         raise McqclError(f"{where}: expected a name or a mapping, got {type(spec).__name__}")
     spec = dict(spec)
+    if "scene" in spec:  # a rendering scene + strategy (mcqcl/scene.py): its own fixed dim
+        from .scene import entry_integrand
+        return entry_integrand(spec, d, where)
+    estimator = spec.pop("estimator", None)
+    domain = spec.pop("domain", "cube")
+    base = _resolve_base(spec, d, where, domain)
+    if estimator is None and domain == "cube":
+        return base
+    from . import estimators
+
+    dom = estimators.domain_of(domain, f"{where}.domain")
+    return estimators.compose(base, estimator, dom.name, d, f"{where}.estimator")
+
+
+def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
     if "expr" in spec:
         unknown = set(spec) - {"name", "expr", "exact", "dims", "trials", "n"}
         if unknown:
             raise McqclError(f"{where}: unknown key(s) {sorted(unknown)}; "
-                             f"an expression integrand takes name, expr, exact")
+                             f"an expression integrand takes name, expr, exact, domain, "
+                             f"estimator")
         expr = spec["expr"]
         if not isinstance(expr, str) or not expr.strip():
             raise McqclError(f"{where}.expr: expected a non-empty OpenCL C expression")
@@ -318,11 +352,14 @@ def resolve_integrand(spec, d: int, where: str = "integrand") -> Integrand:
     if name not in INTEGRAND_FAMILIES:
         raise McqclError(f"{where}.name: unknown integrand {name!r}; choose one of "
                          f"{', '.join(INTEGRAND_FAMILIES)} or give an 'expr'")
+    if domain != "cube":
+        raise McqclError(f"{where}.domain: {name} is defined on the unit cube; a domain "
+                         f"other than cube needs an 'expr' integrand")
     fam = INTEGRAND_FAMILIES[name]
     unknown = set(spec) - {"name", *fam.params, "dims", "trials", "n"}
     if unknown:
         raise McqclError(f"{where}: unknown key(s) {sorted(unknown)} for {name}; "
-                         f"its parameters are {', '.join(fam.params)}")
+                         f"its parameters are {', '.join(fam.params)}, estimator")
     try:
         a, u = genz.broadcast_params(name, d, spec.get("a"), spec.get("u"))
     except ValueError as exc:

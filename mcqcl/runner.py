@@ -17,13 +17,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import __version__, analysis, api, codegen, plots
+from . import __version__, analysis, api, codegen, estimators, plots
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
 from .executor import make_executor
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
-                 "exact", "error", "seconds", "n_requested"]
+                 "exact", "error", "seconds", "n_requested", "estimator"]
+KEYS = analysis.CELL_KEYS + ["estimator"]
+"""The cell keys of every table: an estimator is one more axis of a study."""
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
@@ -59,6 +61,7 @@ def run_cell(cell: Cell, seed: int, dev) -> pd.DataFrame:
 def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
     """:func:`mcqcl.api.estimate`'s rows of a cell as its trials.csv rows."""
     df["integrand"] = cell.integrand
+    df["estimator"] = cell.estimator
     # Fixed-size designs map several requested N to one design: keep one row per N used.
     df = df.drop_duplicates(subset=["n", "trial"], keep="first")
     return df[TRIAL_COLUMNS].reset_index(drop=True)
@@ -102,9 +105,13 @@ def _local_slopes(cell, summary: pd.DataFrame) -> str:
 
 def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataFrame]:
     """Write summary.csv, slopes.csv, accuracy_time.csv and plots/ from the trials."""
-    summary = analysis.efficiency(analysis.summarize(trials))
+    if "estimator" not in trials.columns:   # cells written before estimators existed
+        trials = trials.assign(estimator="mc")
+    trials["estimator"] = trials["estimator"].fillna("mc")
+    summary = analysis.efficiency(analysis.summarize(trials, cell_keys=KEYS))
     slopes = analysis.fit_slopes(trials, n_min=study.fit.get("n_min"),
-                                 n_max=study.fit.get("n_max"), seed=study.seed)
+                                 n_max=study.fit.get("n_max"), seed=study.seed,
+                                 cell_keys=KEYS)
     checks = (analysis.check_expectations(slopes, study.expect) if study.expect
               else pd.DataFrame())
     theory = [analysis.theory_rate(r.sampler, r.randomize, r.integrand, int(r.d))
@@ -125,8 +132,11 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
             mask = (slopes[analysis.CELL_KEYS] == pd.Series(key, index=analysis.CELL_KEYS)).all(axis=1)
             slopes.loc[mask, "expectation"] = "; ".join(grp["condition"])
             slopes.loc[mask, "passed"] = bool(grp["passed"].all())
-    acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets)
-    cross = analysis.crossover(summary, slopes)
+    acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS)
+    cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
+    variance = estimators.variance_table(trials, seed=study.seed)
+    if not variance.empty:
+        _atomic_csv(out / "variance.csv", variance)
     if not cross.empty:
         _atomic_csv(out / "crossover.csv", cross)
     _atomic_csv(out / "summary.csv", summary)
@@ -228,6 +238,11 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     results = analyse(out, study, trials)
     if make_plots:
         plots.write_study_plots(results["summary"], results["slopes"], out / "plots")
+    if study.metrics:  # quality.csv, quality_slopes.csv, plots/discrepancy_*.png
+        from .metrics import study_quality
+
+        dev = getattr(executor, "dev", getattr(executor, "device", None))
+        study_quality(study, out, device=dev, make_plots=make_plots)
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))
     if devices:

@@ -16,8 +16,9 @@ from mcqcl import codegen
 
 WARPS = {m[1].lower(): int(m[2]) for m in re.finditer(
     r"#define MCQ_WARP_(\w+) (\d+)", (codegen.kernel_dir() / "warptest.cl").read_text())}
-PARAMS = {"exponential": (1.7, 0.0), "affine": (-2.0, 3.0), "uniform_cone": (0.6, 0.0)}
-ONE_D = ("exponential", "affine", "normal")
+PARAMS = {"exponential": (1.7, 0.0), "affine": (-2.0, 3.0), "uniform_cone": (0.6, 0.0),
+          "power": (-0.4, 0.0)}
+ONE_D = ("exponential", "affine", "normal", "power")
 DISKS = ("disk_polar", "concentric_disk")
 DIRECTIONS = ("uniform_hemisphere", "cosine_hemisphere", "uniform_sphere", "uniform_cone")
 REJECT_MAX = 32                     # MCQ_REJECT_MAX
@@ -122,7 +123,7 @@ def _quad_pieces(f, edges):
 @pytest.mark.parametrize("warp", ONE_D)
 def test_one_dimensional_pdf_integrates_to_one(dev, warp):
     edges = {"exponential": [-1.0, 0.0, np.inf], "affine": [-3.0, -2.0, 3.0, 4.0],
-             "normal": [-np.inf, 0.0, np.inf]}[warp]
+             "normal": [-np.inf, 0.0, np.inf], "power": [-1.0, 0.0, 1.0, 2.0]}[warp]
     total = _quad_pieces(lambda x: pdf(dev, warp, [[x]])[0], edges)
     assert total == pytest.approx(1.0, abs=1e-9)
     if warp == "exponential":
@@ -189,7 +190,8 @@ def test_one_dimensional_samples_follow_their_law(dev, warp):
     x, _, _, p = apply(dev, warp, _uniforms(N))
     rate, (a, b) = PARAMS["exponential"][0], PARAMS["affine"]
     law = {"exponential": stats.expon(scale=1 / rate), "affine": stats.uniform(a, b - a),
-           "normal": stats.norm()}[warp]
+           "normal": stats.norm(),
+           "power": stats.beta(PARAMS["power"][0] + 1.0, 1.0)}[warp]
     _ks(x, law.cdf)
     np.testing.assert_allclose(p, law.pdf(x), rtol=1e-13)
 

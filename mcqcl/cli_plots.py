@@ -1,0 +1,88 @@
+"""The ``mcqcl plot-points`` and ``mcqcl plot-spectrum`` subcommands (figures of
+:mod:`mcqcl.qualityplots`). Kept apart from :mod:`mcqcl.cli` so that building the parser
+imports no plotting code."""
+from __future__ import annotations
+
+import argparse
+
+from .registry import McqclError
+
+
+def _pair(text: str) -> tuple[int, int]:
+    parts = text.split(",")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(f"expected I,J (1-based dimensions), got {text!r}")
+    return int(parts[0]), int(parts[1])
+
+
+def _cmd_plot_points(args) -> int:
+    from .qualityplots import projections
+    from .api import points
+
+    for i, j in args.pairs:
+        if not (1 <= i <= args.d and 1 <= j <= args.d):
+            raise McqclError(f"--pairs: {i},{j} is outside the dimensions 1 .. {args.d} "
+                             "(pairs are 1-based)")
+    sets = {f"{args.sampler}/{r}": points(args.sampler, args.n, args.d, randomize=r,
+                                          seed=args.seed, trial=args.trial,
+                                          device=args.device)
+            for r in args.randomize}
+    projections(sets, [(i - 1, j - 1) for i, j in args.pairs], path=args.out,
+                title=f"{args.sampler}, n = {args.n}, d = {args.d}: 2-D projections")
+    return 0
+
+
+def _cmd_plot_spectrum(args) -> int:
+    from .device import get_device
+    from .qualityplots import sampler_sets, spectrum_plot
+
+    dev = get_device(args.device)
+    sets = {}
+    for name in args.sampler:
+        sampler, _, randomize = name.partition("/")
+        randomize = randomize or args.randomize
+        sets[f"{sampler}/{randomize}"] = sampler_sets(sampler, args.n, 2, randomize=randomize,
+                                                      seed=args.seed, trials=args.trials,
+                                                      device=dev)
+    spectrum_plot(sets, resolution=args.resolution, path=args.out,
+                  title=f"Fourier power spectra, n = {args.n}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    """Add ``plot-points`` and ``plot-spectrum`` to the ``mcqcl`` subparsers."""
+    pp = sub.add_parser("plot-points", help="PNG of 2-D projections of a point set",
+                        description="Scatter plots of the projections of a point set on "
+                        "pairs of dimensions; one row per randomization.")
+    pp.add_argument("sampler")
+    pp.add_argument("--n", type=int, required=True)
+    pp.add_argument("--d", type=int, required=True)
+    pp.add_argument("--pairs", type=_pair, nargs="+", default=[(1, 2)], metavar="I,J",
+                    help="1-based dimension pairs, e.g. --pairs 9,10 19,20 29,30 "
+                         "(default 1,2)")
+    pp.add_argument("--randomize", nargs="+", default=["none"], metavar="R",
+                    help="one or more randomizations, one row each (default none)")
+    pp.add_argument("--seed", type=int, default=0)
+    pp.add_argument("--trial", type=int, default=0)
+    pp.add_argument("--device")
+    pp.add_argument("--out", required=True, help="FILE.png")
+    pp.set_defaults(func=_cmd_plot_points)
+
+    ps = sub.add_parser("plot-spectrum", help="PNG of the Fourier power spectrum of 2-D "
+                        "point sets", description="Per sampler: a scatter of trial 0, the "
+                        "periodogram averaged over trials (log scale) and its radial "
+                        "average.")
+    ps.add_argument("sampler", nargs="+",
+                    help="sampler names, one row each; NAME/RANDOMIZE picks a "
+                         "randomization per row (e.g. sobol/owen)")
+    ps.add_argument("--n", type=int, required=True)
+    ps.add_argument("--randomize", default="none",
+                    help="randomization of the samplers named without one (default none)")
+    ps.add_argument("--trials", type=int, default=16,
+                    help="point sets averaged (default 16; 1 for a deterministic set)")
+    ps.add_argument("--resolution", type=int, default=64,
+                    help="R: frequencies in [-R/2, R/2)^2 (even, default 64)")
+    ps.add_argument("--seed", type=int, default=0)
+    ps.add_argument("--device")
+    ps.add_argument("--out", required=True, help="FILE.png")
+    ps.set_defaults(func=_cmd_plot_spectrum)

@@ -1,0 +1,652 @@
+"""Estimators: how a sampler's uniforms become one sample of an integral.
+
+An integrand lives on a *domain* (the unit cube, the unit disk, the hemisphere or sphere
+of directions, the half line [0, inf)) and is integrated with respect to that domain's
+measure (volume, area, solid angle, length). An *estimator* turns the sampler's points
+u in [0, 1)^D into samples whose mean is that integral:
+
+- ``mc``: the domain's uniform warp, f(T(u)) / p (plain Monte Carlo);
+- ``is``: importance sampling with a proposal warp, f(T(u)) / p(T(u));
+- ``mis``: multiple importance sampling over strategies with sample counts, balance or
+  power heuristic, multi-sample (every strategy draws its count per point) or one-sample
+  (one uniform picks the strategy);
+- ``control_variate``: f/p - beta (g/p - G) for a g with known integral G, beta fixed or
+  estimated (``optimal``: from the trial's own samples; ``cross``: from the other trials);
+- ``antithetic``: the mean of the samples at u and 1 - u.
+
+Each estimator compiles into the integrand the fused kernel sums (generated OpenCL text in
+:attr:`Integrand.code`, calling the warps of ``kernels/warps.h``), so only the estimator a
+cell uses is in its program, and the engine stays one loop. A new warp is one entry in
+:data:`WARPS` plus its functions in ``warps.h``; a new estimator one entry in
+:data:`ESTIMATORS`.
+
+Numerics: a sample whose pdf is 0 (or underflows to 0) contributes 0, not inf or NaN,
+and so does one whose pdf is infinite; MIS weights are formed from densities scaled by
+their maximum, so no power overflows; the all-zero case gives weight 0.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .registry import Integrand, McqclError
+
+
+# ---- domains ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Domain:
+    name: str
+    uniforms: int | None      # uniforms per point (the domain's dimension); None: d
+    coords: int | None        # coordinates x[0 ..] the integrand sees; None: d
+    measure: str
+    uniform: str | None       # the warp of plain MC (None: the domain has no uniform pdf)
+    description: str
+
+
+DOMAINS: Mapping[str, Domain] = {d.name: d for d in [
+    Domain("cube", None, None, "volume", "uniform", "[0, 1]^d; x[0] .. x[d-1]"),
+    Domain("disk", 2, 2, "area", "concentric_disk", "the unit disk; x[0], x[1]"),
+    Domain("hemisphere", 2, 3, "solid angle", "uniform_hemisphere",
+           "unit directions with z >= 0; x[0..2] = (x, y, z), cos(theta) = x[2]"),
+    Domain("sphere", 2, 3, "solid angle", "uniform_sphere",
+           "unit directions; x[0..2] = (x, y, z)"),
+    Domain("half_line", 1, 1, "length", None, "[0, inf); x[0] = t"),
+]}
+
+
+def domain_of(name, path: str = "domain") -> Domain:
+    if name not in DOMAINS:
+        raise McqclError(f"{path}: unknown domain {name!r}; choose one of "
+                         f"{', '.join(DOMAINS)}")
+    return DOMAINS[name]
+
+
+def _lit(x: float) -> str:
+    """An exact OpenCL C double literal."""
+    x = float(x)
+    if not math.isfinite(x):
+        raise McqclError(f"parameter {x!r} is not finite")
+    return f"({x.hex()})"
+
+
+def _num(spec: Mapping, key: str, path: str, default=None, *, low=None, low_open=True,
+         high=None):
+    v = spec.get(key, default)
+    if v is None:
+        raise McqclError(f"{path}.{key}: required")
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+        raise McqclError(f"{path}.{key}: expected a finite number, got {v!r}")
+    if low is not None and (v <= low if low_open else v < low):
+        raise McqclError(f"{path}.{key}: expected a number {'>' if low_open else '>='} "
+                         f"{low}, got {v!r}")
+    if high is not None and v > high:
+        raise McqclError(f"{path}.{key}: expected a number <= {high}, got {v!r}")
+    return float(v)
+
+
+# ---- warps -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class WarpCode:
+    """C statements of one strategy. ``sample``: from ``u`` (uniforms) write ``y`` and set
+    ``p`` (the density of y); ``pdf``: from ``y`` set ``p``. ``data``: doubles appended to
+    the parameter buffer, at offset ``@`` in the code (replaced when the offset is known)."""
+
+    sample: str
+    pdf: str
+    uniforms: int
+    data: tuple = ()
+
+
+@dataclass(frozen=True)
+class Warp:
+    name: str
+    domains: tuple[str, ...]
+    params: Mapping[str, str]
+    build: Callable[[dict, int, str], WarpCode]   # (spec, coords, path) -> code
+    description: str
+
+
+def _cube_uniform(spec, xd, path):
+    return WarpCode(f"for (int j = 0; j < {xd}; ++j) y[j] = u[j]; p = (mcq_real)1.0;",
+                    "p = (mcq_real)1.0;", xd)
+
+
+def _cube_power(spec, xd, path):
+    a = _lit(_num(spec, "exponent", path, low=-1.0))
+    return WarpCode(
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ "
+        f"y[j] = mcq_sample_power(u[j], {a}); p *= mcq_power_pdf(y[j], {a}); }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_power_pdf(y[j], {a});",
+        xd)
+
+
+def _cube_tabulated(spec, xd, path):
+    w = spec.get("weights")
+    if not isinstance(w, list) or not w or not all(
+            isinstance(x, numbers.Real) and not isinstance(x, bool) and x >= 0 for x in w):
+        raise McqclError(f"{path}.weights: expected a list of bin weights >= 0 (k bins of "
+                         f"width 1/k on [0, 1), the same in every dimension), got {w!r}")
+    total = float(sum(w))
+    if not total > 0:
+        raise McqclError(f"{path}.weights: the weights sum to zero")
+    cdf = np.concatenate([[0.0], np.cumsum(np.asarray(w, dtype=np.float64)) / total])
+    cdf[-1] = 1.0
+    k = len(w)
+    return WarpCode(
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_real pj; "
+        f"y[j] = mcq_sample_tabulated(u[j], prm + @, {k}u, &pj); p *= pj; }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) "
+        f"p *= mcq_tabulated_pdf(y[j], prm + @, {k}u);", xd, tuple(cdf))
+
+
+def _disk(name):
+    def build(spec, xd, path):
+        return WarpCode(
+            f"const mcq_vec2 v = mcq_sample_{name}(u[0], u[1]); y[0] = v.x; y[1] = v.y; "
+            f"p = mcq_{name}_pdf(v);",
+            f"mcq_vec2 v; v.x = y[0]; v.y = y[1]; p = mcq_{name}_pdf(v);", 2)
+    return build
+
+
+def _direction(sample: str, pdf: str):
+    def build(spec, xd, path):
+        return WarpCode(
+            f"const mcq_vec3 w = {sample}; y[0] = w.x; y[1] = w.y; y[2] = w.z; "
+            f"p = {pdf.format(c='w.z')};", f"p = {pdf.format(c='y[2]')};", 2)
+    return build
+
+
+def _cone(spec, xd, path):
+    c = _lit(_num(spec, "cos_theta_max", path, low=-1.0, low_open=False, high=1.0))
+    if float.fromhex(c.strip("()")) >= 1.0:
+        raise McqclError(f"{path}.cos_theta_max: expected a number < 1 (a cone of "
+                         f"positive solid angle)")
+    return _direction(f"mcq_sample_uniform_cone(u[0], u[1], {c})",
+                      f"mcq_uniform_cone_pdf({{c}}, {c})")(spec, xd, path)
+
+
+def _exponential(spec, xd, path):
+    a = _lit(_num(spec, "rate", path, 1.0, low=0.0))
+    return WarpCode(f"y[0] = mcq_sample_exponential(u[0], {a}); "
+                    f"p = mcq_exponential_pdf(y[0], {a});",
+                    f"p = mcq_exponential_pdf(y[0], {a});", 1)
+
+
+WARPS: Mapping[str, Warp] = {w.name: w for w in [
+    Warp("uniform", ("cube",), {}, _cube_uniform, "the identity (uniform on the cube)"),
+    Warp("power", ("cube",), {"exponent": "a > -1: density (a + 1) x^a in every dimension"},
+         _cube_power, "x = u^(1/(a+1)) per dimension (inversion)"),
+    Warp("tabulated", ("cube",), {"weights": "bin weights of a piecewise-constant pdf on "
+                                             "[0, 1), the same in every dimension"},
+         _cube_tabulated, "piecewise-constant pdf, CDF inverted by binary search"),
+    Warp("concentric_disk", ("disk",), {}, _disk("concentric_disk"),
+         "Shirley-Chiu concentric map (uniform)"),
+    Warp("disk_polar", ("disk",), {}, _disk("disk_polar"), "r = sqrt(u0), phi = 2 pi u1"),
+    Warp("uniform_hemisphere", ("hemisphere",), {},
+         _direction("mcq_sample_uniform_hemisphere(u[0], u[1])",
+                    "mcq_uniform_hemisphere_pdf({c})"), "uniform in solid angle, 1/(2 pi)"),
+    Warp("cosine_hemisphere", ("hemisphere",), {},
+         _direction("mcq_sample_cosine_hemisphere(u[0], u[1])",
+                    "mcq_cosine_hemisphere_pdf({c})"), "cos(theta)/pi (Malley)"),
+    Warp("uniform_sphere", ("sphere",), {},
+         _direction("mcq_sample_uniform_sphere(u[0], u[1])", "mcq_uniform_sphere_pdf()"),
+         "uniform in solid angle, 1/(4 pi)"),
+    Warp("cone", ("hemisphere", "sphere"),
+         {"cos_theta_max": "the cone's half-angle cosine, about +z"}, _cone,
+         "uniform in a cone about +z (zero density outside it)"),
+    Warp("exponential", ("half_line",), {"rate": "a > 0: density a exp(-a t)"},
+         _exponential, "t = -log(1 - u)/a (inversion)"),
+]}
+
+
+def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
+    if isinstance(spec, str):
+        spec = {"warp": spec}
+    if not isinstance(spec, Mapping):
+        raise McqclError(f"{path}: expected a warp name or a mapping with 'warp'")
+    name = spec.get("warp", domain.uniform)
+    allowed = [w.name for w in WARPS.values() if domain.name in w.domains]
+    if name is None:
+        raise McqclError(f"{path}.warp: the {domain.name} domain has no uniform density; "
+                         f"choose a proposal: one of {', '.join(allowed)}")
+    if name not in WARPS or domain.name not in WARPS[name].domains:
+        raise McqclError(f"{path}.warp: {name!r} is not a warp of the {domain.name} domain; "
+                         f"choose one of {', '.join(allowed)}")
+    w = WARPS[name]
+    unknown = set(spec) - {"warp", "count", *w.params}
+    if unknown:
+        raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for warp {name}; its "
+                         f"parameters are {', '.join(w.params) or 'none'}")
+    return name, w.build(dict(spec), xd, path)
+
+
+# ---- code generation --------------------------------------------------------------------
+class _Gen:
+    """Collects a composed integrand's strategy functions and parameter data."""
+
+    def __init__(self, base: Integrand, xd: int):
+        self.base, self.xd = base, xd
+        self.data: list[float] = list(np.asarray(base.params, dtype=np.float64))
+        self.funcs: list[str] = []
+
+    def strategy(self, code: WarpCode) -> int:
+        j = len(self.funcs) // 2
+        off = str(len(self.data))
+        self.data.extend(code.data)
+        s, p = code.sample.replace("@", off), code.pdf.replace("@", off)
+        self.funcs.append(
+            f"/* strategy {j}: y and its density from {code.uniforms} uniforms */\n"
+            f"MCQ_INLINE mcq_real mcq_est_sample_{j}(const mcq_real *u, mcq_real *y, "
+            f"__global const double *prm)\n{{\n    mcq_real p;\n    {{ {s} }}\n"
+            f"    return p;\n}}\n")
+        self.funcs.append(
+            f"MCQ_INLINE mcq_real mcq_est_pdf_{j}(const mcq_real *y, "
+            f"__global const double *prm)\n{{\n    mcq_real p;\n    {{ {p} }}\n"
+            f"    return p;\n}}\n")
+        return j
+
+    def source(self, body: str, extra: str = "") -> str:
+        b = self.base
+        if b.code is not None:
+            raise McqclError("an estimator composes a plain integrand (a family or an "
+                             "expression), not an already generated one")
+        return "\n".join([
+            '#include "warps.h"',
+            f"#define MCQ_XD {self.xd}",
+            "/* the target f(x) on its domain, under another name */",
+            "#define mcq_integrand mcq_target_",
+            f'#include "{b.header}"',
+            "#undef mcq_integrand",
+            _DIV, *self.funcs, extra, body])
+
+
+_DIV = """/* f / p, and 0 where p is 0 or infinite (nothing can sample there: no inf, no NaN). */
+MCQ_INLINE mcq_real mcq_est_div_(const mcq_real f, const mcq_real p)
+{
+    const mcq_mask ok = (mcq_mask)(p > 0.0) & (mcq_mask)(p <= MCQ_DBL_MAX);
+    return mcq_select_real((mcq_real)0.0, f / mcq_select_real((mcq_real)1.0, p, ok), ok);
+}
+"""
+
+
+def _single_value(gen: _Gen, j: int, name: str = "mcq_est_value_") -> str:
+    return (f"MCQ_INLINE mcq_real {name}(const mcq_real *u, __global const double *prm)\n"
+            f"{{\n    mcq_real y[MCQ_XD];\n    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
+            f"    return mcq_est_div_(mcq_target_(y, prm), p);\n}}\n")
+
+
+def _compose(base: Integrand, label: str, code: str, data: list[float], uniforms: int,
+             channels: int = 1, finish=None) -> Integrand:
+    return dataclasses.replace(base, code=code, params=np.asarray(data, dtype=np.float64),
+                               dim=uniforms, channels=channels, finish=finish,
+                               estimator=label)
+
+
+# ---- estimator types --------------------------------------------------------------------
+def _mc(base, spec, domain, xd, path):
+    if domain.uniform is None:
+        allowed = [w.name for w in WARPS.values() if domain.name in w.domains]
+        raise McqclError(f"{path}: plain MC needs a uniform density, which the "
+                         f"{domain.name} domain has not; use {{type: is, warp: ...}} with "
+                         f"one of {', '.join(allowed)}")
+    if domain.name == "cube":
+        return dataclasses.replace(base, estimator=spec.get("name", "mc"))
+    return _is(base, dict(spec, warp=domain.uniform), domain, xd, path,
+               default_label="mc")
+
+
+def _is(base, spec, domain, xd, path, default_label=None):
+    gen = _Gen(base, xd)
+    wname, code = _warp({k: v for k, v in spec.items() if k not in ("type", "name")},
+                        domain, xd, path)
+    j = gen.strategy(code)
+    body = _single_value(gen, j, "mcq_integrand")
+    label = spec.get("name") or default_label or f"is:{wname}"
+    return _compose(base, label, gen.source(body), gen.data, code.uniforms)
+
+
+def _antithetic(base, spec, domain, xd, path):
+    if domain.uniform is None and "warp" not in spec:
+        raise McqclError(f"{path}.warp: the {domain.name} domain needs a proposal warp")
+    gen = _Gen(base, xd)
+    wname, code = _warp({k: v for k, v in spec.items() if k not in ("type", "name")},
+                        domain, xd, path)
+    j = gen.strategy(code)
+    U = code.uniforms
+    body = _single_value(gen, j) + (
+        "/* antithetic pair: u and 1 - u (clamped below one: u = 0 pairs with 1 - 2^-53) */\n"
+        "MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
+        f"{{\n    mcq_real v[{U}];\n    for (int j = 0; j < {U}; ++j) "
+        "v[j] = mcq_clamp_unit(1.0 - u[j]);\n"
+        "    return 0.5 * (mcq_est_value_(u, prm) + mcq_est_value_(v, prm));\n}\n")
+    label = spec.get("name") or ("antithetic" if "warp" not in spec else f"antithetic:{wname}")
+    return _compose(base, label, gen.source(body), gen.data, U)
+
+
+HEURISTICS = ("balance", "power")
+MIS_MODES = ("multi_sample", "one_sample")
+
+
+def _mis_terms(gen: _Gen, S: int, counts: list[float], beta: float) -> str:
+    """C: the MIS factor w_j / (c_j p_j) at y from the weighted densities q_k = c_k p_k.
+
+    With m = max_k q_k and t_k = q_k / m: balance 1 / (m sum t_k); power beta
+    t_j^(beta - 1) / (m sum t_k^beta). m = 0 or inf gives 0."""
+    pw = ("t{k}" if beta == 1 else "t{k} * t{k}" if beta == 2 else
+          f"pow(t{{k}}, (mcq_real){_lit(beta)})")
+    pw1 = ("(mcq_real)1.0" if beta == 1 else "tj" if beta == 2 else
+           f"pow(tj, (mcq_real){_lit(beta - 1)})")
+    lines = ["MCQ_INLINE mcq_real mcq_est_mis_(const mcq_real *q, const mcq_real qj)", "{",
+             "    mcq_real m = q[0];"]
+    lines += [f"    m = mcq_select_real(m, q[{k}], (mcq_mask)(q[{k}] > m));" for k in range(1, S)]
+    lines += ["    const mcq_mask ok = (mcq_mask)(m > 0.0) & (mcq_mask)(m <= MCQ_DBL_MAX);",
+              "    const mcq_real inv = 1.0 / mcq_select_real((mcq_real)1.0, m, ok);",
+              "    const mcq_real tj = qj * inv;", "    mcq_real den = (mcq_real)0.0;"]
+    for k in range(S):
+        lines.append(f"    {{ const mcq_real t{k} = q[{k}] * inv; den += {pw.format(k=k)}; }}")
+    lines += [f"    const mcq_real r = {pw1} * inv / mcq_select_real((mcq_real)1.0, den, ok);",
+              "    return mcq_select_real((mcq_real)0.0, r, ok);", "}", ""]
+    return "\n".join(lines)
+
+
+def _mis(base, spec, domain, xd, path):
+    strategies = spec.get("strategies")
+    if not isinstance(strategies, list) or len(strategies) < 2:
+        raise McqclError(f"{path}.strategies: expected a list of two or more strategies, "
+                         f"e.g. [{{warp: cosine_hemisphere}}, {{warp: uniform_hemisphere}}]")
+    heuristic = spec.get("heuristic", "balance")
+    if heuristic not in HEURISTICS:
+        raise McqclError(f"{path}.heuristic: expected one of {', '.join(HEURISTICS)}, "
+                         f"got {heuristic!r}")
+    beta = 1.0 if heuristic == "balance" else _num(spec, "beta", path, 2.0, low=0.0)
+    mode = spec.get("mode", "multi_sample")
+    if mode not in MIS_MODES:
+        raise McqclError(f"{path}.mode: expected one of {', '.join(MIS_MODES)}, got {mode!r}")
+    gen = _Gen(base, xd)
+    codes, counts, names = [], [], []
+    for i, st in enumerate(strategies):
+        sp = f"{path}.strategies[{i}]"
+        st = {"warp": st} if isinstance(st, str) else st
+        if not isinstance(st, Mapping):
+            raise McqclError(f"{sp}: expected a warp name or {{warp, count, ...}}")
+        c = st.get("count", 1)
+        if isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1:
+            raise McqclError(f"{sp}.count: expected an integer >= 1, got {c!r}")
+        wname, code = _warp(st, domain, xd, sp)
+        gen.strategy(code)
+        codes.append(code)
+        counts.append(int(c))
+        names.append(wname if c == 1 else f"{wname}*{c}")
+    S = len(codes)
+    total = sum(counts)
+    fracs = [c / total for c in counts]
+    weights = counts if mode == "multi_sample" else fracs
+    helper = _mis_terms(gen, S, weights, beta)
+
+    def densities(j: int, pj: str) -> str:
+        return "".join(
+            f"    q[{k}] = {_lit(weights[k])} * "
+            + (f"{pj};\n" if k == j else f"mcq_est_pdf_{k}(y, prm);\n") for k in range(S))
+
+    if mode == "multi_sample":
+        U = sum(c.uniforms * n for c, n in zip(codes, counts))
+        body = ["MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)",
+                "{", f"    mcq_real acc = (mcq_real)0.0, q[{S}], y[MCQ_XD];"]
+        off = 0
+        for j, (code, n) in enumerate(zip(codes, counts)):
+            for _ in range(n):
+                body.append(f"    {{ const mcq_real pj = mcq_est_sample_{j}(u + {off}, y, prm);")
+                body.append(densities(j, "pj").rstrip("\n"))
+                body.append(f"      acc += mcq_target_(y, prm) * mcq_est_mis_(q, q[{j}]); }}")
+                off += code.uniforms
+        body += ["    return acc;", "}", ""]
+    else:
+        Umax = max(c.uniforms for c in codes)
+        U = Umax + 1
+        cum = np.cumsum(fracs)
+        body = ["/* one-sample MIS: u[%d] picks strategy j with probability c_j */" % Umax,
+                "MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)",
+                "{", f"    mcq_real q[{S}], y[MCQ_XD], ys[MCQ_XD], pj = (mcq_real)0.0, qj;",
+                f"    const mcq_real pick = u[{Umax}];",
+                "    for (int i = 0; i < MCQ_XD; ++i) y[i] = (mcq_real)0.0;"]
+        for j in range(S):
+            lo = 0.0 if j == 0 else float(cum[j - 1])
+            cond = (f"(mcq_mask)(pick >= {_lit(lo)})" if j else "(mcq_mask)(pick >= 0.0)")
+            if j < S - 1:
+                cond += f" & (mcq_mask)(pick < {_lit(float(cum[j]))})"
+            body += [f"    {{ const mcq_real ps = mcq_est_sample_{j}(u, ys, prm);",
+                     f"      const mcq_mask take = {cond};",
+                     "      for (int i = 0; i < MCQ_XD; ++i) y[i] = mcq_select_real(y[i], ys[i], take);",
+                     "      pj = mcq_select_real(pj, ps, take); }"]
+        # The chosen strategy's density at y is the one its sampler returned; the others
+        # are evaluated at y.
+        body += ["    qj = (mcq_real)0.0;"]
+        for k in range(S):
+            lo = 0.0 if k == 0 else float(cum[k - 1])
+            cond = f"(mcq_mask)(pick >= {_lit(lo)})"
+            if k < S - 1:
+                cond += f" & (mcq_mask)(pick < {_lit(float(cum[k]))})"
+            body += [f"    {{ const mcq_mask mine = {cond};",
+                     f"      q[{k}] = {_lit(weights[k])} * mcq_select_real(mcq_est_pdf_{k}(y, prm), pj, mine);",
+                     f"      qj = mcq_select_real(qj, q[{k}], mine); }}"]
+        body += ["    return mcq_target_(y, prm) * mcq_est_mis_(q, qj);", "}", ""]
+    label = spec.get("name") or (f"mis_{heuristic}{'' if beta in (1, 2) else beta}"
+                                 f"{'_one' if mode == 'one_sample' else ''}:"
+                                 + "+".join(names))
+    return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U)
+
+
+COEFFICIENTS = ("optimal", "cross")
+
+
+def _cv_finish(mode: str):
+    """Per-trial estimates from the channel sums (S_a, S_b, S_ab, S_bb), b = g/p - G.
+
+    beta = cov(a, b) / var(b) from the trial's sums (``optimal``: the estimate is biased
+    by O(1/N), since beta and mean(b) are correlated; that is a factor ~N^-1/2 below the
+    standard error) or pooled over the other trials (``cross``: beta is independent of
+    the trial's samples, so the estimate is unbiased; needs two or more trials). b has
+    mean zero exactly (G is subtracted per sample, in the kernel), so S_b S_b / n and
+    S_a S_b / n are small next to S_bb and S_ab: no catastrophic cancellation there."""
+    def finish(sums: np.ndarray, n: int) -> np.ndarray:
+        sa, sb, sab, sbb = (sums[:, i] for i in range(4))
+        if mode == "cross" and len(sa) >= 2:
+            ta, tb, tab, tbb = (x.sum() - x for x in (sa, sb, sab, sbb))
+            m = n * (len(sa) - 1)
+            cov, var = tab - ta * tb / m, tbb - tb * tb / m
+        else:
+            cov, var = sab - sa * sb / n, sbb - sb * sb / n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            beta = np.where(var > 0, cov / np.where(var > 0, var, 1.0), 0.0)
+        return (sa - beta * sb) / n
+    return finish
+
+
+def _control_variate(base, spec, domain, xd, path):
+    g = spec.get("g")
+    if not isinstance(g, Mapping) or not isinstance(g.get("expr"), str):
+        raise McqclError(f"{path}.g: expected {{expr: <OpenCL C expression in x[..]>, "
+                         f"exact: <its integral over the domain>}}")
+    unknown = set(g) - {"expr", "exact"}
+    if unknown:
+        raise McqclError(f"{path}.g: unknown key(s) {sorted(unknown)}; g takes expr, exact")
+    G = _num(g, "exact", f"{path}.g")
+    coef = spec.get("coefficient", "optimal")
+    fixed = None
+    if isinstance(coef, numbers.Real) and not isinstance(coef, bool):
+        fixed = _num(spec, "coefficient", path)
+    elif coef not in COEFFICIENTS:
+        raise McqclError(f"{path}.coefficient: expected a number (a fixed beta) or one of "
+                         f"{', '.join(COEFFICIENTS)}, got {coef!r}")
+    if domain.uniform is None and "warp" not in spec:
+        raise McqclError(f"{path}.warp: the {domain.name} domain needs a proposal warp")
+    gen = _Gen(base, xd)
+    wname, code = _warp({k: v for k, v in spec.items()
+                         if k not in ("type", "name", "g", "coefficient")}, domain, xd, path)
+    j = gen.strategy(code)
+    gfun = ("MCQ_INLINE mcq_real mcq_cv_g_(const mcq_real *x)\n"
+            f"{{\n    const int d = MCQ_XD;\n    (void)d;\n    return (mcq_real)({g['expr']});\n}}\n")
+    head = ("    mcq_real y[MCQ_XD];\n"
+            f"    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
+            "    const mcq_real a = mcq_est_div_(mcq_target_(y, prm), p);\n"
+            f"    const mcq_real b = mcq_est_div_(mcq_cv_g_(y), p) - {_lit(G)};\n")
+    if fixed is not None:
+        body = ("MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
+                f"{{\n{head}    return a - {_lit(fixed)} * b;\n}}\n")
+        label = spec.get("name") or f"cv:{fixed:g}"
+        return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms)
+    body = ("#define MCQ_K 4\n"
+            "/* channels: a = f/p, b = g/p - G, a b, b b (beta is formed on the host) */\n"
+            "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
+            "__global const double *prm, mcq_real *out)\n"
+            f"{{\n{head}    out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;\n}}\n")
+    label = spec.get("name") or f"cv:{coef}"
+    return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
+                    channels=4, finish=_cv_finish(coef))
+
+
+@dataclass(frozen=True)
+class EstimatorType:
+    name: str
+    keys: tuple[str, ...]
+    build: Callable
+    description: str
+
+
+ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
+    EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
+    EstimatorType("is", ("name", "warp", "count", "exponent", "weights", "cos_theta_max",
+                         "rate"), _is, "importance sampling: mean of f/p with a proposal warp"),
+    EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode"), _mis,
+                  "multiple importance sampling (Veach): balance or power heuristic, "
+                  "multi-sample or one-sample"),
+    EstimatorType("control_variate", ("name", "g", "coefficient", "warp", "exponent",
+                                      "weights", "cos_theta_max", "rate"), _control_variate,
+                  "f/p - beta (g/p - G); beta fixed, optimal (per trial) or cross "
+                  "(from the other trials)"),
+    EstimatorType("antithetic", ("name", "warp", "exponent", "weights", "cos_theta_max",
+                                 "rate"), _antithetic,
+                  "mean of the samples at u and 1 - u"),
+]}
+
+
+def normalize(spec, path: str = "estimator") -> dict:
+    """An estimator spec as a mapping with a valid ``type`` and known keys."""
+    if spec is None:
+        return {"type": "mc"}
+    if isinstance(spec, str):
+        spec = {"type": spec}
+    if not isinstance(spec, Mapping):
+        raise McqclError(f"{path}: expected an estimator type or a mapping {{type, ...}}; "
+                         f"types: {', '.join(ESTIMATORS)}")
+    spec = dict(spec)
+    t = spec.get("type", "mc")
+    if t not in ESTIMATORS:
+        raise McqclError(f"{path}.type: unknown estimator {t!r}; choose one of "
+                         f"{', '.join(ESTIMATORS)}")
+    spec["type"] = t
+    unknown = set(spec) - {"type", *ESTIMATORS[t].keys}
+    if unknown:
+        raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for estimator {t}; "
+                         f"allowed: {', '.join(ESTIMATORS[t].keys)}")
+    if "name" in spec and (not isinstance(spec["name"], str) or not spec["name"].strip()):
+        raise McqclError(f"{path}.name: expected a non-empty label")
+    return spec
+
+
+def label(spec, domain: str = "cube", path: str = "estimator") -> str:
+    """The ``estimator`` column value a spec gives (without compiling anything)."""
+    spec = normalize(spec, path)
+    dom = domain_of(domain)
+    xd = 1 if dom.coords is None else dom.coords
+    base = Integrand("label", "integrand_expr.h", None, np.zeros(1), float("nan"), "0.0")
+    return ESTIMATORS[spec["type"]].build(base, spec, dom, xd, path).estimator
+
+
+def compose(base: Integrand, spec, domain: str, d: int, path: str = "estimator") -> Integrand:
+    """``base`` (f on ``domain``, dimension d for the cube) under an estimator."""
+    spec = normalize(spec, path)
+    dom = domain_of(domain, f"{path} domain")
+    xd = d if dom.coords is None else dom.coords
+    return ESTIMATORS[spec["type"]].build(base, spec, dom, xd, path)
+
+
+# ---- reports --------------------------------------------------------------------------
+VARIANCE_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "estimator", "trials",
+                    "variance", "rmse", "seconds", "efficiency", "baseline",
+                    "variance_ratio", "ratio_ci_low", "ratio_ci_high", "efficiency_ratio"]
+PLAIN_MC = ("random", "none", "mc")
+
+
+def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
+                   confidence: float = 0.95):
+    """Per (sampler, randomize, estimator) x integrand x d x N: the variance of the
+    per-trial estimates and its ratio to plain MC, with a bootstrap interval.
+
+    The baseline is plain MC (sampler ``random``, estimator ``mc``) at the same
+    integrand, d and N when the study has it, else the same sampler's ``mc`` estimator.
+    ``variance`` is the unbiased sample variance over trials (two-pass), ``efficiency``
+    1 / (variance x seconds per trial estimate) and ``efficiency_ratio`` its ratio to the
+    baseline's (> 1: cheaper per unit of accuracy). The interval resamples trial indices,
+    paired where both cells have the same trials (the same seed and trial give both the
+    same random numbers, so their estimates are correlated, and pairing keeps that), at a
+    fixed seed. Cells of one trial (deterministic point sets) have no variance: NaN.
+    """
+    import pandas as pd
+
+    if trials.empty or "estimator" not in trials.columns:
+        return pd.DataFrame(columns=VARIANCE_COLUMNS)
+    trials = trials.assign(estimator=trials["estimator"].fillna("mc"))
+    rng = np.random.default_rng([seed, 0x5a11])
+    alpha = (1.0 - confidence) / 2.0
+    rows = []
+    for (integrand, d, n), grp in trials.groupby(["integrand", "d", "n"], sort=True):
+        cells = {k: g.sort_values("trial") for k, g in
+                 grp.groupby(["sampler", "randomize", "estimator"], sort=True)}
+        for key, g in cells.items():
+            base_key = PLAIN_MC if PLAIN_MC in cells else (key[0], key[1], "mc")
+            base = cells.get(base_key)
+            est = g["estimate"].to_numpy(dtype=np.float64)
+            T = len(est)
+            var = float(np.var(est, ddof=1)) if T >= 2 else float("nan")
+            err = g["error"].to_numpy(dtype=np.float64)
+            rmse = float(np.sqrt(np.mean(err * err))) if np.isfinite(err).all() else float("nan")
+            sec = float(g["seconds"].mean())
+            eff = 1.0 / (var * sec) if var > 0 and sec > 0 else (
+                float("inf") if var == 0 else float("nan"))
+            ratio = lo = hi = eff_ratio = float("nan")
+            if base is not None and T >= 2 and len(base) >= 2:
+                b = base["estimate"].to_numpy(dtype=np.float64)
+                vb = float(np.var(b, ddof=1))
+                if vb > 0:
+                    ratio = var / vb
+                    bsec = float(base["seconds"].mean())
+                    if var > 0 and sec > 0 and bsec > 0:
+                        eff_ratio = (vb * bsec) / (var * sec)
+                    elif var == 0:
+                        eff_ratio = float("inf")
+                    ta, tb = g["trial"].to_numpy(), base["trial"].to_numpy()
+                    if np.array_equal(ta, tb):
+                        idx = rng.integers(0, T, size=(n_boot, T))
+                        va = np.var(est[idx], axis=1, ddof=1)
+                        vbb = np.var(b[idx], axis=1, ddof=1)
+                    else:
+                        va = np.var(est[rng.integers(0, T, size=(n_boot, T))], axis=1, ddof=1)
+                        vbb = np.var(b[rng.integers(0, len(b), size=(n_boot, len(b)))],
+                                     axis=1, ddof=1)
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        r = va / vbb
+                    r = r[np.isfinite(r)]
+                    if r.size:
+                        lo, hi = (float(x) for x in np.quantile(r, [alpha, 1 - alpha]))
+            rows.append([key[0], key[1], integrand, d, n, key[2], T, var, rmse, sec, eff,
+                         "/".join(base_key) if base is not None else "", ratio, lo, hi,
+                         eff_ratio])
+    out = pd.DataFrame(rows, columns=VARIANCE_COLUMNS)
+    # Only where there is something to compare with.
+    return out if (out["baseline"] != "").any() else pd.DataFrame(columns=VARIANCE_COLUMNS)
