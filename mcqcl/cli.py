@@ -53,6 +53,19 @@ def _cmd_list(args) -> int:
               "; ".join(f"{k}: {v}" for k, v in f.params.items()))
     print(f"  {'<expr>':<20} user expression; " +
           "; ".join(f"{k}: {v}" for k, v in EXPR_PARAMS.items()))
+    from .estimators import DOMAINS, ESTIMATORS, WARPS
+
+    print("domains (an expression's 'domain'):")
+    for dom in DOMAINS.values():
+        print(f"  {dom.name:<16} {dom.description} ({dom.measure})")
+    print("estimators:")
+    for e in ESTIMATORS.values():
+        print(f"  {e.name:<16} {e.description}")
+    print("warps (proposals of is, mis, control_variate, antithetic):")
+    for w in WARPS.values():
+        params = "; ".join(f"{k}: {v}" for k, v in w.params.items())
+        print(f"  {w.name:<20} [{', '.join(w.domains)}] {w.description}"
+              + (f"; {params}" if params else ""))
     return 0
 
 

@@ -170,6 +170,22 @@ def _cone(spec, xd, path):
                       f"mcq_uniform_cone_pdf({{c}}, {c})")(spec, xd, path)
 
 
+def _disk_rejection(spec, xd, path):
+    # When every candidate is rejected, warps.h maps the last pair by the concentric map;
+    # that pair is conditioned on lying outside the disk, so those points are not uniform:
+    # a bias on a fraction (1 - pi/4)^k of the points, 2e-11 at the default k = 16. Fewer
+    # than 8 candidates (bias 5e-6) are refused.
+    k = spec.get("candidates", 16)
+    if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 8 <= k <= 32:
+        raise McqclError(f"{path}.candidates: expected an integer in 8 .. 32 (at least 8: "
+                         f"all k rejected, a fraction (1 - pi/4)^k of the points, falls back "
+                         f"to a biased map; at most MCQ_REJECT_MAX), got {k!r}")
+    return WarpCode(
+        f"mcq_long draws; const mcq_vec2 v = mcq_sample_disk_rejection(u, {int(k)}u, &draws); "
+        "y[0] = v.x; y[1] = v.y; p = mcq_disk_rejection_pdf(v);",
+        "mcq_vec2 v; v.x = y[0]; v.y = y[1]; p = mcq_disk_rejection_pdf(v);", 2 * int(k))
+
+
 def _exponential(spec, xd, path):
     a = _lit(_num(spec, "rate", path, 1.0, low=0.0))
     return WarpCode(f"y[0] = mcq_sample_exponential(u[0], {a}); "
@@ -187,6 +203,10 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
     Warp("concentric_disk", ("disk",), {}, _disk("concentric_disk"),
          "Shirley-Chiu concentric map (uniform)"),
     Warp("disk_polar", ("disk",), {}, _disk("disk_polar"), "r = sqrt(u0), phi = 2 pi u1"),
+    Warp("disk_rejection", ("disk",), {"candidates": "candidate pairs from the square per "
+                                                     "point, 8 .. 32 (default 16)"},
+         _disk_rejection, "rejection from [-1, 1]^2: the first candidate inside the disk, "
+         "2 uniforms per candidate; QMC structure is lost (see warps.h)"),
     Warp("uniform_hemisphere", ("hemisphere",), {},
          _direction("mcq_sample_uniform_hemisphere(u[0], u[1])",
                     "mcq_uniform_hemisphere_pdf({c})"), "uniform in solid angle, 1/(2 pi)"),
@@ -222,7 +242,10 @@ def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
     if unknown:
         raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for warp {name}; its "
                          f"parameters are {', '.join(w.params) or 'none'}")
-    return name, w.build(dict(spec), xd, path)
+    code = w.build(dict(spec), xd, path)
+    shown = [f"{k}={spec[k]:g}" if isinstance(spec[k], (int, float)) else f"k={len(spec[k])}"
+             for k in w.params if k in spec]
+    return (f"{name}({','.join(shown)})" if shown else name), code
 
 
 # ---- code generation --------------------------------------------------------------------
@@ -521,7 +544,7 @@ class EstimatorType:
 ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
     EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
     EstimatorType("is", ("name", "warp", "count", "exponent", "weights", "cos_theta_max",
-                         "rate"), _is, "importance sampling: mean of f/p with a proposal warp"),
+                         "rate", "candidates"), _is, "importance sampling: mean of f/p with a proposal warp"),
     EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode"), _mis,
                   "multiple importance sampling (Veach): balance or power heuristic, "
                   "multi-sample or one-sample"),
