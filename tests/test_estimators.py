@@ -369,3 +369,31 @@ def test_domain_key_errors():
     bad = dict(STUDY, integrands=[{"name": "x", "expr": "1.0", "domain": "torus"}])
     with pytest.raises(StudyError, match=r"integrands\[0\]\.domain: unknown domain 'torus'"):
         parse_study(bad)
+
+
+def test_zero_densities_contribute_zero_never_nan():
+    """Unscrambled Sobol starts at u = 0, which the power warps (a > 0) map to x = 0, where
+    their pdfs are exactly 0 and so is f = 3 x^2: 0/0 for IS and all-zero densities for
+    MIS. The sample must contribute 0 there (documented), not NaN."""
+    f = {"expr": "3.0 * x[0] * x[0]", "exact": 1.0}
+    for e in ({"type": "is", "warp": "power", "exponent": 2.0},
+              {"type": "mis", "strategies": [{"warp": "power", "exponent": 2.0},
+                                             {"warp": "power", "exponent": 3.0}],
+               "heuristic": "power"},
+              {"type": "mis", "strategies": [{"warp": "power", "exponent": 2.0},
+                                             {"warp": "power", "exponent": 3.0}],
+               "mode": "one_sample"}):
+        df = mcqcl.estimate(f, "sobol", d=1, n=[1, 2, 4, 1024], estimator=e)
+        assert np.isfinite(df.estimate).all(), df.estimator[0]
+        assert df.estimate.iloc[0] == 0.0          # the one sample is the 0/0 point
+        assert abs(df.error.iloc[-1]) < 0.01
+
+
+def test_cosine_sampling_of_a_constant_has_infinite_variance():
+    """Not every pdf is good: int 1^2 / p dw = int pi / cos(theta) dw diverges, and a
+    point near the horizon (here u = 0 of unscrambled Sobol, z ~ 1e-8) carries a huge
+    weight. Finite, but a lecture case for the heavy-tail flags."""
+    one = {"expr": "1.0", "domain": "hemisphere", "exact": 2 * math.pi}
+    df = mcqcl.estimate(one, "sobol", d=2, n=[1], estimator={"type": "is",
+                                                             "warp": "cosine_hemisphere"})
+    assert np.isfinite(df.estimate).all() and df.estimate.iloc[0] > 1e6
