@@ -193,6 +193,26 @@ def _exponential(spec, xd, path):
                     f"p = mcq_exponential_pdf(y[0], {a});", 1)
 
 
+def _change_of_variables(spec, xd, path):
+    m = spec.get("map")
+    if isinstance(m, str):
+        m = [m]
+    if not isinstance(m, list) or len(m) != xd or not all(
+            isinstance(e, str) and e.strip() for e in m):
+        raise McqclError(f"{path}.map: expected {xd} OpenCL C expression(s) in u[0] .. "
+                         f"u[{xd - 1}], one per coordinate x[0] .. x[{xd - 1}], got {m!r}")
+    pdf = spec.get("density")
+    if not isinstance(pdf, str) or not pdf.strip():
+        raise McqclError(f"{path}.density: expected an OpenCL C expression in x[0] .. "
+                         f"x[{xd - 1}]: the density of the mapped point (1 / |Jacobian|)")
+    uni = spec.get("uniforms", xd)
+    if isinstance(uni, bool) or not isinstance(uni, numbers.Integral) or uni < 1:
+        raise McqclError(f"{path}.uniforms: expected an integer >= 1, got {uni!r}")
+    assign = " ".join(f"y[{j}] = (mcq_real)({e});" for j, e in enumerate(m))
+    dens = f"{{ const mcq_real *x = y; p = (mcq_real)({pdf}); }}"
+    return WarpCode(f"{assign} {dens}", dens, int(uni))
+
+
 WARPS: Mapping[str, Warp] = {w.name: w for w in [
     Warp("uniform", ("cube",), {}, _cube_uniform, "the identity (uniform on the cube)"),
     Warp("power", ("cube",), {"exponent": "a > -1: density (a + 1) x^a in every dimension"},
@@ -221,6 +241,12 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
          "uniform in a cone about +z (zero density outside it)"),
     Warp("exponential", ("half_line",), {"rate": "a > 0: density a exp(-a t)"},
          _exponential, "t = -log(1 - u)/a (inversion)"),
+    Warp("change_of_variables", tuple(DOMAINS),
+         {"map": "OpenCL C expressions in u[0 ..], one per coordinate",
+          "density": "OpenCL C expression in x[0 ..]: the mapped point's density "
+                     "(1 / |Jacobian|)",
+          "uniforms": "uniforms the map reads (default: the coordinates)"},
+         _change_of_variables, "a general change of variables x = T(u) with its density"),
 ]}
 
 
@@ -243,8 +269,9 @@ def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
         raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for warp {name}; its "
                          f"parameters are {', '.join(w.params) or 'none'}")
     code = w.build(dict(spec), xd, path)
-    shown = [f"{k}={spec[k]:g}" if isinstance(spec[k], (int, float)) else f"k={len(spec[k])}"
-             for k in w.params if k in spec]
+    shown = [f"{k}={spec[k]:g}" if isinstance(spec[k], (int, float)) else
+             f"k={len(spec[k])}" if k == "weights" else "..."
+             for k in w.params if k in spec and k not in ("density", "uniforms")]
     return (f"{name}({','.join(shown)})" if shown else name), code
 
 
@@ -541,19 +568,20 @@ class EstimatorType:
     description: str
 
 
+WARP_KEYS = tuple(dict.fromkeys(k for w in WARPS.values() for k in w.params))
+"""Every warp parameter: accepted next to ``warp`` in an estimator (and checked per warp)."""
+
 ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
     EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
-    EstimatorType("is", ("name", "warp", "count", "exponent", "weights", "cos_theta_max",
-                         "rate", "candidates"), _is, "importance sampling: mean of f/p with a proposal warp"),
+    EstimatorType("is", ("name", "warp") + WARP_KEYS, _is,
+                  "importance sampling: mean of f/p with a proposal warp"),
     EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode"), _mis,
                   "multiple importance sampling (Veach): balance or power heuristic, "
                   "multi-sample or one-sample"),
-    EstimatorType("control_variate", ("name", "g", "coefficient", "warp", "exponent",
-                                      "weights", "cos_theta_max", "rate"), _control_variate,
-                  "f/p - beta (g/p - G); beta fixed, optimal (per trial) or cross "
-                  "(from the other trials)"),
-    EstimatorType("antithetic", ("name", "warp", "exponent", "weights", "cos_theta_max",
-                                 "rate"), _antithetic,
+    EstimatorType("control_variate", ("name", "g", "coefficient", "warp") + WARP_KEYS,
+                  _control_variate, "f/p - beta (g/p - G); beta fixed, optimal (per "
+                  "trial) or cross (from the other trials)"),
+    EstimatorType("antithetic", ("name", "warp") + WARP_KEYS, _antithetic,
                   "mean of the samples at u and 1 - u"),
 ]}
 

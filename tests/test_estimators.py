@@ -182,6 +182,11 @@ UNBIASED = [
     ({"expr": "x[2] * x[2]", "domain": "sphere", "exact": 4 * math.pi / 3}, "mc", 2),
     ({"expr": "x[0] * exp(-x[0])", "domain": "half_line", "exact": 1.0},
      {"type": "is", "warp": "exponential", "rate": 0.7}, 1),
+    ({"expr": "x[0] * exp(-x[0])", "domain": "half_line", "exact": 1.0},
+     {"type": "is", "warp": "change_of_variables", "map": "u[0] / (1.0 - u[0])",
+      "density": "1.0 / ((1.0 + x[0]) * (1.0 + x[0]))"}, 1),
+    ({"expr": "x[0] * x[0]", "domain": "disk", "exact": math.pi / 4},
+     {"type": "is", "warp": "disk_rejection"}, 2),
 ]
 
 
@@ -306,6 +311,10 @@ def test_generated_source_holds_only_the_estimator_used():
     (EXP2, {"type": "is", "warp": "uniform", "rate": 2}, 2, r"unknown key\(s\) \['rate'\]"),
     (HEMI_Z2, "mc", 3, "hemisphere domain has dimension 2"),
     ({"name": "genz_gaussian", "domain": "disk"}, "mc", 2, "needs an 'expr'"),
+    (EXP2, {"type": "is", "warp": "change_of_variables", "map": ["u[0]"],
+            "density": "1.0"}, 2, r"map: expected 2 OpenCL C expression"),
+    ({"expr": "x[0]", "domain": "disk", "exact": 0.0},
+     {"type": "is", "warp": "disk_rejection", "candidates": 4}, 2, "8 .. 32"),
 ])
 def test_errors_name_the_argument(spec, estimator, d, match):
     with pytest.raises(McqclError, match=match):
