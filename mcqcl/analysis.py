@@ -46,13 +46,44 @@ CELL_KEYS: list[str] = ["sampler", "randomize", "integrand", "d"]
 ROUNDING_FLOOR = 32 * np.finfo(float).eps
 """Relative error below which an estimate is at double rounding: excluded from fits."""
 
+HEAVY_TAIL_MIN_TRIALS = 16
+"""Fewest trials at an N for the heavy-tail test (below it ``heavy_tail`` is NA: with
+8 Gaussian-calibrated trials the kurtosis test has almost no power)."""
+
+HEAVY_TAIL_ALPHA = 1e-3
+"""False-alarm level of the heavy-tail test under Gaussian errors: per (cell, N) in
+:func:`summarize`, per fitted window (Bonferroni over its N) in :func:`fit_slopes`."""
+
+MIN_FIT_POINTS = 3
+"""Fewest usable N for a slope: a line through two points tests nothing."""
+
+SHAPE_TOL = 0.25
+"""Change of the log-log slope between the lower and upper halves of a fit window
+that counts as curvature (pre-asymptotic window or plateau), when also significant."""
+
+SHAPE_LEVEL = 0.99
+"""Confidence at which that change must be significant (bootstrap or quadratic t test)."""
+
+PLATEAU_SLOPE = -0.1
+"""An upper-half slope above this is a plateau: the error has stopped decreasing."""
+
+#: ``status`` values of :func:`fit_slopes`; only ``ok``, ``pre_asymptotic`` and
+#: ``heavy_tail`` come with a slope.
+FIT_STATUSES = ("ok", "heavy_tail", "pre_asymptotic", "plateau", "zero_error",
+                "rounding_floor", "non_finite", "nan_error", "insufficient")
+
 _SUMMARY_COLUMNS = [
     "n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se",
     "rel_rmse", "abs_error_median", "seconds_per_trial", "samples_per_second",
+    # robust statistics and the heavy-tail test (added; earlier columns unchanged)
+    "abs_error_q25", "abs_error_q75", "abs_error_q90", "abs_error_max",
+    "error_kurtosis", "tail_z", "heavy_tail",
 ]
 _SLOPE_COLUMNS = [
     "slope", "intercept", "ci_low", "ci_high", "r2", "n_lo", "n_hi",
     "n_points", "method", "note",
+    # added; earlier columns unchanged
+    "status", "heavy_tail", "slope_median",
 ]
 _ACCURACY_COLUMNS = [
     "target_rmse", "n_needed", "seconds_needed", "extrapolated", "note",
@@ -91,6 +122,52 @@ def _group_moments(x: np.ndarray, codes: np.ndarray, counts: np.ndarray):
     return mean, var
 
 
+def _group_kurtosis(x: np.ndarray, codes: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Per-group sample kurtosis b2 = m4 / m2^2 about the group mean (3 for a Gaussian).
+
+    Central moments from deviations about the two-pass mean, never from raw power
+    sums (E x^4 - 4 E x E x^3 + ... cancels catastrophically under a large offset).
+    NaN for groups under 4 elements, a zero second moment or non-finite values.
+    """
+    ng = counts.size
+    cnt = counts.astype(float)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        mean = np.bincount(codes, weights=x, minlength=ng) / cnt
+        dev = x - mean[codes]
+        mean_dev = np.bincount(codes, weights=dev, minlength=ng) / cnt
+        dev = dev - mean_dev[codes]                     # corrected two-pass
+        d2 = dev * dev
+        m2 = np.bincount(codes, weights=d2, minlength=ng) / cnt
+        m4 = np.bincount(codes, weights=d2 * d2, minlength=ng) / cnt
+        b2 = m4 / (m2 * m2)
+    return np.where((counts >= 4) & np.isfinite(b2) & (m2 > 0), b2, np.nan)
+
+
+def _kurtosis_z(b2, n):
+    """Anscombe & Glynn (1983) normal score of the sample kurtosis b2 of n Gaussian
+    values (the transformation of ``scipy.stats.kurtosistest``), vectorized; large
+    positive z means heavier tails than a Gaussian. NaN where n < 5 or b2 is NaN."""
+    b2 = np.asarray(b2, dtype=float)
+    n = np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = 3.0 * (n - 1) / (n + 1)
+        var_b2 = 24.0 * n * (n - 2) * (n - 3) / ((n + 1) ** 2 * (n + 3) * (n + 5))
+        x = (b2 - e) / np.sqrt(var_b2)
+        sb1 = (6.0 * (n * n - 5 * n + 2) / ((n + 7) * (n + 9))
+               * np.sqrt(6.0 * (n + 3) * (n + 5) / (n * (n - 2) * (n - 3))))
+        a = 6.0 + 8.0 / sb1 * (2.0 / sb1 + np.sqrt(1.0 + 4.0 / sb1 ** 2))
+        t1 = 1.0 - 2.0 / (9.0 * a)
+        den = 1.0 + x * np.sqrt(2.0 / (a - 4.0))
+        t2 = np.sign(den) * np.cbrt((1.0 - 2.0 / a) / np.abs(den))
+        z = (t1 - t2) / np.sqrt(2.0 / (9.0 * a))
+    return np.where((n >= 5) & np.isfinite(z), z, np.nan)
+
+
+def _tail_z_threshold(tests: int = 1) -> float:
+    """One-sided normal quantile of the heavy-tail test at level HEAVY_TAIL_ALPHA / tests."""
+    return float(stats.norm.isf(HEAVY_TAIL_ALPHA / max(int(tests), 1)))
+
+
 def _cell_seed(seed: int, key: tuple) -> np.random.Generator:
     """Generator for one cell, depending only on `seed` and the cell key.
 
@@ -126,7 +203,8 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
     pandas.DataFrame
         One row per cell x ``n`` with the key columns and ``n, trials,
         exact, mean, bias, std, rmse, rmse_se, rel_rmse, abs_error_median,
-        seconds_per_trial, samples_per_second``.
+        seconds_per_trial, samples_per_second, abs_error_q25, abs_error_q75,
+        abs_error_q90, abs_error_max, error_kurtosis, tail_z, heavy_tail``.
 
     Notes
     -----
@@ -137,6 +215,17 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
       standard error ``se(MSE) / (2 RMSE)`` with
       ``se(MSE) = std(error**2, ddof=1) / sqrt(T)`` (NaN for T = 1).
     * ``rel_rmse = rmse / |exact|`` (NaN where exact is 0 or NaN).
+    * Robust statistics: ``abs_error_q25, abs_error_q75, abs_error_q90`` (quantiles of
+      |error|, linear interpolation as ``numpy.quantile``), ``abs_error_max``.
+    * Heavy tails: ``error_kurtosis`` is the sample kurtosis m4/m2^2 of the errors about
+      their mean (two-pass; 3 for Gaussian errors), ``tail_z`` its Anscombe-Glynn
+      normal score, and ``heavy_tail`` is True when ``tail_z`` exceeds the one-sided
+      normal quantile at :data:`HEAVY_TAIL_ALPHA` (3.09): a false alarm rate of 0.1%
+      per (cell, N) under Gaussian errors. NA (not tested) with fewer than
+      :data:`HEAVY_TAIL_MIN_TRIALS` trials, zero spread, non-finite errors or an RMSE
+      at the rounding floor. Heavy tails (infinite-variance integrands, linearly
+      scrambled nets with rare bad replicates) make the RMSE and its slope follow a
+      few replicates: read the median and quantiles instead.
     """
     keys = _keys(trials, cell_keys)
     out_cols = keys + _SUMMARY_COLUMNS
@@ -166,10 +255,13 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
         pd.Series(exact_col, index=df.index).groupby(codes).first()
         .reindex(range(counts.size)).to_numpy(dtype=float)
     )
-    abs_med = (
-        pd.Series(np.abs(err), index=df.index).groupby(codes).median()
-        .reindex(range(counts.size)).to_numpy(dtype=float)
-    )
+    abs_g = pd.Series(np.abs(err), index=df.index).groupby(codes)
+    abs_med = abs_g.median().reindex(range(counts.size)).to_numpy(dtype=float)
+    abs_q = {q: abs_g.quantile(q).reindex(range(counts.size)).to_numpy(dtype=float)
+             for q in (0.25, 0.75, 0.90)}
+    abs_max = abs_g.max().reindex(range(counts.size)).to_numpy(dtype=float)
+    kurt = _group_kurtosis(err, codes, counts)
+    tail_z = _kurtosis_z(kurt, counts)
     sec_mean = (
         pd.Series(secs, index=df.index).groupby(codes).mean()
         .reindex(range(counts.size)).to_numpy(dtype=float)
@@ -195,6 +287,18 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
     out["abs_error_median"] = abs_med
     out["seconds_per_trial"] = sec_mean
     out["samples_per_second"] = sps
+    out["abs_error_q25"] = abs_q[0.25]
+    out["abs_error_q75"] = abs_q[0.75]
+    out["abs_error_q90"] = abs_q[0.90]
+    out["abs_error_max"] = abs_max
+    out["error_kurtosis"] = kurt
+    with np.errstate(invalid="ignore"):
+        at_floor = rmse <= ROUNDING_FLOOR * np.where(np.isfinite(aex), aex, 0.0)
+    testable = (counts >= HEAVY_TAIL_MIN_TRIALS) & np.isfinite(tail_z) & ~at_floor
+    out["tail_z"] = np.where(testable, tail_z, np.nan)
+    flag = pd.array(tail_z > _tail_z_threshold(), dtype="boolean")
+    flag[~testable] = pd.NA
+    out["heavy_tail"] = flag
     return out[out_cols]
 
 
@@ -250,7 +354,8 @@ def fit_slopes(
     -------
     pandas.DataFrame
         One row per cell: key columns and ``slope, intercept, ci_low,
-        ci_high, r2, n_lo, n_hi, n_points, method, note``.  ``intercept``
+        ci_high, r2, n_lo, n_hi, n_points, method, note, status, heavy_tail,
+        slope_median``.  ``intercept``
         and ``r2`` refer to the fit in natural logs; ``n_lo``/``n_hi`` are
         the smallest/largest N used.
 
@@ -265,12 +370,42 @@ def fit_slopes(
       trial they contribute no resampling variability (said in ``note``).
     * ``"ols"`` -- every N has exactly one trial (deterministic cell):
       log|error| is fitted and the interval is the t interval of the OLS
-      slope (``scipy.stats.linregress`` stderr, n_points - 2 dof; NaN CI
-      for 2 points).
-    * ``"insufficient"`` -- fewer than 2 usable N in the window (NaN slope).
+      slope (``scipy.stats.linregress`` stderr, n_points - 2 dof).
+    * ``"insufficient"`` -- fewer than :data:`MIN_FIT_POINTS` usable N in the
+      window (NaN slope).
 
-    N where the RMSE is 0 (exact hits) or NaN (unknown exact value) are
-    dropped and listed in ``note``.
+    N where the RMSE is 0 (exact hits), at the rounding floor, infinite (a
+    singular point was sampled) or NaN (unknown exact value) are dropped and
+    listed in ``note``.
+
+    ``status`` says whether the number can be trusted (one of
+    :data:`FIT_STATUSES`):
+
+    * ``"ok"``; ``"heavy_tail"`` -- the fit is a line, but the replicate errors at
+      some N of the window are heavy-tailed (below); ``"pre_asymptotic"`` -- the
+      local slope changes across the window: the slopes of its lower and upper
+      halves differ by at least :data:`SHAPE_TOL`, significantly at
+      :data:`SHAPE_LEVEL` (share of bootstrap replicates on the same side; for a
+      deterministic cell the t test of the quadratic term of a quadratic fit, >= 4
+      points).  These three keep their slope; the note gives the two half slopes.
+    * ``"plateau"`` -- the upper half's slope is above :data:`PLATEAU_SLOPE` and
+      the whole window's slope too, or the flattening is significant as above: the
+      error has stopped decreasing (a bias, a wrong exact value, a precision
+      floor).  The slope is refused (NaN): a line through a plateau is a number
+      that lies.
+    * No slope (NaN, method ``"insufficient"``): ``"zero_error"`` -- the error is
+      exactly zero at every N (an exact estimate: there is no rate to fit);
+      ``"rounding_floor"`` -- zero or at the rounding floor everywhere;
+      ``"non_finite"`` -- infinite errors leave too few N; ``"nan_error"`` -- NaN
+      errors do; ``"insufficient"`` -- too few N otherwise.
+
+    ``heavy_tail`` (NA when no N of the window has :data:`HEAVY_TAIL_MIN_TRIALS`
+    trials) is True when the Anscombe-Glynn kurtosis score of some usable N exceeds
+    the one-sided normal quantile at ``HEAVY_TAIL_ALPHA / k`` (Bonferroni over the k
+    tested N): at most a 0.1% false alarm per window under Gaussian errors.
+    ``slope_median`` is the OLS slope of log(median |error|) on log N over the same
+    N (where the median is positive), the robust rate: under heavy tails the RMSE
+    follows a few replicates and its slope can be far from the typical error's.
     """
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
@@ -306,7 +441,8 @@ def fit_slopes(
         row = dict(zip(keys, key))
         row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
                    r2=np.nan, n_lo=np.nan, n_hi=np.nan, n_points=0,
-                   method="insufficient", note="")
+                   method="insufficient", note="", status="insufficient",
+                   heavy_tail=pd.NA, slope_median=np.nan)
         notes: list[str] = []
         if sub is None or len(sub) == 0:
             row["note"] = "no N in window"
@@ -317,62 +453,145 @@ def fit_slopes(
         order = np.argsort(nn, kind="stable")
         nn, err = nn[order], err[order]
         uniq, start, cnt = np.unique(nn, return_index=True, return_counts=True)
-        sq_list = [err[s:s + c] ** 2 for s, c in zip(start, cnt)]
-        mse = np.array([q.mean() for q in sq_list])
-        nan_n = [int(u) for u, m in zip(uniq, mse) if not np.isfinite(m)]
+        err_list = [err[s:s + c] for s, c in zip(start, cnt)]
+        with np.errstate(over="ignore", invalid="ignore"):
+            sq_list = [e * e for e in err_list]
+            mse = np.array([q.mean() for q in sq_list])
+        nan_n = [int(u) for u, m in zip(uniq, mse) if np.isnan(m)]
+        inf_n = [int(u) for u, m in zip(uniq, mse) if np.isinf(m)]
         zero_n = [int(u) for u, m in zip(uniq, mse) if m == 0]
         # Errors at the level of double rounding measure arithmetic, not convergence
         # (spectral rules and exact designs reach them): a fit through them would lie.
         exact_abs = float(np.nanmax(np.abs(sub["exact"].to_numpy(dtype=float)))) \
             if "exact" in sub and np.isfinite(sub["exact"].to_numpy(dtype=float)).any() else 0.0
         floor = ROUNDING_FLOOR * exact_abs
-        floor_n = [int(u) for u, m in zip(uniq, mse) if 0 < m and np.sqrt(m) <= floor]
+        floor_n = [int(u) for u, m in zip(uniq, mse)
+                   if 0 < m < np.inf and np.sqrt(m) <= floor]
         use = np.isfinite(mse) & (mse > 0) & (np.sqrt(mse) > floor)
         if zero_n:
             notes.append(f"dropped N with zero RMSE: {zero_n}")
         if floor_n:
             notes.append(f"dropped N at the rounding floor (RMSE <= {ROUNDING_FLOOR:.0e} |I|): "
                          f"{floor_n}")
+        if inf_n:
+            notes.append(f"dropped N with infinite error (a singular point sampled?): {inf_n}")
         if nan_n:
             notes.append(f"dropped N with NaN error (exact unknown?): {nan_n}")
         k_use = int(use.sum())
         row["n_points"] = k_use
-        if k_use < 2:
-            notes.append("fewer than 2 usable N")
+        if k_use < MIN_FIT_POINTS:
+            n_win = uniq.size
+            if len(zero_n) == n_win:
+                row["status"] = "zero_error"
+                notes.append("the error is exactly zero at every N: the estimate is exact, "
+                             "there is no rate to fit")
+            elif len(zero_n) + len(floor_n) == n_win:
+                row["status"] = "rounding_floor"
+                notes.append("the error is at the rounding floor at every N: exact to "
+                             "rounding, there is no rate to fit")
+            elif inf_n:
+                row["status"] = "non_finite"
+            elif nan_n:
+                row["status"] = "nan_error"
+            notes.append(f"fewer than {MIN_FIT_POINTS} usable N: no slope")
             row["note"] = "; ".join(notes)
             rows.append(row)
             continue
-        x = np.log(uniq[use].astype(float))
+        n_used = uniq[use]
+        x = np.log(n_used.astype(float))
         y = 0.5 * np.log(mse[use])
         cnt_use = cnt[use]
         sq_use = [q for q, u in zip(sq_list, use) if u]
+        err_use = [e for e, u in zip(err_list, use) if u]
         slope, intercept, r2 = _ols(x, y)
         row.update(slope=slope, intercept=intercept, r2=r2,
-                   n_lo=uniq[use].min(), n_hi=uniq[use].max())
+                   n_lo=n_used.min(), n_hi=n_used.max())
+
+        # the robust rate: median |error|
+        med = np.array([np.median(np.abs(e)) for e in err_use])
+        pos = med > 0
+        if int(pos.sum()) >= MIN_FIT_POINTS:
+            row["slope_median"] = _ols(x[pos], np.log(med[pos]))[0]
+        if not pos.all():
+            notes.append(f"slope_median: dropped N with zero median |error|: "
+                         f"{[int(u) for u in n_used[~pos]]}")
+
+        # heavy tails: kurtosis of the errors at each usable N
+        codes = np.repeat(np.arange(k_use), cnt_use)
+        z = _kurtosis_z(_group_kurtosis(np.concatenate(err_use), codes, cnt_use), cnt_use)
+        testable = (cnt_use >= HEAVY_TAIL_MIN_TRIALS) & np.isfinite(z)
+        heavy = False
+        if testable.any():
+            thr = _tail_z_threshold(int(testable.sum()))
+            flagged = testable & (np.nan_to_num(z, nan=-np.inf) > thr)
+            heavy = bool(flagged.any())
+            row["heavy_tail"] = heavy
+            if heavy:
+                notes.append(
+                    f"heavy-tailed errors at N = {[int(u) for u in n_used[flagged]]} "
+                    f"(kurtosis z > {thr:.2f}): the RMSE follows a few trials; "
+                    f"slope_median = {row['slope_median']:.3f}")
+
+        # the two halves of the window, for curvature and plateaus
+        h = (k_use + 1) // 2
+        lo_half, hi_half = slice(0, h), slice(k_use - h, k_use)
+
+        def half_slopes(yy):
+            out = []
+            for part in (lo_half, hi_half):
+                xc = x[part] - x[part].mean()
+                yc = yy[..., part] - yy[..., part].mean(axis=-1, keepdims=True)
+                out.append(yc @ xc / float(xc @ xc))
+            return out
+
+        # the curve whose shape is judged: log RMSE, or log median |error| under heavy
+        # tails (where the RMSE follows a few trials)
+        robust_shape = heavy and bool(pos.all())
+        curve = np.log(med) if robust_shape else y
+        curve_slope = row["slope_median"] if robust_shape else slope
+        s_lo, s_hi = (float(v) for v in half_slopes(curve))
+        change = s_hi - s_lo
+        shape_sig: bool | None = None          # None: not testable
 
         if cnt_use.max() == 1:
             # deterministic cell: log|error| (== log RMSE for one trial)
             row["method"] = "ols"
-            if k_use >= 3:
-                lr = stats.linregress(x, y)
-                t = stats.t.ppf(q_hi, k_use - 2)
-                row["ci_low"] = slope - t * lr.stderr
-                row["ci_high"] = slope + t * lr.stderr
-            else:
-                notes.append("CI needs >= 3 points")
+            lr = stats.linregress(x, y)
+            t = stats.t.ppf(q_hi, k_use - 2)
+            row["ci_low"] = slope - t * lr.stderr
+            row["ci_high"] = slope + t * lr.stderr
+            if k_use >= 4:
+                xc = x - x.mean()
+                design = np.column_stack([np.ones_like(xc), xc, xc * xc])
+                coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+                res = y - design @ coef
+                dof = k_use - 3
+                s2 = float(res @ res) / dof
+                cov = s2 * np.linalg.inv(design.T @ design)
+                se_c = math.sqrt(max(cov[2, 2], 0.0))
+                if se_c > 0:
+                    p = 2.0 * stats.t.sf(abs(coef[2]) / se_c, dof)
+                    shape_sig = bool(p < 1.0 - SHAPE_LEVEL)
+                else:
+                    shape_sig = bool(abs(coef[2]) > 1e-9)   # exact data: any curvature
         else:
             row["method"] = "bootstrap"
             if cnt_use.min() == 1:
                 notes.append("some N have a single trial (no resampling variability)")
             rng = _cell_seed(seed, key)
             yb = np.empty((n_boot, k_use))
+            mb = np.empty((n_boot, k_use)) if heavy else None
             for j, q in enumerate(sq_use):
                 t_j = q.size
                 if t_j == 1:
                     yb[:, j] = q[0]
+                    if heavy:
+                        mb[:, j] = med[j]
                 else:
                     idx = rng.integers(0, t_j, size=(n_boot, t_j))
                     yb[:, j] = q[idx].mean(axis=1)
+                    if heavy:
+                        mb[:, j] = np.median(np.abs(err_use[j])[idx], axis=1)
             with np.errstate(divide="ignore"):
                 yb = 0.5 * np.log(yb)
             ok = np.all(np.isfinite(yb), axis=1)
@@ -384,10 +603,48 @@ def fit_slopes(
                 sb = (yb[ok] - yb[ok].mean(axis=1, keepdims=True)) @ xc / float(xc @ xc)
                 lo, hi = np.quantile(sb, [q_lo, q_hi])
                 row["ci_low"], row["ci_high"] = float(lo), float(hi)
+            # Under heavy tails the RMSE curve follows a few trials, so the shape of the
+            # window is judged on the median |error| curve (bootstrapped alike).
+            if robust_shape:
+                with np.errstate(divide="ignore"):
+                    reps = np.log(mb)
+                reps = reps[np.all(np.isfinite(reps), axis=1)]
+            else:
+                reps = yb[ok]
+            if len(reps) >= 2:
+                b_lo, b_hi = half_slopes(reps)
+                if change != 0:
+                    shape_sig = bool(np.mean((b_hi - b_lo) * np.sign(change) > 0)
+                                     >= SHAPE_LEVEL)
+                else:
+                    shape_sig = False
+
+        curved = bool(shape_sig) and abs(change) >= SHAPE_TOL
+        halves = (f"{'median |error|' if robust_shape else 'RMSE'} slope {s_lo:+.2f} over "
+                  f"N = {int(n_used[lo_half][0])}..{int(n_used[lo_half][-1])}, {s_hi:+.2f} "
+                  f"over N = {int(n_used[hi_half][0])}..{int(n_used[hi_half][-1])}")
+        if s_hi > PLATEAU_SLOPE and (curve_slope > PLATEAU_SLOPE or (curved and change > 0)):
+            row["status"] = "plateau"
+            notes.append(f"plateau: the error stops decreasing ({halves}): a bias, a wrong "
+                         "exact value or a precision floor; slope refused")
+            row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
+                       r2=np.nan)
+        elif curved:
+            row["status"] = "pre_asymptotic"
+            notes.append(f"pre-asymptotic window: the local slope changes ({halves}); "
+                         "a larger fit.n_min may reach the asymptotic rate")
+        elif heavy:
+            row["status"] = "heavy_tail"
+        else:
+            row["status"] = "ok"
+        if shape_sig is None and row["method"] == "ols":
+            notes.append("window shape not tested (fewer than 4 points, one trial)")
         row["note"] = "; ".join(notes)
         rows.append(row)
 
-    return pd.DataFrame(rows, columns=out_cols)
+    out = pd.DataFrame(rows, columns=out_cols)
+    out["heavy_tail"] = out["heavy_tail"].astype("boolean")
+    return out
 
 
 # ----------------------------------------------------------------------------
@@ -686,8 +943,22 @@ def accuracy_vs_time(
 # ----------------------------------------------------------------------------
 # check_expectations
 # ----------------------------------------------------------------------------
-_CONDITIONS = ("slope", "slope_below", "slope_above")
+_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
 _SELECTORS = tuple(CELL_KEYS)
+
+
+def _flag(v) -> bool | None:
+    """A heavy_tail value as read from a frame or a CSV: True, False or None (NA)."""
+    if v is None or v is pd.NA:
+        return None
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, str):
+        return {"true": True, "false": False}.get(v.strip().lower())
+    try:
+        return None if math.isnan(float(v)) else bool(v)
+    except (TypeError, ValueError):
+        return None
 
 
 def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple[str, object, bool]:
@@ -713,6 +984,20 @@ def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple
         if not lo <= hi:
             raise ValueError(f"expectation {i}: 'slope' needs lo <= hi, got {v!r}")
         v = (lo, hi)
+    elif c == "heavy_tail":
+        if not isinstance(v, (bool, np.bool_)):
+            raise ValueError(f"expectation {i}: 'heavy_tail' must be true or false, got {v!r}")
+        v = bool(v)
+    elif c == "status":
+        v = [v] if isinstance(v, str) else v
+        if not (isinstance(v, (list, tuple)) and v and all(isinstance(x, str) for x in v)):
+            raise ValueError(f"expectation {i}: 'status' must be a status or a list of them, "
+                             f"got {e[c]!r}")
+        bad = [x for x in v if x not in FIT_STATUSES]
+        if bad:
+            raise ValueError(f"expectation {i}: 'status' {bad[0]!r} is not a fit status; "
+                             f"choose from {', '.join(FIT_STATUSES)}")
+        v = tuple(v)
     else:
         try:
             v = float(v)
@@ -740,9 +1025,12 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
         integrand, d``, plus any extra cell-key column present in
         `slopes`); a cell matches when equal on all given selectors.
         Exactly one condition: ``slope: [lo, hi]`` (lo <= slope <= hi),
-        ``slope_below: x`` (slope < x) or ``slope_above: x`` (slope > x).
+        ``slope_below: x`` (slope < x), ``slope_above: x`` (slope > x),
+        ``heavy_tail: true|false`` (the window's heavy-tail flag; NA, not
+        tested, fails either way) or ``status: s`` / ``status: [s, ...]`` (the
+        fit status is one of them, :data:`FIT_STATUSES`).
         Optional ``use: "ci"`` requires the whole confidence interval to
-        satisfy the condition (default ``"point"``: the point estimate).
+        satisfy a slope condition (default ``"point"``: the point estimate).
 
     Returns
     -------
@@ -772,9 +1060,13 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
             cdesc = f"slope in [{_fmt(val[0])}, {_fmt(val[1])}]"
         elif cond == "slope_below":
             cdesc = f"slope < {_fmt(val)}"
-        else:
+        elif cond == "slope_above":
             cdesc = f"slope > {_fmt(val)}"
-        if use_ci:
+        elif cond == "heavy_tail":
+            cdesc = f"heavy_tail is {str(val).lower()}"
+        else:
+            cdesc = f"status {' or '.join(val)}"
+        if use_ci and cond not in ("heavy_tail", "status"):
             cdesc += " (whole CI)"
         mask = np.ones(len(slopes), dtype=bool)
         for k, v in sel.items():
@@ -803,7 +1095,18 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
             lo_ci = float(cell.get("ci_low", np.nan))
             hi_ci = float(cell.get("ci_high", np.nan))
             note = ""
-            if use_ci:
+            if cond == "heavy_tail":
+                flag = _flag(cell.get("heavy_tail"))
+                if flag is None:
+                    note = (f"heavy tails not tested (fewer than {HEAVY_TAIL_MIN_TRIALS} "
+                            "trials at every usable N)")
+                passed = flag is not None and flag == val
+            elif cond == "status":
+                got = cell.get("status")
+                passed = isinstance(got, str) and got in val
+                if not passed:
+                    note = f"status is {got}"
+            elif use_ci:
                 a, b = lo_ci, hi_ci
                 if not (np.isfinite(a) and np.isfinite(b)):
                     note = "no confidence interval"
@@ -811,7 +1114,9 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
                 a = b = s
                 if not np.isfinite(s):
                     note = "slope is NaN"
-            if note:
+            if cond in ("heavy_tail", "status"):
+                pass
+            elif note:
                 passed = False
             elif cond == "slope":
                 passed = bool(val[0] <= a and b <= val[1])

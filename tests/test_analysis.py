@@ -449,3 +449,77 @@ def test_crossover_of_monte_carlo_and_a_flat_rule():
     # 0.05 N^-1/4 = N^-1/2 at N = 20^4 = 160000, beyond the data: extrapolated.
     assert row.sampler == "trapezoid" and row.extrapolated and row.baseline_wins_above
     assert 3e4 < row.n_crossover < 1e6
+
+
+# ----------------------------------------------------------------------------
+# robust statistics, fit status, heavy-tail and status expectations
+# ----------------------------------------------------------------------------
+def test_summarize_robust_columns_added_after_the_old_ones():
+    tr = power_law_trials(-0.5, seed=12, T=32, ns=NS[:4])
+    s = summarize(tr)
+    old = ["n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se", "rel_rmse",
+           "abs_error_median", "seconds_per_trial", "samples_per_second"]
+    assert list(s.columns[:len(CELL_KEYS) + len(old)]) == CELL_KEYS + old
+    for _, r in s.iterrows():
+        a = np.abs(tr[tr["n"] == r["n"]]["error"].to_numpy())
+        for q, col in [(0.25, "abs_error_q25"), (0.75, "abs_error_q75"),
+                       (0.90, "abs_error_q90")]:
+            assert r[col] == pytest.approx(np.quantile(a, q), rel=1e-14)
+        assert r["abs_error_max"] == a.max()
+        from scipy import stats
+        e = tr[tr["n"] == r["n"]]["error"].to_numpy()
+        assert r["error_kurtosis"] == pytest.approx(stats.kurtosis(e, fisher=False), rel=1e-10)
+        assert r["tail_z"] == pytest.approx(stats.kurtosistest(e).statistic, rel=1e-10)
+    assert s["heavy_tail"].dtype == "boolean"
+
+
+def test_fit_slopes_status_columns():
+    s = fit_slopes(power_law_trials(-1.0, seed=13))
+    r = s.iloc[0]
+    assert list(s.columns[-3:]) == ["status", "heavy_tail", "slope_median"]
+    assert r["status"] == "ok" and r["note"] == "" and not r["heavy_tail"]
+    assert r["slope_median"] == pytest.approx(-1.0, abs=0.06)
+    # deterministic cells: one trial, no heavy-tail test, median = |error|
+    d = fit_slopes(deterministic_trials(lambda n: 3.0 * n ** -2)).iloc[0]
+    assert d["status"] == "ok" and d["heavy_tail"] is pd.NA
+    assert d["slope_median"] == pytest.approx(-2.0, abs=1e-10)
+
+
+def test_check_expectations_heavy_tail_and_status():
+    sl = slopes_table().assign(status=["ok", "heavy_tail", "plateau"],
+                               heavy_tail=pd.array([False, True, pd.NA], dtype="boolean"),
+                               slope_median=np.nan)
+    sl.loc[2, "slope"] = np.nan
+    res = check_expectations(sl, [
+        {"integrand": "g", "heavy_tail": True},
+        {"integrand": "f", "sampler": "random", "heavy_tail": True},
+        {"sampler": "sobol", "heavy_tail": False},        # NA: not tested -> fails
+        {"sampler": "sobol", "status": "plateau"},
+        {"sampler": "random", "status": ["ok", "heavy_tail"]},
+        {"sampler": "random", "integrand": "f", "status": "plateau"},
+    ])
+    by = res.groupby("expectation")["passed"].apply(list).to_dict()
+    assert by == {0: [True], 1: [False], 2: [False], 3: [True], 4: [True, True], 5: [False]}
+    assert "not tested" in res[res["expectation"] == 2]["note"].item()
+    assert res[res["expectation"] == 4]["condition"].iloc[0] == "status ok or heavy_tail"
+    assert "status is ok" in res[res["expectation"] == 5]["note"].item()
+    # as read back from slopes.csv: strings and NaN
+    csv = sl.assign(heavy_tail=["False", "True", np.nan])
+    again = check_expectations(csv, [{"integrand": "g", "heavy_tail": True},
+                                     {"sampler": "sobol", "heavy_tail": False}])
+    assert again["passed"].tolist() == [True, False]
+    with pytest.raises(ValueError, match="heavy_tail"):
+        check_expectations(sl, [{"heavy_tail": "yes"}])
+    with pytest.raises(ValueError, match="not a fit status"):
+        check_expectations(sl, [{"status": "fine"}])
+
+
+def test_study_file_validates_new_conditions():
+    from mcqcl.config import StudyError, parse_study
+
+    base = {"name": "x", "n": [16, 64], "samplers": ["random"], "integrands": ["genz_gaussian"]}
+    parse_study(dict(base, expect=[{"heavy_tail": True}, {"status": ["ok", "plateau"]}]))
+    with pytest.raises(StudyError, match=r"expect\[0\]\.heavy_tail"):
+        parse_study(dict(base, expect=[{"heavy_tail": "true"}]))
+    with pytest.raises(StudyError, match=r"expect\[0\]\.status.*zero_error"):
+        parse_study(dict(base, expect=[{"status": "exact"}]))
