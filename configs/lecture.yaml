@@ -20,7 +20,9 @@ integrands:
   - {name: genz_corner_peak, a: 1.0}
   - {name: genz_gaussian, a: 5.0, u: 0.5}
   - {name: genz_continuous, a: 5.0, u: 0.5}
-  - {name: genz_discontinuous, a: 2.0, u: 0.5}
+  # u = 0.3, not 0.5: a jump on a dyadic line x_j = 1/2 is resolved exactly by every
+  # elementary interval of a base-2 net, and scrambled Sobol then keeps its N^-3/2.
+  - {name: genz_discontinuous, a: 2.0, u: 0.3}
   - {name: wave, expr: "1.0 + cos(2*M_PI*x[0]) * x[d-1]", exact: 1.0, dims: [2, 4, 8]}
 fit: {n_min: 256}
 expect:
