@@ -95,5 +95,13 @@ def test_every_kernel_file_compiles_alone(dev):
     assert len(files) >= 10
     for path in files:
         src = prelude.get(path.name, "") + f'#include "{path.name}"\n'
+        if path.name == "render.cl":
+            # the render kernel needs a scene's generated code: the smallest scene
+            from mcqcl import scene
+
+            sc = scene.parse_scene({"point": {"position": [0, 0, 0], "normal": [0, 0, 1]},
+                                    "bsdf": {"type": "lambert", "albedo": 0.5},
+                                    "lights": [{"type": "environment", "radiance": 1.0}]})
+            src = scene.render_source("random", "none", sc, "bsdf")
         src += "__kernel void mcq_probe(__global double *o) { o[0] = 0.0; }\n"
         cl.Program(dev.context, src).build(options=codegen.BUILD_OPTIONS + [f"-I{kdir}"])
