@@ -15,7 +15,8 @@ from .device import get_device
 from .registry import SAMPLERS, Design, McqclError, resolve_integrand
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
-                 "estimate", "exact", "error", "seconds", "estimator"]
+                 "estimate", "exact", "error", "seconds", "estimator", "exact_kind",
+                 "exact_se"]
 
 
 def _sampler(name: str):
@@ -120,7 +121,10 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     Returns
     -------
     pandas.DataFrame with one row per N and trial and the columns ``sampler, randomize,
-    integrand, d, n, n_requested, trial, estimate, exact, error, seconds, estimator``.
+    integrand, d, n, n_requested, trial, estimate, exact, error, seconds, estimator,
+    exact_kind, exact_se``: ``exact_kind`` is ``exact`` (analytic) or ``estimated`` (a
+    long reference run, e.g. a scene without a closed form; ``exact_se`` its standard
+    error, 0 for an analytic value).
     ``seconds`` is the fused pass time attributed to the estimate: pass time x N / N_pass
     / trials.
     """
@@ -185,5 +189,6 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
         est, sec = results[n_used]
         for t in range(trials):
             rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,
-                         est[t] - f.exact, sec, f.estimator))
+                         est[t] - f.exact, sec, f.estimator, f.exact_kind,
+                         float(getattr(f, "exact_se", 0.0))))
     return pd.DataFrame(rows, columns=TRIAL_COLUMNS)

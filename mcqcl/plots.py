@@ -387,7 +387,11 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         d = combo.get("d", "all")
         stem = f"{_safe_name(integrand)}_d{_safe_name(_fmt_d(d))}"
         p = outdir / f"convergence_{stem}.png"
-        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p)
+        title = None
+        if "exact_kind" in summary.columns and (
+                _select(summary, integrand, d)["exact_kind"] == "estimated").any():
+            title = f"{integrand}, d = {_fmt_d(d)} (error vs an estimated reference)"
+        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title)
         written.append(p)
         p = outdir / f"work_precision_{stem}.png"
         work_precision_plot(summary, integrand=integrand, d=d, path=p)

@@ -23,7 +23,8 @@ from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_st
 from .executor import make_executor
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
-                 "exact", "error", "seconds", "n_requested", "estimator"]
+                 "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
+                 "exact_se"]
 KEYS = analysis.CELL_KEYS + ["estimator"]
 """The cell keys of every table: an estimator is one more axis of a study."""
 
@@ -108,6 +109,9 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     if "estimator" not in trials.columns:   # cells written before estimators existed
         trials = trials.assign(estimator="mc")
     trials["estimator"] = trials["estimator"].fillna("mc")
+    if "exact_kind" not in trials.columns:
+        trials = trials.assign(exact_kind="exact", exact_se=0.0)
+    trials["exact_kind"] = trials["exact_kind"].fillna("exact")
     summary = analysis.efficiency(analysis.summarize(trials, cell_keys=KEYS))
     slopes = analysis.fit_slopes(trials, n_min=study.fit.get("n_min"),
                                  n_max=study.fit.get("n_max"), seed=study.seed,
@@ -132,6 +136,11 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
             mask = (slopes[analysis.CELL_KEYS] == pd.Series(key, index=analysis.CELL_KEYS)).all(axis=1)
             slopes.loc[mask, "expectation"] = "; ".join(grp["condition"])
             slopes.loc[mask, "passed"] = bool(grp["passed"].all())
+    # Every table says how its reference was obtained ("estimated": errors are against a
+    # long reference run, not a closed form; exact_se is its standard error).
+    ref = trials.groupby(KEYS, dropna=False)[["exact_kind", "exact_se"]].first().reset_index()
+    summary = summary.merge(ref, on=KEYS, how="left")
+    slopes = slopes.merge(ref, on=KEYS, how="left")
     acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS)
     cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
     variance = estimators.variance_table(trials, seed=study.seed)

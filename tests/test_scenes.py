@@ -442,3 +442,23 @@ def test_render_matches_the_closed_form_per_pixel(dev):
     shadow = dict(SCENES["half_occluded"], image={"width": 16, "height": 16})
     for strategy in STRATEGIES:
         assert np.isfinite(scene.render(shadow, strategy, 4)).all()
+
+
+def test_estimated_reference_is_labelled_in_every_table(dev, tmp_path, monkeypatch):
+    monkeypatch.setenv("MCQCL_CACHE_DIR", str(tmp_path))
+    import pandas as pd
+
+    import mcqcl
+
+    study = {"name": "est", "seed": 1, "trials": 4, "n": [64, 256, 1024],
+             "samplers": ["random"],
+             "integrands": [{"name": "ggx", "strategy": "light",
+                             "reference": {"n": 1 << 12, "trials": 4, "seed": 3},
+                             "scene": {"point": ORIGIN,
+                                       "bsdf": {"type": "ggx", "roughness": 0.3},
+                                       "lights": [DISK]}}]}
+    out = mcqcl.run_study(study, tmp_path / "out", quiet=True, make_plots=False)
+    for table in ("trials.csv", "summary.csv", "slopes.csv"):
+        df = pd.read_csv(out / table)
+        assert set(df.exact_kind) == {"estimated"}, table
+        assert (df.exact_se > 0).all(), table
