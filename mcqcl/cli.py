@@ -66,6 +66,13 @@ def _cmd_list(args) -> int:
         params = "; ".join(f"{k}: {v}" for k, v in w.params.items())
         print(f"  {w.name:<20} [{', '.join(w.domains)}] {w.description}"
               + (f"; {params}" if params else ""))
+    from . import scene
+
+    print("scenes (an integrand {name, scene, strategy}; see the README's Scenes):")
+    print(f"  strategies: {', '.join(scene.STRATEGIES)}")
+    print(f"  bsdf: {'; '.join(f'{k} ({chr(44).join(v)})' for k, v in scene.BSDF_PARAMS.items())}")
+    print(f"  lights: {', '.join(scene.LIGHT_KEYS)}; occluders: {', '.join(scene.OCCLUDER_KEYS)}; "
+          f"medium: {', '.join(scene.MEDIUM_KEYS)}")
     return 0
 
 

@@ -360,7 +360,9 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
              "randomize": {s["randomize"] for s in samplers},
              "integrand": {g["name"] for g in integrands},
              "d": set(dims) | {DOMAINS[g["domain"]].uniforms for g in integrands
-                               if g.get("domain", "cube") != "cube"}}
+                               if g.get("domain", "cube") != "cube"}
+                  | {d for i, g in enumerate(integrands)
+                     for d in (_scene_dims(g, f"integrands[{i}]") or [])}}
     # (estimator labels are known once the cells are planned: not checked here)
     for sel in EXPECT_SELECTORS:
         if sel in raw and sel in names and raw[sel] not in names[sel]:
