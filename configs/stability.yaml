@@ -11,8 +11,8 @@ n: {powers_of_two: [4, 14]}
 dims: [1, 1000, 21201]
 samplers:
   - {name: random, dims: [1]}
-  # (owen stops at d = 1000: at d >= ~18000 its estimate kernel overflows the PoCL
-  # work-item stack and the process dies; shift and none reach 21201)
+  # (owen stops at d = 1000 to keep this study short: its per-dimension stream state is
+  # the largest; tests/test_stability.py runs it at d = 21201)
   - {name: sobol, randomize: owen, dims: [1, 1000]}
   - {name: sobol, randomize: lms, dims: [1]}
   - sobol                                  # unrandomized: point 0 is the origin

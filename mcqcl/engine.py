@@ -90,8 +90,25 @@ def _table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Bu
                      hostbuf=np.ascontiguousarray(host, dtype=np.uint64))
 
 
+STACK_BUDGET = 4 << 20
+"""Bytes of a work-item's private state mcqcl allows itself: PoCL's CPU device keeps it on
+the stack of the thread that runs the work-group (8 MiB by default here), and a sampler
+stream holds per-dimension state for every lane (Owen-scrambled Sobol: ~24 bytes per
+lane and ~170 per dimension). Beyond it the process dies with SIGSEGV (seen at d = 18000,
+16 lanes), so wide points take fewer lanes; results do not depend on the lane count."""
+
+
+def lanes_for(d: int, lanes: int) -> int:
+    """The lane count (a power of two <= ``lanes``) whose stream state fits
+    :data:`STACK_BUDGET` at point dimension d."""
+    while lanes > 1 and d * (32 * lanes + 200) > STACK_BUDGET:
+        lanes //= 2
+    return lanes
+
+
 def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Integrand,
                       d: int, lanes: int):
+    lanes = lanes_for(d, lanes)
     variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes)
     try:
         return dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS), lanes

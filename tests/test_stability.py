@@ -408,3 +408,19 @@ def test_stability_study_expectations_hold(dev, tmp_path):
     assert len(checks) and checks.expectation.nunique() >= 13
     failed = checks[~checks.passed]
     assert failed.empty, failed.to_string()
+
+
+def test_owen_sobol_estimates_at_the_last_dimension():
+    """The widest stream state (Owen-scrambled Sobol', d = 21201) used to overflow PoCL's
+    8 MiB work-item stack with 16 lanes and kill the process; the engine now narrows the
+    lanes for wide points. Run in a child process so a regression fails this test only."""
+    import subprocess
+    import sys
+
+    code = ("import mcqcl; df = mcqcl.estimate({'expr': 'x[21200]', 'exact': 0.5}, "
+            "'sobol', d=21201, n=4096, randomize='owen', trials=2); "
+            "print(abs(df.error).max())")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert float(r.stdout.strip().splitlines()[-1]) < 1e-3
