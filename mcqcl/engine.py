@@ -38,7 +38,15 @@ def _two_sum(a, b):
 
 
 def _dd_add(x, y):
-    """Add double-double arrays (..., 2): error ~ 2^-104 relative, deterministic."""
+    """Add double-double arrays (..., 2): error ~ 2^-104 relative, deterministic.
+
+    An infinite sum makes the error term inf - inf = NaN; the callers keep the inf (see
+    run_blocks and merge_slices), so numpy's warning about it is silenced here."""
+    with np.errstate(invalid="ignore"):
+        return _dd_add_(x, y)
+
+
+def _dd_add_(x, y):
     s, e = _two_sum(x[..., 0], y[..., 0])
     e = e + (x[..., 1] + y[..., 1])
     hi = s + e
