@@ -148,6 +148,29 @@ def test_split_cells_equal_run_cell(dev, sampler):
         assert executor.plan_units(cell, 1 << 30) == [executor.Unit(cell)]
 
 
+@pytest.mark.parametrize("estimator", [
+    {"type": "control_variate", "g": {"expr": "x[0] + x[1]", "exact": 1.0},
+     "coefficient": "cross"},           # four channels, beta pooled over all trials
+    {"type": "mis", "strategies": ["uniform", {"warp": "power", "exponent": 0.5}],
+     "mode": "one_sample"},
+])
+def test_split_estimator_cells_equal_run_cell(dev, estimator):
+    """Channelled sums merge across trial ranges and block slices, and an estimator that
+    combines the trials (cross-fitted beta) sees all of them."""
+    data = {"name": "e", "seed": 5, "trials": 5, "n": {"powers_of_two": [0, 14]},
+            "dims": [2], "samplers": ["random", {"name": "sobol", "randomize": "owen"}],
+            "integrands": [{"name": "w", "expr": "exp(x[0] * x[1])", "exact": 1.3179021514544038,
+                            "estimator": estimator}]}
+    for cell in parse_study(data).cells:
+        ref = runner.run_cell(cell, 5, dev)
+        units = executor.plan_units(cell, 4096)
+        assert len(units) > 1
+        pieces = [(u.pass_index, executor.run_unit(u, 5, None)[0]) for u in units]
+        got = executor.assemble_cell(cell, pieces[::-1])
+        cols = [c for c in ref.columns if c != "seconds"]
+        pd.testing.assert_frame_equal(ref[cols], got[cols], check_exact=True)
+
+
 # ---- on Dask ---------------------------------------------------------------------------
 def test_scheduler_local2_equals_local_run(reference, tmp_path, capsys):
     pytest.importorskip("distributed")
