@@ -100,6 +100,7 @@ class WarpCode:
     pdf: str
     uniforms: int
     data: tuple = ()
+    prelude: str = ""     # top-level definitions; "@J" becomes the strategy's index
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,36 @@ def _exponential(spec, xd, path):
                     f"p = mcq_exponential_pdf(y[0], {a});", 1)
 
 
+def _rejection(spec, xd, path):
+    dens = spec.get("density")
+    if not isinstance(dens, str) or not dens.strip():
+        raise McqclError(f"{path}.density: expected an OpenCL C expression in x (a scalar "
+                         f"in [0, 1]): a pdf on [0, 1], normalized, e.g. \"6.0 * x * (1.0 - x)\"")
+    m = _num(spec, "bound", path, low=0.0)
+    k = spec.get("candidates", 16)
+    if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 1 <= k <= 32:
+        raise McqclError(f"{path}.candidates: expected an integer in 1 .. 32 "
+                         f"(MCQ_REJECT_MAX), got {k!r}")
+    q = (1.0 - 1.0 / max(m, 1.0)) ** int(k)
+    if q > 1e-6:
+        raise McqclError(f"{path}: with bound {m:g} and {k} candidates a fraction "
+                         f"(1 - 1/bound)^candidates = {q:.1e} of the points falls back to "
+                         f"an unaccepted candidate (a bias); raise candidates or lower the "
+                         f"bound so that it is at most 1e-6")
+    ml = _lit(m)
+    prelude = (f"/* rejection pdf of strategy @J (user density, <= {m:g} on [0, 1]) */\n"
+               f"MCQ_INLINE mcq_real mcq_est_rej_pdf_@J(const mcq_real x)\n"
+               f"{{\n    return (mcq_real)({dens});\n}}\n"
+               f"MCQ_DEFINE_REJECT_SAMPLER(mcq_est_reject_@J, mcq_est_rej_pdf_@J)\n")
+    per = 2 * int(k)
+    return WarpCode(
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_long draws; "
+        f"y[j] = mcq_est_reject_@J(u + {per} * j, {int(k)}u, {ml}, &draws); "
+        f"p *= mcq_est_rej_pdf_@J(y[j]); }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_est_rej_pdf_@J(y[j]);",
+        per * xd, prelude=prelude)
+
+
 def _change_of_variables(spec, xd, path):
     m = spec.get("map")
     if isinstance(m, str):
@@ -241,6 +272,11 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
          "uniform in a cone about +z (zero density outside it)"),
     Warp("exponential", ("half_line",), {"rate": "a > 0: density a exp(-a t)"},
          _exponential, "t = -log(1 - u)/a (inversion)"),
+    Warp("rejection", ("cube",),
+         {"density": "OpenCL C expression in x: a normalized pdf on [0, 1]",
+          "bound": "m >= the density's maximum (acceptance rate 1/m)",
+          "candidates": "candidate pairs per coordinate (default 16)"},
+         _rejection, "rejection sampling of a bounded 1-D pdf per dimension (warps.h)"),
     Warp("change_of_variables", tuple(DOMAINS),
          {"map": "OpenCL C expressions in u[0 ..], one per coordinate",
           "density": "OpenCL C expression in x[0 ..]: the mapped point's density "
@@ -288,7 +324,9 @@ class _Gen:
         j = len(self.funcs) // 2
         off = str(len(self.data))
         self.data.extend(code.data)
-        s, p = code.sample.replace("@", off), code.pdf.replace("@", off)
+        s, p = (c.replace("@J", str(j)).replace("@", off) for c in (code.sample, code.pdf))
+        if code.prelude:
+            self.funcs.append(code.prelude.replace("@J", str(j)))
         self.funcs.append(
             f"/* strategy {j}: y and its density from {code.uniforms} uniforms */\n"
             f"MCQ_INLINE mcq_real mcq_est_sample_{j}(const mcq_real *u, mcq_real *y, "

@@ -406,3 +406,24 @@ def test_cosine_sampling_of_a_constant_has_infinite_variance():
     df = mcqcl.estimate(one, "sobol", d=2, n=[1], estimator={"type": "is",
                                                              "warp": "cosine_hemisphere"})
     assert np.isfinite(df.estimate).all() and df.estimate.iloc[0] > 1e6
+
+
+def test_rejection_warp_matches_numpy():
+    """A bounded 1-D pdf by rejection, per coordinate: candidate k of coordinate j is the
+    pair u[32 j + 2k], u[32 j + 2k + 1] (16 candidates); the first accepted x is used."""
+    e = {"type": "is", "warp": "rejection", "density": "6.0 * x * (1.0 - x)", "bound": 1.5}
+    f = {"expr": "x[0] * x[1]", "exact": 0.25}
+    u = pts(N, 64)
+    x = np.empty((N, 2))
+    for j in range(2):
+        cand = u[:, 32 * j:32 * j + 32].reshape(N, 16, 2)
+        ok = cand[..., 1] * 1.5 < 6 * cand[..., 0] * (1 - cand[..., 0])
+        assert ok.any(axis=1).all()
+        x[:, j] = cand[np.arange(N), ok.argmax(axis=1), 0]
+    p = np.prod(6 * x * (1 - x), axis=1)
+    want = np.mean(x[:, 0] * x[:, 1] / p)
+    assert est(f, e, 2, N).estimate[0] == pytest.approx(want, rel=1e-12)
+    df = mcqcl.estimate(f, "random", d=2, n=1024, trials=64, seed=SEED, estimator=e)
+    assert abs(df.error.mean()) < 4 * df.error.std(ddof=1) / 8
+    with pytest.raises(McqclError, match="raise candidates or lower the bound"):
+        mcqcl.estimate(f, "random", d=2, n=16, estimator=dict(e, bound=10.0))
