@@ -819,9 +819,12 @@ def _loglog_at(x0, x1, y0, y1, x):
 def _seconds_at(n, s, x) -> float:
     """seconds_per_trial at N = x: log-log interpolation, end-segment extrapolation.
 
-    Outside the measured range the end segment's log-log slope is used
-    (floored at 0 so time never decreases with N); with a single timing
-    point time is taken proportional to N.
+    Beyond the largest measured N the end segment's log-log slope is used
+    but at least 1: every further sample costs at least what it costs now
+    (an end slope near 0, where launch overhead still dominates, would make
+    a million times more samples free). Below the smallest, the first
+    segment's slope, floored at 0 so time never decreases with N. With a
+    single timing point time is taken proportional to N.
     """
     ok = np.isfinite(s) & (s > 0)
     n, s = n[ok], s[ok]
@@ -838,7 +841,7 @@ def _seconds_at(n, s, x) -> float:
         i = min(i, n.size - 2)
         return _loglog_at(n[i], n[i + 1], s[i], s[i + 1], x)
     b = (math.log(s[i + 1]) - math.log(s[i])) / (math.log(n[i + 1]) - math.log(n[i]))
-    b = max(b, 0.0)
+    b = max(b, 0.0) if x <= n[0] else max(b, 1.0)
     j = 0 if x <= n[0] else n.size - 1
     return float(s[j] * (x / n[j]) ** b)
 

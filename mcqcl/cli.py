@@ -1,5 +1,5 @@
-"""The ``mcqcl`` command line: run, check, list, devices, points, quality, plot-points,
-plot-spectrum, source."""
+"""The ``mcqcl`` command line: run, check, report, list, devices, points, quality,
+plot-points, plot-spectrum, source."""
 from __future__ import annotations
 
 import argparse
@@ -34,6 +34,13 @@ def _cmd_check(args) -> int:
     checks = check_results(args.dir)
     print(format_checks(checks))
     return 0 if checks.empty or bool(checks.passed.all()) else EXIT_FAIL
+
+
+def _cmd_report(args) -> int:
+    from .report import write_report
+
+    print(write_report(args.dir))
+    return 0
 
 
 def _cmd_list(args) -> int:
@@ -168,6 +175,10 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="check a finished study's expectations")
     c.add_argument("dir", help="results directory of 'mcqcl run'")
     c.set_defaults(func=_cmd_check)
+
+    rp = sub.add_parser("report", help="(re)write DIR/report.md from a results directory")
+    rp.add_argument("dir", help="results directory of 'mcqcl run'")
+    rp.set_defaults(func=_cmd_report)
 
     sub.add_parser("list", help="samplers, randomizations, integrands").set_defaults(func=_cmd_list)
 

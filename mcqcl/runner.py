@@ -259,4 +259,10 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     if len(devices) > 1:
         run["devices"] = devices
     _atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+    try:  # report.md, from the files above: a failure here must not cost the results
+        from .report import write_report
+
+        write_report(out)
+    except Exception as exc:
+        print(f"mcqcl: warning: {out / 'report.md'} not written: {exc!r}", file=sys.stderr)
     return out

@@ -315,7 +315,11 @@ def test_accuracy_vs_time_power_law():
     for _, r in acc.iterrows():
         n_exp = 2.0 / r["target_rmse"]
         assert r["n_needed"] == pytest.approx(n_exp, rel=1e-10)
-        assert r["seconds_needed"] == pytest.approx(1e-6 * n_exp ** 0.8, rel=1e-10)
+        if n_exp > ns[-1]:   # beyond the timings: at least proportional to N
+            want = 1e-6 * ns[-1] ** 0.8 * (n_exp / ns[-1])
+        else:
+            want = 1e-6 * n_exp ** 0.8
+        assert r["seconds_needed"] == pytest.approx(want, rel=1e-10)
         inside = ns[0] <= n_exp <= ns[-1]
         assert bool(r["extrapolated"]) == (not inside)
     assert acc["extrapolated"].dtype == bool
