@@ -16,10 +16,29 @@ def _pair(text: str) -> tuple[int, int]:
 
 
 def _cmd_plot_points(args) -> int:
-    from .qualityplots import projections
+    from .qualityplots import projections, worst_projections_plot
     from .api import points
 
-    for i, j in args.pairs:
+    title = f"{args.sampler}, n = {args.n}, d = {args.d}: 2-D projections"
+    if args.worst is not None:
+        if args.pairs is not None:
+            raise McqclError("--worst picks the pairs: give --pairs or --worst, not both")
+        if args.worst < 1:
+            raise McqclError(f"--worst: expected an integer >= 1, got {args.worst}")
+        if args.d < 2:
+            raise McqclError(f"--worst: a 2-D projection needs --d >= 2, got {args.d}")
+        _, table = worst_projections_plot(
+            [(args.sampler, args.d, args.randomize)], args.n, top=args.worst,
+            metric=args.metric, seed=args.seed, trial=args.trial, path=args.out,
+            title=title.replace("2-D projections", f"the {args.worst} worst 2-D projections "
+                                f"of {args.randomize[0]} by {args.metric}"),
+            device=args.device)
+        for (i, j), rows in table.groupby(["i", "j"], sort=False):
+            scores = ", ".join(f"{r}: {v:.4g}" for r, v in zip(rows["randomize"], rows["score"]))
+            print(f"dims {i + 1},{j + 1}: {args.metric} {scores}")
+        return 0
+    pairs = args.pairs or [(1, 2)]
+    for i, j in pairs:
         if not (1 <= i <= args.d and 1 <= j <= args.d):
             raise McqclError(f"--pairs: {i},{j} is outside the dimensions 1 .. {args.d} "
                              "(pairs are 1-based)")
@@ -27,8 +46,7 @@ def _cmd_plot_points(args) -> int:
                                           seed=args.seed, trial=args.trial,
                                           device=args.device)
             for r in args.randomize}
-    projections(sets, [(i - 1, j - 1) for i, j in args.pairs], path=args.out,
-                title=f"{args.sampler}, n = {args.n}, d = {args.d}: 2-D projections")
+    projections(sets, [(i - 1, j - 1) for i, j in pairs], path=args.out, title=title)
     return 0
 
 
@@ -57,9 +75,17 @@ def add_commands(sub) -> None:
     pp.add_argument("sampler")
     pp.add_argument("--n", type=int, required=True)
     pp.add_argument("--d", type=int, required=True)
-    pp.add_argument("--pairs", type=_pair, nargs="+", default=[(1, 2)], metavar="I,J",
+    pp.add_argument("--pairs", type=_pair, nargs="+", default=None, metavar="I,J",
                     help="1-based dimension pairs, e.g. --pairs 9,10 19,20 29,30 "
-                         "(default 1,2)")
+                         "(default 1,2, or the --worst ones)")
+    pp.add_argument("--worst", type=int, metavar="K",
+                    help="instead of --pairs: the K pairs whose projections of the first "
+                         "randomization have the largest --metric discrepancy (every pair "
+                         "up to d = 1000 at n = 256, else (j, j+1..j+4) and pairs of 128 "
+                         "random dimensions); titles give each row's score")
+    pp.add_argument("--metric", default="centered",
+                    choices=["centered", "l2_star", "wrap_around", "mixture"],
+                    help="discrepancy that ranks the pairs with --worst (default centered)")
     pp.add_argument("--randomize", nargs="+", default=["none"], metavar="R",
                     help="one or more randomizations, one row each (default none)")
     pp.add_argument("--seed", type=int, default=0)
