@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from . import analysis
 from .registry import McqclError
 
 REPORT_NAME = "report.md"
@@ -98,14 +99,8 @@ def _seconds(v) -> str:
 
 
 def _flag(v) -> bool | None:
-    if v is None or v is pd.NA:
-        return None
-    if isinstance(v, str):
-        return {"true": True, "false": False}.get(v.strip().lower())
-    try:
-        return None if math.isnan(float(v)) else bool(v)
-    except (TypeError, ValueError):
-        return None
+    """A boolean column's value as read from a CSV: True, False or None (NA)."""
+    return analysis._flag(v)
 
 
 def _text(v) -> str:
