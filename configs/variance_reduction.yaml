@@ -70,3 +70,10 @@ expect:
   - {sampler: random, integrand: exp2, estimator: "cv:optimal", slope: [-0.6, -0.4]}
   - {sampler: sobol, integrand: cos_theta, estimator: mc, slope_below: -1.2}
   - {sampler: random, integrand: lobe, estimator: "mis_power:cosine_hemisphere+cone(cos_theta_max=0.98)", slope: [-0.6, -0.4]}
+  # The lecture's points as verdicts: a pdf proportional to f is exact, a pdf with a hole
+  # is biased (the error plateaus), and a pdf with too light a tail has infinite variance.
+  - {integrand: cos_theta, estimator: "is:cosine_hemisphere", status: zero_error}
+  - {integrand: three_x2, estimator: "is:p=3x^2 (proportional)", status: [zero_error, rounding_floor]}
+  - {integrand: lobe, estimator: "is:cone (misses f outside)", status: plateau}
+  - {sampler: random, integrand: exp_half_line, estimator: "is:rate 2.5 (infinite variance)", heavy_tail: true}
+  - {sampler: random, integrand: exp_half_line, estimator: "is:rate 0.5 (finite variance)", heavy_tail: false}

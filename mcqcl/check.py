@@ -32,8 +32,11 @@ def check_results(out: str | Path) -> pd.DataFrame:
 def format_checks(checks: pd.DataFrame) -> str:
     if checks.empty:
         return "no expectations in this study"
-    cols = [c for c in ["expectation", "sampler", "randomize", "integrand", "d", "slope",
-                        "ci_low", "ci_high", "condition", "passed", "note"] if c in checks]
+    shown = ["expectation", "sampler", "randomize", "integrand", "d", "estimator", "slope",
+             "ci_low", "ci_high", "condition", "passed", "note"]
+    if "estimator" in checks and set(checks["estimator"].dropna().astype(str)) <= {"mc"}:
+        shown.remove("estimator")   # a study of plain MC only: the column says nothing
+    cols = [c for c in shown if c in checks]
     view = checks[cols].copy()
     for c in ("slope", "ci_low", "ci_high"):
         if c in view:

@@ -118,8 +118,13 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
                                  cell_keys=KEYS)
     checks = (analysis.check_expectations(slopes, study.expect) if study.expect
               else pd.DataFrame())
-    theory = [analysis.theory_rate(r.sampler, r.randomize, r.integrand, int(r.d))
-              for r in slopes.itertuples()]
+    # The rate theory gives depends on the points' dimension, which an estimator may make
+    # larger than the integrand's d (two-strategy MIS: 2 d).
+    point_d = {(c.sampler, c.randomize, c.integrand, c.d, c.estimator): c.sampler_d
+               for c in study.cells}
+    theory = [analysis.theory_rate(r.sampler, r.randomize, r.integrand, point_d.get(
+                  (r.sampler, str(r.randomize), r.integrand, int(r.d), r.estimator),
+                  int(r.d))) for r in slopes.itertuples()]
     slopes["theory_slope"] = [t[0] for t in theory]
     slopes["theory"] = [t[1] for t in theory]
     slopes["window_slope"] = [_rule_window_slope(r, summary) for r in slopes.itertuples()]

@@ -427,3 +427,20 @@ def test_rejection_warp_matches_numpy():
     assert abs(df.error.mean()) < 4 * df.error.std(ddof=1) / 8
     with pytest.raises(McqclError, match="raise candidates or lower the bound"):
         mcqcl.estimate(f, "random", d=2, n=16, estimator=dict(e, bound=10.0))
+
+
+def test_variance_reduction_study_holds_its_expectations(tmp_path):
+    """configs/variance_reduction.yaml: the lecture's points as verdicts (zero variance,
+    plateau of a pdf with a hole, infinite variance flagged, MC and CV rates)."""
+    from pathlib import Path
+
+    from mcqcl.check import check_results
+
+    path = Path(__file__).resolve().parent.parent / "configs" / "variance_reduction.yaml"
+    out = mcqcl.run_study(path, tmp_path / "vr", quiet=True, make_plots=False)
+    checks = check_results(out)
+    assert len(checks) >= 9 and checks.passed.all(), checks[~checks.passed].to_string()
+    var = pd.read_csv(out / "variance.csv")
+    bad = var[(var.estimator == "is:p=x^-1/2/2 (bad)") & (var.sampler == "random")
+              & (var.n >= 1024)]
+    assert (bad.ratio_ci_low > 1).all()          # a bad pdf increases the variance
