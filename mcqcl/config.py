@@ -507,7 +507,10 @@ def plan_cells(study: Study) -> list[Cell]:
             g_trials = _pos_int(g["trials"], f"{gpath}.trials") if "trials" in g else None
             overrides = [t for t in (s_trials, g_trials) if t is not None]
             trials = min(overrides) if overrides else study.trials
-            deterministic = s["randomize"] == "none" and not sampler.always_random
+            # none, and deterministic choices such as faure's permutations: every trial
+            # would give the same points
+            deterministic = (not RANDOMIZATIONS[s["randomize"]].random
+                             and not sampler.always_random)
             if deterministic:
                 trials = 1  # a deterministic point set: every trial would be the same
             ns = tuple(n for n in s_ns if n in g_ns)

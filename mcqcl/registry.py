@@ -32,7 +32,8 @@ class Randomization:
 RANDOMIZATIONS: Mapping[str, Randomization] = {
     r.name: r
     for r in [
-        Randomization("none", "MCQ_RANDOMIZE_NONE", "the deterministic point set"),
+        Randomization("none", "MCQ_RANDOMIZE_NONE", "the deterministic point set",
+                      random=False),
         Randomization("shift", "MCQ_RANDOMIZE_SHIFT",
                       "random shift per trial and dimension: digital (XOR) for sobol, "
                       "Cranley-Patterson frac(x + U) for the others"),

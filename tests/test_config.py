@@ -86,3 +86,17 @@ def test_entry_overrides_narrow_axes():
                                      "trials": 2}],
                           n=[16, 64, 256]))
     assert [(c.d, c.ns, c.trials) for c in s.cells] == [(3, (16, 64), 2)]
+
+
+def test_deterministic_randomizations_run_one_trial():
+    """faure's permutations are the same for every trial (a structural choice): like
+    'none', the cell runs one trial instead of repeating identical ones."""
+    from mcqcl.config import parse_study
+
+    st = parse_study({"name": "f", "n": [16, 64], "trials": 8, "samplers": [
+        {"name": "halton", "randomize": "faure"}, {"name": "halton", "randomize": "owen"},
+        "halton", "random"], "integrands": ["genz_gaussian"]})
+    got = {(c.randomize if c.sampler == "halton" else c.sampler): (c.trials, c.deterministic)
+           for c in st.cells}
+    assert got == {"faure": (1, True), "owen": (8, False), "none": (1, True),
+                   "random": (8, False)}
