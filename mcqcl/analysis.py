@@ -778,6 +778,18 @@ def theory_rate(sampler: str, randomize: str, integrand: str, d: int) -> tuple[f
                 rcls = "rqmc"
     smooth = _NONSMOOTH.get(str(integrand).strip().lower(), "smooth")
     d = max(int(d), 1)
+    if s == "lattice" and r == "shift_baker" and smooth == "smooth":
+        return (-2.0, "lattice + baker's transform: ~N^-2 for smooth f (Hickernell 2002)")
+    if s == "multi_jittered" and d <= 2 and smooth == "smooth":
+        return (math.nan, "multi-jittered, Kensler's correlated variant: N^(-1/2-1/d) holds "
+                          "for independent jitter (Chiu, Shirley, Wang 1994); here the "
+                          "sub-cell offsets are shared along rows and columns, so no rate is "
+                          "proven: between N^-1/2 and N^-1 (about N^-0.8 measured in d = 2)")
+    if s == "multi_jittered" and d > 2:
+        # jittered within each dimension pair, pairs independent: only the parts of f
+        # that live in one pair are stratified
+        return (-0.5, "multi-jittered pairs, d > 2: N^-1/2 (each pair stratified, the "
+                      "pairs independent)")
     for key in ((fam, rcls, smooth), (fam, "*", smooth), (fam, rcls, "smooth"), (fam, "*", "smooth")):
         if key in _RATE_TABLE:
             fn, desc = _RATE_TABLE[key]

@@ -275,7 +275,12 @@ def test_summarize_edge_cases():
 def test_theory_rate_table():
     assert theory_rate("random", "none", "f", 4) == (-0.5, "MC: N^-1/2")
     assert theory_rate("jittered", "none", "f", 4)[0] == pytest.approx(-0.75)
-    assert theory_rate("multi_jittered", "none", "f", 2)[0] == pytest.approx(-1.0)
+    # Kensler's correlated multi-jittering has no proven rate (shared sub-cell offsets);
+    # the padded pairs of d > 2 give N^-1/2
+    rate, desc = theory_rate("multi_jittered", "none", "f", 2)
+    assert math.isnan(rate) and "correlated" in desc
+    assert theory_rate("multi_jittered", "none", "f", 4)[0] == -0.5
+    assert theory_rate("lattice", "shift_baker", "f", 3)[0] == -2.0
     assert theory_rate("latin_hypercube", "none", "f", 5)[0] == -0.5
     for s in ("halton", "sobol", "hammersley", "lattice"):
         assert theory_rate(s, "none", "f", 3)[0] == -1.0
