@@ -16,7 +16,7 @@ from .registry import SAMPLERS, Design, McqclError, resolve_integrand
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                  "estimate", "exact", "error", "seconds", "estimator", "exact_kind",
-                 "exact_se"]
+                 "exact_se", "acceptance_rate"]
 
 
 def _sampler(name: str):
@@ -122,9 +122,10 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     -------
     pandas.DataFrame with one row per N and trial and the columns ``sampler, randomize,
     integrand, d, n, n_requested, trial, estimate, exact, error, seconds, estimator,
-    exact_kind, exact_se``: ``exact_kind`` is ``exact`` (analytic) or ``estimated`` (a
-    long reference run, e.g. a scene without a closed form; ``exact_se`` its standard
-    error, 0 for an analytic value).
+    exact_kind, exact_se, acceptance_rate``: ``exact_kind`` is ``exact`` (analytic) or
+    ``estimated`` (a long reference run, e.g. a scene without a closed form; ``exact_se``
+    its standard error, 0 for an analytic value); ``acceptance_rate`` the accepted /
+    drawn candidates of an ``is`` estimator with a rejection warp (NaN otherwise).
     ``seconds`` is the fused pass time attributed to the estimate: pass time x N / N_pass
     / trials.
     """
@@ -161,7 +162,8 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         for n_got, sums in res.sums.items():
             if n_got in todo:
                 results[n_got] = (f.estimates(sums, n_got),
-                                  res.seconds * n_got / n_pass / trials)
+                                  res.seconds * n_got / n_pass / trials,
+                                  f.extras(sums, n_got))
                 todo.remove(n_got)
     return trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
                       results, trials)
@@ -182,13 +184,16 @@ def point_dim(spec, f, d: int) -> int:
 def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int],
                results: dict[int, tuple[np.ndarray, float]], trials: int) -> pd.DataFrame:
     """The rows of :func:`estimate` from per-N estimates: ``used`` maps each requested N
-    to the N of its design, ``results`` each N used to (estimates per trial, seconds)."""
+    to the N of its design, ``results`` each N used to (estimates per trial, seconds) or
+    (estimates, seconds, diagnostic columns)."""
     rows = []
+    nan = np.full(trials, np.nan)
     for req in ns:
         n_used = used[req]
-        est, sec = results[n_used]
+        est, sec, *extra = results[n_used]
+        acc = (extra[0] if extra else {}).get("acceptance_rate", nan)
         for t in range(trials):
             rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,
                          est[t] - f.exact, sec, f.estimator, f.exact_kind,
-                         float(getattr(f, "exact_se", 0.0))))
+                         float(getattr(f, "exact_se", 0.0)), acc[t]))
     return pd.DataFrame(rows, columns=TRIAL_COLUMNS)

@@ -101,6 +101,8 @@ class WarpCode:
     uniforms: int
     data: tuple = ()
     prelude: str = ""     # top-level definitions; "@J" becomes the strategy's index
+    draws: str = ""       # rejection warps: statements adding the candidates used to `nd`
+    accepts: int = 0      # ... and the accepted draws per point (coordinates sampled)
 
 
 @dataclass(frozen=True)
@@ -184,7 +186,9 @@ def _disk_rejection(spec, xd, path):
     return WarpCode(
         f"mcq_long draws; const mcq_vec2 v = mcq_sample_disk_rejection(u, {int(k)}u, &draws); "
         "y[0] = v.x; y[1] = v.y; p = mcq_disk_rejection_pdf(v);",
-        "mcq_vec2 v; v.x = y[0]; v.y = y[1]; p = mcq_disk_rejection_pdf(v);", 2 * int(k))
+        "mcq_vec2 v; v.x = y[0]; v.y = y[1]; p = mcq_disk_rejection_pdf(v);", 2 * int(k),
+        draws=f"{{ mcq_long dr; (void)mcq_sample_disk_rejection(u, {int(k)}u, &dr); "
+              "nd += mcq_convert_real_long(dr); }", accepts=1)
 
 
 def _exponential(spec, xd, path):
@@ -221,7 +225,10 @@ def _rejection(spec, xd, path):
         f"y[j] = mcq_est_reject_@J(u + {per} * j, {int(k)}u, {ml}, &draws); "
         f"p *= mcq_est_rej_pdf_@J(y[j]); }}",
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_est_rej_pdf_@J(y[j]);",
-        per * xd, prelude=prelude)
+        per * xd, prelude=prelude,
+        draws=f"for (int j = 0; j < {xd}; ++j) {{ mcq_long dr; "
+              f"(void)mcq_est_reject_@J(u + {per} * j, {int(k)}u, {ml}, &dr); "
+              "nd += mcq_convert_real_long(dr); }", accepts=xd)
 
 
 def _change_of_variables(spec, xd, path):
@@ -393,9 +400,33 @@ def _is(base, spec, domain, xd, path, default_label=None):
     wname, code = _warp({k: v for k, v in spec.items() if k not in ("type", "name")},
                         domain, xd, path)
     j = gen.strategy(code)
-    body = _single_value(gen, j, "mcq_integrand")
     label = spec.get("name") or default_label or f"is:{wname}"
-    return _compose(base, label, gen.source(body), gen.data, code.uniforms)
+    if not code.draws:
+        body = _single_value(gen, j, "mcq_integrand")
+        return _compose(base, label, gen.source(body), gen.data, code.uniforms)
+    # A rejection warp: a second channel sums the candidates each point used, so the
+    # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
+    draws = code.draws.replace("@J", str(j))
+    body = _single_value(gen, j) + (
+        "MCQ_INLINE mcq_real mcq_est_draws_(const mcq_real *u, __global const double *prm)\n"
+        f"{{\n    mcq_real nd = (mcq_real)0.0;\n    {draws}\n    return nd;\n}}\n"
+        "#define MCQ_K 2\n"
+        "/* channels: the sample, and the rejection candidates it used */\n"
+        "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
+        "__global const double *prm, mcq_real *out)\n"
+        "{\n    out[0] = mcq_est_value_(u, prm);\n    out[1] = mcq_est_draws_(u, prm);\n}\n")
+    accepts = code.accepts
+
+    def finish(sums: np.ndarray, n: int) -> np.ndarray:
+        return sums[:, 0] / n
+
+    def diagnostics(sums: np.ndarray, n: int) -> dict:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return {"acceptance_rate": accepts * float(n) / sums[:, 1]}
+
+    f = _compose(base, label, gen.source(body), gen.data, code.uniforms, channels=2,
+                 finish=finish)
+    return dataclasses.replace(f, diagnostics=diagnostics)
 
 
 def _antithetic(base, spec, domain, xd, path):

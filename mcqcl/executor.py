@@ -191,7 +191,8 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
             if n_got not in results:
                 sums = np.concatenate([m[n_got] for m in merged])
                 results[n_got] = (f.estimates(sums, n_got),
-                                  seconds * n_got / p.n / cell.trials)
+                                  seconds * n_got / p.n / cell.trials,
+                                  f.extras(sums, n_got))
     # The rows of api.estimate, then run_cell's post-processing.
     used = {req: s.design(req, cell.sampler_d).n if s.grid else req for req in cell.ns}
     df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,

@@ -296,6 +296,15 @@ class Integrand:
     """(sums (trials, channels), n) -> per-trial estimates, when channels > 1."""
     estimator: str = "mc"
     """The estimator's label (trials.csv column ``estimator``)."""
+    diagnostics: Callable | None = field(default=None, compare=False)
+    """(sums (trials, channels), n) -> {column: per-trial values}: what a pass records
+    beside the estimate (a rejection warp's ``acceptance_rate``)."""
+
+    def extras(self, sums: np.ndarray, n: int) -> dict:
+        """The diagnostic columns at N = n (empty for most integrands)."""
+        if self.diagnostics is None:
+            return {}
+        return self.diagnostics(np.asarray(sums, dtype=np.float64), n)
 
     def estimates(self, sums: np.ndarray, n: int) -> np.ndarray:
         """Per-trial estimates at N = n from the pass's sums."""

@@ -24,7 +24,7 @@ from .executor import make_executor
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                  "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
-                 "exact_se"]
+                 "exact_se", "acceptance_rate"]
 KEYS = analysis.CELL_KEYS + ["estimator"]
 """The cell keys of every table: an estimator is one more axis of a study."""
 

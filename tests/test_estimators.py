@@ -444,3 +444,23 @@ def test_variance_reduction_study_holds_its_expectations(tmp_path):
     bad = var[(var.estimator == "is:p=x^-1/2/2 (bad)") & (var.sampler == "random")
               & (var.n >= 1024)]
     assert (bad.ratio_ci_low > 1).all()          # a bad pdf increases the variance
+
+
+def test_rejection_records_its_acceptance_rate():
+    """accepted / drawn candidates per trial: pi/4 for the disk from the square, 1/m for a
+    normalized pdf under the bound m; NaN for estimators without rejection."""
+    disk = {"expr": "x[0] * x[0]", "domain": "disk", "exact": math.pi / 4}
+    df = mcqcl.estimate(disk, "random", d=2, n=1 << 14, trials=8, seed=SEED,
+                        estimator={"type": "is", "warp": "disk_rejection"})
+    p = math.pi / 4   # geometric draws: variance of the mean count (1 - p) / p^2 / N
+    se = math.sqrt((1 - p) / p ** 2 / (1 << 14)) * p ** 2
+    assert np.abs(df.acceptance_rate - p).max() < 5 * se
+    e = {"type": "is", "warp": "rejection", "density": "6.0 * x * (1.0 - x)", "bound": 1.5}
+    df = mcqcl.estimate({"expr": "x[0] * x[1]", "exact": 0.25}, "sobol", d=2, n=[1 << 14],
+                        trials=4, randomize="owen", seed=SEED, estimator=e)
+    assert np.abs(df.acceptance_rate - 1 / 1.5).max() < 0.01
+    b = mcqcl.estimate({"expr": "x[0] * x[1]", "exact": 0.25}, "sobol", d=2, n=[1 << 14],
+                       trials=4, randomize="owen", seed=SEED, estimator=e, lanes=1)
+    np.testing.assert_array_equal(df.estimate, b.estimate)
+    np.testing.assert_array_equal(df.acceptance_rate, b.acceptance_rate)
+    assert est(EXP2, "mc", 2, 64).acceptance_rate.isna().all()
