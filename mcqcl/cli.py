@@ -147,7 +147,11 @@ def _cmd_source(args) -> int:
         raise McqclError(f"--cell: expected 0 .. {len(study.cells) - 1}, got {args.cell}")
     c = study.cells[args.cell]
     f = resolve_integrand(c.integrand_spec, c.d)
-    print(codegen.estimate_variant(c.sampler, c.randomize, f, c.d).source())
+    from .engine import DEFAULT_LANES, lanes_for
+
+    # exactly the program the engine builds: the points' dimension and lane count
+    print(codegen.estimate_variant(c.sampler, c.randomize, f, c.sampler_d,
+                                   lanes_for(c.sampler_d, DEFAULT_LANES)).source())
     return 0
 
 

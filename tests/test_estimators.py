@@ -464,3 +464,20 @@ def test_rejection_records_its_acceptance_rate():
     np.testing.assert_array_equal(df.estimate, b.estimate)
     np.testing.assert_array_equal(df.acceptance_rate, b.acceptance_rate)
     assert est(EXP2, "mc", 2, 64).acceptance_rate.isna().all()
+
+
+def test_mcqcl_source_prints_the_program_the_engine_builds(tmp_path, capsys):
+    import yaml
+
+    from mcqcl import cli
+
+    path = tmp_path / "vr.yaml"
+    path.write_text(yaml.safe_dump(STUDY))
+    from mcqcl.config import load_study
+
+    cells = load_study(path).cells
+    k = next(i for i, c in enumerate(cells) if c.estimator.startswith("mis"))
+    assert cli.main(["source", str(path), "--cell", str(k)]) == 0
+    src = capsys.readouterr().out
+    assert "#define MCQ_D 4" in src and "#define MCQ_W 16" in src   # 2 strategies x 2
+    assert "mcq_est_mis_" in src
