@@ -143,6 +143,9 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
             raise McqclError(f"integrand: expected a name or a mapping, got {spec!r}")
         spec = dict(spec, estimator=estimator)
     f = resolve_integrand(spec, d)
+    if trials < f.min_trials:
+        raise McqclError(f"trials: estimator {f.estimator} needs at least {f.min_trials} "
+                         f"trials, got {trials}")
     D = point_dim(spec, f, d)
     s.check_d(D)
     dev = get_device(device)

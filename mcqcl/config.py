@@ -312,18 +312,22 @@ ESTIMATOR_KEYS = ("estimator", "estimators")
 
 def _estimator_keys(entry: dict, path: str) -> None:
     """``estimator: X`` and ``estimators: [X, ...]`` (not both) as a validated list."""
+    def at(key: str) -> str:
+        return f"{path}.{key}" if path else key
+
     if "estimator" in entry and "estimators" in entry:
-        raise _err(path, "give 'estimator' or 'estimators', not both")
+        raise _err(path or "estimator", "give 'estimator' or 'estimators', not both")
     if "estimator" in entry:
-        entry["estimators"] = [entry.pop("estimator")]
-    if "estimators" not in entry:
+        raw, paths = [entry.pop("estimator")], [at("estimator")]
+    elif "estimators" in entry:
+        raw = entry["estimators"]
+        if not isinstance(raw, list) or not raw:
+            raise _err(at("estimators"), "expected a non-empty list of estimators")
+        paths = [f"{at('estimators')}[{i}]" for i in range(len(raw))]
+    else:
         return
-    raw = entry["estimators"]
-    if not isinstance(raw, list) or not raw:
-        raise _err(f"{path}.estimators", "expected a non-empty list of estimators")
     try:
-        entry["estimators"] = [normalize_estimator(e, f"{path}.estimators[{i}]")
-                               for i, e in enumerate(raw)]
+        entry["estimators"] = [normalize_estimator(e, p) for e, p in zip(raw, paths)]
     except McqclError as exc:
         raise StudyError(str(exc)) from None
 
@@ -526,7 +530,13 @@ def plan_cells(study: Study) -> list[Cell]:
                         domain == "cube" else dict(base, estimator=est)
                     epath = f"{gpath}.estimators[{ei}]" if est is not None else gpath
                     try:
-                        f = resolve_integrand(spec, d, gpath)
+                        f = resolve_integrand(spec, d, gpath, estimator_where=epath)
+                        if trials < f.min_trials:
+                            raise StudyError(
+                                f"{epath}: {f.estimator} needs at least {f.min_trials} "
+                                f"trials; this cell has {trials}"
+                                + (" (a deterministic point set runs one)"
+                                   if deterministic else ""))
                         D = f.dim or d
                         sampler.check_d(D, f"{spath} at d={D}")
                         if sampler.grid:
@@ -538,8 +548,7 @@ def plan_cells(study: Study) -> list[Cell]:
                     except StudyError:
                         raise
                     except McqclError as exc:
-                        raise StudyError(f"{epath}: {exc}" if est is not None
-                                         else str(exc)) from None
+                        raise StudyError(str(exc)) from None
                     if ns:
                         cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials,
                                           ns, spec, deterministic, f.estimator,

@@ -121,7 +121,7 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
     try:
         return dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS), lanes
     except McqclBuildError as exc:
-        if integrand.expr is None:
+        if integrand.expr is None and integrand.code is None:
             raise
         if lanes != 1:
             # A user expression may not be valid over vector lanes (e.g. a ?: on
@@ -130,6 +130,12 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
                 return _estimate_program(dev, sampler, randomize, integrand, d, 1)
             except McqclBuildError:
                 pass
+        if integrand.code is not None:
+            raise McqclBuildError(
+                f"the generated code of integrand {integrand.name!r} with estimator "
+                f"{integrand.estimator!r} does not compile as OpenCL C: check the "
+                f"expressions it was given (expr {integrand.expr!r}, and any g, map or "
+                f"density of the estimator); the compiler says:\n{exc}") from None
         raise McqclBuildError(
             f"integrand expression {integrand.expr!r} does not compile as OpenCL C "
             f"(use x[0] .. x[{d - 1}], d, and OpenCL math functions):\n{exc}") from None

@@ -60,7 +60,7 @@ DOMAINS: Mapping[str, Domain] = {d.name: d for d in [
 
 
 def domain_of(name, path: str = "domain") -> Domain:
-    if name not in DOMAINS:
+    if not isinstance(name, str) or name not in DOMAINS:
         raise McqclError(f"{path}: unknown domain {name!r}; choose one of "
                          f"{', '.join(DOMAINS)}")
     return DOMAINS[name]
@@ -131,13 +131,15 @@ def _cube_power(spec, xd, path):
 def _cube_tabulated(spec, xd, path):
     w = spec.get("weights")
     if not isinstance(w, list) or not w or not all(
-            isinstance(x, numbers.Real) and not isinstance(x, bool) and x >= 0 for x in w):
+            isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+            and x >= 0 for x in w):
         raise McqclError(f"{path}.weights: expected a list of bin weights >= 0 (k bins of "
                          f"width 1/k on [0, 1), the same in every dimension), got {w!r}")
-    total = float(sum(w))
-    if not total > 0:
+    wa = np.asarray(w, dtype=np.float64)
+    if not wa.max() > 0:
         raise McqclError(f"{path}.weights: the weights sum to zero")
-    cdf = np.concatenate([[0.0], np.cumsum(np.asarray(w, dtype=np.float64)) / total])
+    wa = wa / wa.max()      # before summing: huge weights must not overflow the total
+    cdf = np.concatenate([[0.0], np.cumsum(wa) / wa.sum()])
     cdf[-1] = 1.0
     k = len(w)
     return WarpCode(
@@ -203,12 +205,12 @@ def _rejection(spec, xd, path):
     if not isinstance(dens, str) or not dens.strip():
         raise McqclError(f"{path}.density: expected an OpenCL C expression in x (a scalar "
                          f"in [0, 1]): a pdf on [0, 1], normalized, e.g. \"6.0 * x * (1.0 - x)\"")
-    m = _num(spec, "bound", path, low=0.0)
+    m = _num(spec, "bound", path, low=1.0, low_open=False)   # a pdf on [0, 1] reaches 1
     k = spec.get("candidates", 16)
     if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 1 <= k <= 32:
         raise McqclError(f"{path}.candidates: expected an integer in 1 .. 32 "
                          f"(MCQ_REJECT_MAX), got {k!r}")
-    q = (1.0 - 1.0 / max(m, 1.0)) ** int(k)
+    q = (1.0 - 1.0 / m) ** int(k)
     if q > 1e-6:
         raise McqclError(f"{path}: with bound {m:g} and {k} candidates a fraction "
                          f"(1 - 1/bound)^candidates = {q:.1e} of the points falls back to "
@@ -303,10 +305,15 @@ def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
     if name is None:
         raise McqclError(f"{path}.warp: the {domain.name} domain has no uniform density; "
                          f"choose a proposal: one of {', '.join(allowed)}")
-    if name not in WARPS or domain.name not in WARPS[name].domains:
+    if not isinstance(name, str) or name not in WARPS or domain.name not in WARPS[name].domains:
         raise McqclError(f"{path}.warp: {name!r} is not a warp of the {domain.name} domain; "
                          f"choose one of {', '.join(allowed)}")
     w = WARPS[name]
+    if (name == "cone" and domain.name == "hemisphere" and isinstance(
+            spec.get("cos_theta_max"), numbers.Real) and spec["cos_theta_max"] < 0):
+        raise McqclError(f"{path}.cos_theta_max: a cone wider than the hemisphere "
+                         f"(cos_theta_max < 0) samples directions below the horizon, "
+                         f"outside the domain; expected 0 <= cos_theta_max < 1 here")
     unknown = set(spec) - {"warp", "count", *w.params}
     if unknown:
         raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for warp {name}; its "
@@ -326,9 +333,11 @@ class _Gen:
         self.base, self.xd = base, xd
         self.data: list[float] = list(np.asarray(base.params, dtype=np.float64))
         self.funcs: list[str] = []
+        self.strategies = 0
 
     def strategy(self, code: WarpCode) -> int:
-        j = len(self.funcs) // 2
+        j = self.strategies
+        self.strategies += 1
         off = str(len(self.data))
         self.data.extend(code.data)
         s, p = (c.replace("@J", str(j)).replace("@", off) for c in (code.sample, code.pdf))
@@ -469,7 +478,10 @@ def _mis_terms(gen: _Gen, S: int, counts: list[float], beta: float) -> str:
     for k in range(S):
         lines.append(f"    {{ const mcq_real t{k} = q[{k}] * inv; den += {pw.format(k=k)}; }}")
     lines += [f"    const mcq_real r = {pw1} * inv / mcq_select_real((mcq_real)1.0, den, ok);",
-              "    return mcq_select_real((mcq_real)0.0, r, ok);", "}", ""]
+              "    /* qj = 0 (its own density 0): no contribution; for beta < 1 the power",
+              "     * tj^(beta-1) would be inf and 0 * inf NaN */",
+              "    return mcq_select_real((mcq_real)0.0, r, ok & (mcq_mask)(qj > 0.0));",
+              "}", ""]
     return "\n".join(lines)
 
 
@@ -482,6 +494,9 @@ def _mis(base, spec, domain, xd, path):
     if heuristic not in HEURISTICS:
         raise McqclError(f"{path}.heuristic: expected one of {', '.join(HEURISTICS)}, "
                          f"got {heuristic!r}")
+    if heuristic == "balance" and "beta" in spec:
+        raise McqclError(f"{path}.beta: the balance heuristic has no exponent; beta goes "
+                         f"with heuristic: power")
     beta = 1.0 if heuristic == "balance" else _num(spec, "beta", path, 2.0, low=0.0)
     mode = spec.get("mode", "multi_sample")
     if mode not in MIS_MODES:
@@ -554,7 +569,8 @@ def _mis(base, spec, domain, xd, path):
                      f"      q[{k}] = {_lit(weights[k])} * mcq_select_real(mcq_est_pdf_{k}(y, prm), pj, mine);",
                      f"      qj = mcq_select_real(qj, q[{k}], mine); }}"]
         body += ["    return mcq_target_(y, prm) * mcq_est_mis_(q, qj);", "}", ""]
-    label = spec.get("name") or (f"mis_{heuristic}{'' if beta in (1, 2) else beta}"
+    shown_beta = "" if heuristic == "balance" or beta == 2 else f"{beta:g}"
+    label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
                                  + "+".join(names))
     return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U)
@@ -574,7 +590,10 @@ def _cv_finish(mode: str):
     S_a S_b / n are small next to S_bb and S_ab: no catastrophic cancellation there."""
     def finish(sums: np.ndarray, n: int) -> np.ndarray:
         sa, sb, sab, sbb = (sums[:, i] for i in range(4))
-        if mode == "cross" and len(sa) >= 2:
+        if mode == "cross":
+            if len(sa) < 2:
+                raise McqclError("coefficient: cross takes beta from the other trials and "
+                                 "needs two or more; use optimal for one trial")
             ta, tb, tab, tbb = (x.sum() - x for x in (sa, sb, sab, sbb))
             m = n * (len(sa) - 1)
             cov, var = tab - ta * tb / m, tbb - tb * tb / m
@@ -625,8 +644,9 @@ def _control_variate(base, spec, domain, xd, path):
             "__global const double *prm, mcq_real *out)\n"
             f"{{\n{head}    out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;\n}}\n")
     label = spec.get("name") or f"cv:{coef}"
-    return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
-                    channels=4, finish=_cv_finish(coef))
+    f = _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
+                 channels=4, finish=_cv_finish(coef))
+    return dataclasses.replace(f, min_trials=2) if coef == "cross" else f
 
 
 @dataclass(frozen=True)
@@ -666,7 +686,7 @@ def normalize(spec, path: str = "estimator") -> dict:
                          f"types: {', '.join(ESTIMATORS)}")
     spec = dict(spec)
     t = spec.get("type", "mc")
-    if t not in ESTIMATORS:
+    if not isinstance(t, str) or t not in ESTIMATORS:
         raise McqclError(f"{path}.type: unknown estimator {t!r}; choose one of "
                          f"{', '.join(ESTIMATORS)}")
     spec["type"] = t

@@ -296,6 +296,8 @@ class Integrand:
     """(sums (trials, channels), n) -> per-trial estimates, when channels > 1."""
     estimator: str = "mc"
     """The estimator's label (trials.csv column ``estimator``)."""
+    min_trials: int = 1
+    """Trials the estimator needs (a cross-fitted control variate: 2)."""
     diagnostics: Callable | None = field(default=None, compare=False)
     """(sums (trials, channels), n) -> {column: per-trial values}: what a pass records
     beside the estimate (a rejection warp's ``acceptance_rate``)."""
@@ -317,7 +319,8 @@ class Integrand:
         return (self.header, self.define, self.expr, self.code)
 
 
-def resolve_integrand(spec, d: int, where: str = "integrand") -> Integrand:
+def resolve_integrand(spec, d: int, where: str = "integrand", *,
+                      estimator_where: str | None = None) -> Integrand:
     """Turn a user's integrand spec (a name, or a dict) into an :class:`Integrand` at d.
 
     An ``expr`` integrand may name its ``domain`` (cube, disk, hemisphere, sphere,
@@ -340,7 +343,8 @@ def resolve_integrand(spec, d: int, where: str = "integrand") -> Integrand:
     from . import estimators
 
     dom = estimators.domain_of(domain, f"{where}.domain")
-    return estimators.compose(base, estimator, dom.name, d, f"{where}.estimator")
+    return estimators.compose(base, estimator, dom.name, d,
+                              estimator_where or f"{where}.estimator")
 
 
 def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
