@@ -732,7 +732,21 @@ def _norm_randomize(randomize) -> str:
     return str(randomize).strip().lower()
 
 
-def theory_rate(sampler: str, randomize: str, integrand: str, d: int) -> tuple[float, str]:
+def _estimator_smoothness(estimator) -> str | None:
+    """What an estimator does to the smoothness of the function of the uniforms the
+    sampler sees: rejection makes it data dependent (the point set's structure is lost),
+    a cone's edge or a one-sample MIS choice puts a jump in it; None: no change."""
+    if not isinstance(estimator, str) or estimator in ("", "mc"):
+        return None
+    if "rejection" in estimator:
+        return "rejection"
+    if "cone" in estimator or "_one:" in estimator:
+        return "discontinuous"
+    return None
+
+
+def theory_rate(sampler: str, randomize: str, integrand: str, d: int, *,
+                estimator: str | None = None) -> tuple[float, str]:
     """RMSE rate exponent expected from theory, and a short description.
 
     Parameters
@@ -778,6 +792,12 @@ def theory_rate(sampler: str, randomize: str, integrand: str, d: int) -> tuple[f
                 rcls = "rqmc"
     smooth = _NONSMOOTH.get(str(integrand).strip().lower(), "smooth")
     d = max(int(d), 1)
+    est = _estimator_smoothness(estimator)
+    if est == "rejection" and fam != "mc":
+        return (-0.5, "rejection sampling: the accepted points are a data-dependent "
+                      "subsequence, the point set's structure is lost: ~N^-1/2")
+    if est == "discontinuous":
+        smooth = "discontinuous"
     if s == "lattice" and r == "shift_baker" and smooth == "smooth":
         return (-2.0, "lattice + baker's transform: ~N^-2 for smooth f (Hickernell 2002)")
     if s == "multi_jittered" and d <= 2 and smooth == "smooth":

@@ -124,7 +124,7 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
                for c in study.cells}
     theory = [analysis.theory_rate(r.sampler, r.randomize, r.integrand, point_d.get(
                   (r.sampler, str(r.randomize), r.integrand, int(r.d), r.estimator),
-                  int(r.d))) for r in slopes.itertuples()]
+                  int(r.d)), estimator=r.estimator) for r in slopes.itertuples()]
     slopes["theory_slope"] = [t[0] for t in theory]
     slopes["theory"] = [t[1] for t in theory]
     slopes["window_slope"] = [_rule_window_slope(r, summary) for r in slopes.itertuples()]

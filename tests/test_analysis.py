@@ -532,3 +532,14 @@ def test_study_file_validates_new_conditions():
         parse_study(dict(base, expect=[{"heavy_tail": "true"}]))
     with pytest.raises(StudyError, match=r"expect\[0\]\.status.*zero_error"):
         parse_study(dict(base, expect=[{"status": "exact"}]))
+
+
+def test_theory_rate_knows_what_an_estimator_does_to_smoothness():
+    # rejection loses the point set's structure; a cone's edge is a jump in the uniforms
+    assert theory_rate("sobol", "owen", "f", 2, estimator="is:disk_rejection")[0] == -0.5
+    assert theory_rate("random", "none", "f", 2, estimator="is:disk_rejection")[0] == -0.5
+    cone = "mis_power:cosine_hemisphere+cone(cos_theta_max=0.98)"
+    assert theory_rate("sobol", "owen", "f", 4, estimator=cone)[0] == pytest.approx(-0.625)
+    assert theory_rate("sobol", "owen", "f", 2, estimator="is:cosine_hemisphere")[0] == -1.5
+    assert theory_rate("sobol", "owen", "f", 2) == theory_rate("sobol", "owen", "f", 2,
+                                                               estimator="mc")
