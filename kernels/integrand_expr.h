@@ -14,10 +14,18 @@
 #define MCQ_USER_EXPR 1.0
 #endif
 
+/* pow and powr in the expression are mcq_pow / mcq_powr (see mcq_common.h: PoCL's vector
+ * pow is wrong in other lanes when a base is 0). */
+MCQ_SAFE_POW_BEGIN
+#undef pow
+#undef powr
+#define pow(a, b) mcq_user_pow(a, b)
+#define powr(a, b) mcq_user_powr(a, b)
 MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 {
     const int d = MCQ_XD;
     (void)d; (void)prm;
     return (mcq_real)(MCQ_USER_EXPR);
 }
+MCQ_SAFE_POW_END
 #endif

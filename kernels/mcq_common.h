@@ -272,4 +272,45 @@ typedef struct {
     __global const ulong *table;  /* sampler tables: Sobol direction numbers, primes */
 } mcq_ctx;
 
+/* pow and powr over lanes. PoCL 3.0's vector pow and powr (this CPU) return wrong
+ * values in OTHER lanes when some lane's base is +-0 (e.g. a zero in lane 4 or 5 of a
+ * double16 corrupts lane 2, up to inf): 38 builtins were probed and only these two do it.
+ * mcq_pow computes them with the zero bases replaced by 1 and then sets those lanes as
+ * C99 does: pow(0, y) = 0 for y > 0, 1 for y = 0, inf for y < 0, NaN for a NaN y (the
+ * sign of -0 is not kept). User expressions and generated code see pow and powr as
+ * these (MCQ_SAFE_POW, below). Scalar builds call the builtins. */
+#if MCQ_W == 1
+MCQ_INLINE mcq_real mcq_pow(mcq_real x, mcq_real y) { return pow(x, y); }
+MCQ_INLINE mcq_real mcq_powr(mcq_real x, mcq_real y) { return powr(x, y); }
+#else
+MCQ_INLINE mcq_real mcq_pow_zero_(mcq_real y)
+{
+    mcq_real r = mcq_select_real((mcq_real)NAN, (mcq_real)1.0, (mcq_mask)(y == 0.0));
+    r = mcq_select_real(r, (mcq_real)0.0, (mcq_mask)(y > 0.0));
+    return mcq_select_real(r, (mcq_real)INFINITY, (mcq_mask)(y < 0.0));
+}
+
+MCQ_INLINE mcq_real mcq_pow(mcq_real x, mcq_real y)
+{
+    const mcq_mask zero = (mcq_mask)(x == 0.0);
+    const mcq_real r = pow(mcq_select_real(x, (mcq_real)1.0, zero), y);
+    return mcq_select_real(r, mcq_pow_zero_(y), zero);
+}
+
+MCQ_INLINE mcq_real mcq_powr(mcq_real x, mcq_real y)
+{
+    const mcq_mask zero = (mcq_mask)(x == 0.0);
+    const mcq_real r = powr(mcq_select_real(x, (mcq_real)1.0, zero), y);
+    return mcq_select_real(r, mcq_pow_zero_(y), zero);
+}
+#endif
+/* For user expressions (integrand_expr.h, estimators' generated code), between
+ * MCQ_SAFE_POW_BEGIN and MCQ_SAFE_POW_END (PoCL's own pow and powr are macros, saved and
+ * restored): pow(a, b) is mcq_pow, arguments may be scalars. */
+#define MCQ_SAFE_POW_BEGIN                                                               \
+    _Pragma("push_macro(\"pow\")") _Pragma("push_macro(\"powr\")")
+#define MCQ_SAFE_POW_END _Pragma("pop_macro(\"pow\")") _Pragma("pop_macro(\"powr\")")
+#define mcq_user_pow(a, b) mcq_pow((mcq_real)(a), (mcq_real)(b))
+#define mcq_user_powr(a, b) mcq_powr((mcq_real)(a), (mcq_real)(b))
+
 #endif /* MCQ_COMMON_H */

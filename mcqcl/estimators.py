@@ -366,6 +366,11 @@ class _Gen:
             "#define mcq_integrand mcq_target_",
             f'#include "{b.header}"',
             "#undef mcq_integrand",
+            "/* user expressions (g, map, density) and the MIS powers: pow without PoCL's",
+            " * vector bug for zero bases (mcq_common.h) */",
+            "MCQ_SAFE_POW_BEGIN", "#undef pow", "#undef powr",
+            "#define pow(a, b) mcq_user_pow(a, b)",
+            "#define powr(a, b) mcq_user_powr(a, b)",
             _DIV, *self.funcs, extra, body])
 
 

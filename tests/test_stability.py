@@ -424,3 +424,19 @@ def test_owen_sobol_estimates_at_the_last_dimension():
                        timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     assert float(r.stdout.strip().splitlines()[-1]) < 1e-3
+
+
+def test_pow_with_zero_bases_is_right_in_every_lane():
+    """PoCL's vector pow/powr return wrong values (even inf) in other lanes when some
+    lane's base is 0; user expressions get mcq_pow instead. Here a third of the bases are
+    exactly 0: 16 lanes must equal the scalar build, and the estimate the integral."""
+    exact = (1 - 0.3 ** 3.5) / 3.5
+    for fn in ("pow", "powr"):
+        f = {"expr": f"{fn}(x[0] * floor(x[0] + 0.7), 2.5)", "exact": exact}
+        a = mcqcl.estimate(f, "random", d=1, n=[2 ** 14], trials=4, seed=3)
+        b = mcqcl.estimate(f, "random", d=1, n=[2 ** 14], trials=4, seed=3, lanes=1)
+        np.testing.assert_array_equal(a.estimate, b.estimate)
+        assert np.abs(a.error).max() < 0.01
+    # C99's values at a zero base
+    g = {"expr": "pow(x[0] * 0.0, 2.0) + pow(x[0] * 0.0, 0.0) + 0.0 * x[0]", "exact": 1.0}
+    assert (mcqcl.estimate(g, "random", d=1, n=[4096], seed=1).error == 0).all()
