@@ -28,10 +28,10 @@
  * Bases: ctx->table holds the primes; a build for fixed MCQ_D may define
  * MCQ_HALTON_BASES so the divisions are by constants (the estimator's stream needs it).
  *
- * The estimator's stream (below; not for owen) gives the same numbers as the direct
- * formulas without dividing per point: see its comment. It serves MCQ_HALTON_D Halton
- * dimensions (default MCQ_D) and writes them to x[MCQ_HALTON_X0 ...] (default 0), so a
- * sampler may put other coordinates in front (Hammersley's i / N).
+ * The estimator's streams (below: one for owen, one for the others) give the same
+ * numbers as the direct formulas with less work per point: see their comments. They serve
+ * MCQ_HALTON_D Halton dimensions (default MCQ_D) and write them to x[MCQ_HALTON_X0 ...]
+ * (default 0), so a sampler may put other coordinates in front (Hammersley's i / N).
  */
 #ifndef MCQ_RADICAL_INVERSE_H
 #define MCQ_RADICAL_INVERSE_H
@@ -259,7 +259,8 @@ MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
  * Base 2 needs no tables: its terms are exact binary digits, so x is the bit-reversed
  * index (unscrambled, and faure, whose sigma_2 is the identity: exactly scipy's value
  * while i < 2^53; beyond, the direct formula) or that with digits flipped.
- * owen has no stream: its digit permutations depend on every digit above them.
+ * owen has a stream of its own (after this one): its digit permutations depend on
+ * every digit of i below them.
  * A base whose smallest table does not fit (b > MCQ_HALTON_TAB) uses the direct formula.
  * Every number is the direct formula's: the same products, added in the same order. */
 #define MCQ_HALTON_STREAM 1
@@ -576,6 +577,325 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
     }
 }
 #endif /* the stream */
+
+#if defined(MCQ_HALTON_D) && defined(MCQ_HALTON_BASES) && defined(MCQ_RANDOMIZE_OWEN) && \
+    MCQ_HALTON_D >= 1 && MCQ_HALTON_D <= 64
+/* ---- the estimator's stream for owen ---------------------------------------------------
+ * mcq_owen_radical_inverse's prefix hash runs from the lowest digit of i up, h_{k+1} =
+ * hash(h_k, r_k): the permutation of every digit depends on all the digits below it, so
+ * nothing above the lowest digit carries over from one index to the next. What repeats:
+ *  - the low L digits (the phase i mod T, T = b^L), with their chain h_L and their partial
+ *    sum S_L = ((t_0 + t_1) + ...) + t_{L-1} (the direct formula's x after L digits, the
+ *    same operations): a function of the phase only, tabulated once per work-item with
+ *    the lanes rotated as in the phase tables above (a step reads one vector);
+ *  - digits L .. K_b - 1 and the quotient i / b^K_b of each lane, which change by a carry
+ *    when the lane's low part wraps (once in T steps): kept, with r * 0x9e3779b9 +
+ *    0x632be5ab and the quotient's half of the tail hash.
+ * A point continues the chain from (h_L, S_L) over digits L .. K_b - 1 in the direct
+ * formula's order (digits above every index of the work-item are zero, pi(0) = h mod b)
+ * and adds the tail: every number is the direct formula's, bit for bit. The dimensions'
+ * chains are interleaved, aligned at their last digit, so the hash latencies overlap.
+ * Tables: MCQ_OWEN_TAB_BYTES per work-item; each dimension first gets the most digits
+ * that fit an equal share, then what is left goes to the smallest bases, a digit at a time
+ * (a digit of base b costs b - 1 times the table's size and saves one step per point).
+ * Base 2, and a base whose smallest table exceeds the share, take the direct formula. */
+#define MCQ_HALTON_STREAM 1
+
+#ifndef MCQ_OWEN_TAB_BYTES
+#define MCQ_OWEN_TAB_BYTES 524288
+#endif
+#ifndef MCQ_OWEN_TAB_MAX
+#define MCQ_OWEN_TAB_MAX 6561                /* entries of one dimension's table */
+#endif
+#define MCQ_OWEN_ENTRIES (MCQ_OWEN_TAB_BYTES / (MCQ_W * 12))   /* a double and a uint per lane */
+#define MCQ_OWEN_SHARE (MCQ_OWEN_ENTRIES / MCQ_HALTON_D)
+#define MCQ_OWEN_DIGITS 21                   /* K_b <= K_3 = 21 */
+#define MCQ_OWEN_HASH_MUL 0x9e3779b9u
+#define MCQ_OWEN_HASH_ADD 0x632be5abu
+
+typedef union { mcq_real v; double s[MCQ_W]; } mcq_real_lanes;
+typedef union { mcq_uint v; uint s[MCQ_W]; } mcq_uint_lanes;
+typedef union { mcq_ulong v; ulong s[MCQ_W]; } mcq_ulong_lanes;
+
+/* The most low digits with b^L <= t (integer loops, folded for constants). */
+inline uint mcq_owen_digits_within(uint b, uint t)
+{
+    uint L = 0;
+    for (ulong p = b; p <= t; p *= b) ++L;
+    return L;
+}
+
+/* Low digits tabulated at least: the equal share (0: the direct formula). */
+inline uint mcq_owen_low_min(uint b)
+{
+    return b == 2 ? 0 : mcq_owen_digits_within(b, MCQ_OWEN_SHARE < MCQ_OWEN_TAB_MAX ? MCQ_OWEN_SHARE : MCQ_OWEN_TAB_MAX);
+}
+
+/* mcq_hash32 and mcq_owen_digit for one value (the same arithmetic; b < 65536). */
+inline uint mcq_owen_hash32_scalar(uint x)
+{
+    x ^= x >> 16; x *= 0x21f0aaadu;
+    x ^= x >> 15; x *= 0x735a2d97u;
+    x ^= x >> 15;
+    return x;
+}
+
+inline uint mcq_owen_digit_scalar(uint r, uint h, uint b)
+{
+    const uint hq = h / b;
+    const uint c = h - hq * b;
+    const uint a = 1u + hq % (b - 1u);
+    return (a * r + c) % b;
+}
+
+typedef struct {
+    mcq_real_lanes tab_x[MCQ_OWEN_ENTRIES];  /* S_L by phase, lanes rotated; dimension j at off[j] */
+    mcq_uint_lanes tab_h[MCQ_OWEN_ENTRIES];  /* h_L */
+    ushort ev[MCQ_OWEN_ENTRIES];             /* bit l: lane l's low part wraps at this phase */
+    mcq_uint_lanes r[MCQ_HALTON_D][MCQ_OWEN_DIGITS];   /* digit k of each lane, k >= L */
+    mcq_uint_lanes rg[MCQ_HALTON_D][MCQ_OWEN_DIGITS];  /* its r * MUL + ADD */
+    mcq_uint_lanes tail[MCQ_HALTON_D];       /* the quotient's part of the tail hash */
+    ulong high[MCQ_HALTON_D][MCQ_W];         /* i / b^K of each lane */
+    double f[MCQ_HALTON_D][MCQ_OWEN_DIGITS]; /* b^-(k+1), by the direct formula's divisions */
+    double tscale[MCQ_HALTON_D];             /* b^-(K+1) b: the tail's scale */
+    ulong seed[MCQ_HALTON_D];
+    uint L[MCQ_HALTON_D];                    /* low digits tabulated */
+    uint T[MCQ_HALTON_D];                    /* b^L */
+    uint off[MCQ_HALTON_D];                  /* where the table starts */
+    uint nd[MCQ_HALTON_D];                   /* digits of the work-item's largest index */
+    uint v[MCQ_HALTON_D];                    /* phase k mod T */
+} mcq_halton_stream;
+
+/* The quotient's part of the tail hash (mcq_owen_radical_inverse: high_lo, high_hi). */
+inline uint mcq_owen_tail_part(ulong high, ulong seed)
+{
+    return mcq_owen_hash32_scalar((uint)high ^ (uint)(seed >> 32)) ^
+           mcq_owen_hash32_scalar((uint)(high >> 32) + 0x85ebca6bu);
+}
+
+inline void mcq_owen_set_digit(mcq_halton_stream *s, uint j, uint l, uint k, uint d)
+{
+    s->r[j][k].s[l] = d;
+    s->rg[j][k].s[l] = d * MCQ_OWEN_HASH_MUL + MCQ_OWEN_HASH_ADD;
+}
+
+/* Table sizes: the equal share, then the rest to the smallest bases first. */
+inline void mcq_owen_layout(mcq_halton_stream *s, const mcq_ctx *ctx)
+{
+    uint used = 0;
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        const uint b = MCQ_HALTON_BASE(j, ctx);
+        uint t = 1;
+        for (uint k = mcq_owen_low_min(b); k > 0; --k) t *= b;
+        s->L[j] = mcq_owen_low_min(b);
+        s->T[j] = t;
+        used += t;
+    }
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        const uint b = MCQ_HALTON_BASE(j, ctx);
+        if (s->L[j] == 0) continue;
+        while (s->T[j] * b <= MCQ_OWEN_TAB_MAX && s->T[j] * (b - 1) <= MCQ_OWEN_ENTRIES - used) {
+            used += s->T[j] * (b - 1);
+            s->T[j] *= b;
+            ++s->L[j];
+        }
+    }
+    uint off = 0;
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        s->off[j] = off;
+        off += s->L[j] == 0 ? 0 : s->T[j];
+    }
+}
+
+inline void mcq_owen_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_lanes *start,
+                                   ulong last, const mcq_ctx *ctx)
+{
+    const uint b = MCQ_HALTON_BASE(j, ctx);
+    const ulong seed = mcq_halton_owen_seed(ctx, j);
+    s->seed[j] = seed;
+    if (mcq_owen_low_min(b) == 0) return;
+    const uint K = mcq_owen_digit_count(b), L = s->L[j], T = s->T[j], off = s->off[j];
+    double b2r = 1.0 / (double)b;          /* b^-(k+1) as the direct formula's b2r */
+    double f[MCQ_OWEN_DIGITS];
+    for (uint k = 0; k < K; ++k) { f[k] = b2r; s->f[j][k] = b2r; b2r /= (double)b; }
+    s->tscale[j] = b2r * (double)b;
+    uint nd = 0;
+    for (ulong q = last; q != 0; q /= b) ++nd;
+    s->nd[j] = nd;
+    s->v[j] = 0;
+
+    uint c[MCQ_W];                         /* lane l's phase at step 0 */
+    for (uint u = 0; u < T; ++u) s->ev[off + u] = 0;
+    for (uint l = 0; l < MCQ_W; ++l) {
+        const ulong i = start->s[l];
+        c[l] = (uint)(i % T);
+        s->ev[off + (T - c[l]) % T] |= (ushort)(1u << l);
+        ulong q = i / T;
+        for (uint k = L; k < K; ++k) {
+            mcq_owen_set_digit(s, j, l, k, (uint)(q % b));
+            q /= b;
+        }
+        s->high[j][l] = q;
+        s->tail[j].s[l] = mcq_owen_tail_part(q, seed);
+    }
+
+    /* One period, lane 0's column: row u holds phase (c_0 + u) mod T. An odometer over
+     * the low digits with digit 0 slowest extends a prefix's chain rather than recomputing
+     * it (level k holds h_k and S_k). */
+    mcq_real_lanes *tx = s->tab_x + off;
+    mcq_uint_lanes *th = s->tab_h + off;
+    uint dg[MCQ_OWEN_DIGITS], hk[MCQ_OWEN_DIGITS + 1];
+    double xk[MCQ_OWEN_DIGITS + 1];
+    hk[0] = (uint)seed;
+    xk[0] = 0.0;
+    for (uint k = 0; k < L; ++k) dg[k] = 0;
+    uint from = 0;                         /* levels above it are stale */
+    for (uint w = 0; w < T; ++w) {
+        uint v = 0;
+        for (uint k = L; k-- > 0;) v = v * b + dg[k];
+        for (uint k = from; k < L; ++k) {
+            const uint r = dg[k];
+            const double t = (double)mcq_owen_digit_scalar(r, hk[k], b) * f[k];
+            xk[k + 1] = xk[k] + t;
+            hk[k + 1] = mcq_owen_hash32_scalar(hk[k] ^ (r * MCQ_OWEN_HASH_MUL + MCQ_OWEN_HASH_ADD));
+        }
+        const uint u = v >= c[0] ? v - c[0] : v + T - c[0];
+        tx[u].s[0] = xk[L];
+        th[u].s[0] = hk[L];
+        uint k = L;                        /* the next: digit L - 1 fastest */
+        while (k-- > 0) {
+            if (++dg[k] < b) break;
+            dg[k] = 0;
+        }
+        from = k < L ? k : 0;
+    }
+    /* The other lanes: phase (c_l + u) mod T is lane 0's row (c_l - c_0 + u) mod T. */
+    for (uint u = 0; u < T; ++u) {
+        for (uint l = 1; l < MCQ_W; ++l) {
+            const uint d = (c[l] >= c[0] ? c[l] - c[0] : c[l] + T - c[0]) + u;
+            const uint p = d < T ? d : d - T;
+            tx[u].s[l] = tx[p].s[0];
+            th[u].s[l] = th[p].s[0];
+        }
+    }
+}
+
+MCQ_INLINE void mcq_halton_stream_begin(mcq_halton_stream *s, mcq_ulong i0, const mcq_ctx *ctx)
+{
+    mcq_ulong_lanes start;
+    start.v = i0;
+    ulong last = 0;                        /* the largest index any lane reaches */
+    for (uint l = 0; l < MCQ_W; ++l) {
+        const ulong e = start.s[l] + (MCQ_BLOCK - 1);
+        last = e > last ? e : last;
+    }
+    mcq_owen_layout(s, ctx);
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) mcq_owen_begin_dim(s, j, &start, last, ctx);
+}
+
+/* Lane l of dimension j: its low part wrapped, carry into digits L .. and the quotient. */
+inline void mcq_owen_carry(mcq_halton_stream *s, uint j, uint l, uint b)
+{
+    const uint K = mcq_owen_digit_count(b);
+    for (uint k = s->L[j]; k < K; ++k) {
+        uint d = s->r[j][k].s[l] + 1u;
+        const bool wrap = (d == b);
+        if (wrap) d = 0;
+        mcq_owen_set_digit(s, j, l, k, d);
+        if (!wrap) return;
+    }
+    const ulong q = ++s->high[j][l];
+    s->tail[j].s[l] = mcq_owen_tail_part(q, s->seed[j]);
+}
+
+/* Move from local offset k_next - 1 to k_next. */
+MCQ_INLINE void mcq_halton_stream_next(mcq_halton_stream *s, uint k_next, const mcq_ctx *ctx)
+{
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        const uint b = MCQ_HALTON_BASE(j, ctx);
+        if (mcq_owen_low_min(b) == 0) continue;
+        uint v = s->v[j] + 1;
+        if (v == s->T[j]) v = 0;
+        s->v[j] = v;
+        uint e = s->ev[s->off[j] + v];
+        while (e != 0) {
+            const uint l = (uint)__builtin_ctz(e);
+            e &= e - 1;
+            mcq_owen_carry(s, j, l, b);
+        }
+    }
+}
+
+/* mcq_owen_digit, the same value; for b <= 32 the last reduction without a division:
+ * a r + c <= b (b - 1) < b 2^(s+1), 2^s <= b - 1 < 2^(s+1), so subtracting b 2^s, ..., b 2
+ * and b where they fit leaves it below b (x - y wraps to a larger number where it does
+ * not fit, and the minimum keeps x). */
+MCQ_INLINE mcq_uint mcq_owen_stream_digit(mcq_uint r, mcq_uint h, uint b)
+{
+    const mcq_uint hq = h / b;
+    const mcq_uint c = h - hq * b;
+    const mcq_uint a = (mcq_uint)1u + hq % (b - 1u);
+    mcq_uint x = a * r + c;
+    if (b > 32u) return x % b;
+#pragma unroll
+    for (int sh = 4; sh >= 0; --sh) {
+        if (((b - 1u) >> sh) == 0u) continue;
+        const mcq_uint y = x - (mcq_uint)(b << sh);
+        x = y < x ? y : x;
+    }
+    return x;
+}
+
+/* Step n of MCQ_OWEN_DIGITS takes digit K_b - MCQ_OWEN_DIGITS + n of every dimension (the
+ * chains end together), from the table's digits L on; each dimension's terms are added in
+ * the direct formula's order. */
+MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
+{
+    mcq_real xs[MCQ_HALTON_D];
+    mcq_uint hs[MCQ_HALTON_D];
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        const uint b = MCQ_HALTON_BASE(j, ctx);
+        if (mcq_owen_low_min(b) == 0) continue;
+        const uint u = s->off[j] + s->v[j];
+        xs[j] = s->tab_x[u].v;
+        hs[j] = s->tab_h[u].v;
+    }
+#pragma nounroll
+    for (uint n = 0; n < MCQ_OWEN_DIGITS; ++n) {
+        MCQ_UNROLL_D
+        for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+            const uint b = MCQ_HALTON_BASE(j, ctx);
+            const uint K = mcq_owen_digit_count(b);
+            if (mcq_owen_low_min(b) == 0 || n + K < MCQ_OWEN_DIGITS) continue;
+            const uint k = n + K - MCQ_OWEN_DIGITS;
+            if (k < s->L[j]) continue;
+            const mcq_uint h = hs[j];
+            if (k < s->nd[j]) {
+                xs[j] += mcq_convert_real_uint(mcq_owen_stream_digit(s->r[j][k].v, h, b)) * s->f[j][k];
+                hs[j] = mcq_hash32(h ^ s->rg[j][k].v);
+            } else {
+                xs[j] += mcq_convert_real_uint(h % b) * s->f[j][k];
+                hs[j] = mcq_hash32(h ^ (mcq_uint)MCQ_OWEN_HASH_ADD);
+            }
+        }
+    }
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_HALTON_D; ++j) {
+        const uint b = MCQ_HALTON_BASE(j, ctx);
+        mcq_real y;
+        if (mcq_owen_low_min(b) == 0) {
+            y = mcq_owen_radical_inverse(i, b, s->seed[j]);
+        } else {
+            const mcq_uint t_hi = mcq_hash32(hs[j] ^ s->tail[j].v);
+            const mcq_uint t_lo = mcq_hash32(t_hi ^ (mcq_uint)0x27d4eb2fu);
+            y = mcq_clamp_unit(xs[j] + mcq_u32x2_to_unit(t_hi, t_lo) * s->tscale[j]);
+        }
+        x[MCQ_HALTON_X0 + j] = y;
+    }
+}
+#endif /* the owen stream */
 
 #pragma OPENCL FP_CONTRACT ON
 #endif

@@ -492,7 +492,8 @@ def _stream(dev, sampler, randomize, d, lanes, first_block, seed, trial, set_n=0
 
 @pytest.mark.parametrize("sampler,randomize", [("lattice", "none"), ("lattice", "shift"),
                                                 ("lattice", "shift_baker"), ("sobol", "lms"),
-                                                ("halton", "faure"), ("halton", "shift")])
+                                                ("halton", "faure"), ("halton", "shift"),
+                                                ("halton", "owen")])
 @pytest.mark.parametrize("d,lanes", [(8, 16), (3, 1), (40, 4)])
 def test_extensible_streams_equal_direct_formula(dev, sampler, randomize, d, lanes):
     for first_block in [0, 77, (2**32 >> 12) - 1, (2**53 >> 12) - 2, (2**60 >> 12) + 7]:
