@@ -56,6 +56,7 @@ DOMAINS: Mapping[str, Domain] = {d.name: d for d in [
     Domain("sphere", 2, 3, "solid angle", "uniform_sphere",
            "unit directions; x[0..2] = (x, y, z)"),
     Domain("half_line", 1, 1, "length", None, "[0, inf); x[0] = t"),
+    Domain("real_line", 1, 1, "length", None, "(-inf, inf); x[0] = t"),
 ]}
 
 
@@ -253,6 +254,15 @@ def _change_of_variables(spec, xd, path):
     return WarpCode(f"{assign} {dens}", dens, int(uni))
 
 
+def _normal(spec, xd, path):
+    mu = _lit(_num(spec, "mean", path, 0.0))
+    sd = _num(spec, "std", path, 1.0, low=0.0)
+    s, inv = _lit(sd), _lit(1.0 / sd)
+    return WarpCode(f"y[0] = {mu} + {s} * mcq_sample_normal(u[0]); "
+                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});",
+                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});", 1)
+
+
 WARPS: Mapping[str, Warp] = {w.name: w for w in [
     Warp("uniform", ("cube",), {}, _cube_uniform, "the identity (uniform on the cube)"),
     Warp("power", ("cube",), {"exponent": "a > -1: density (a + 1) x^a in every dimension"},
@@ -281,6 +291,9 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
          "uniform in a cone about +z (zero density outside it)"),
     Warp("exponential", ("half_line",), {"rate": "a > 0: density a exp(-a t)"},
          _exponential, "t = -log(1 - u)/a (inversion)"),
+    Warp("normal", ("real_line",), {"mean": "the mean (default 0)",
+                                    "std": "the standard deviation > 0 (default 1)"},
+         _normal, "inverse normal CDF (Wichura's AS241), finite at u = 0"),
     Warp("rejection", ("cube",),
          {"density": "OpenCL C expression in x: a normalized pdf on [0, 1]",
           "bound": "m >= the density's maximum (acceptance rate 1/m)",

@@ -481,3 +481,24 @@ def test_mcqcl_source_prints_the_program_the_engine_builds(tmp_path, capsys):
     src = capsys.readouterr().out
     assert "#define MCQ_D 4" in src and "#define MCQ_W 16" in src   # 2 strategies x 2
     assert "mcq_est_mis_" in src
+
+
+def test_real_line_normal_warp_matches_scipy():
+    """The standard normal by Wichura's inverse CDF, shifted and scaled, against
+    scipy.stats.norm on the same points; the proposal proportional to f is exact."""
+    from scipy import stats
+
+    f = {"expr": "exp(-x[0] * x[0])", "domain": "real_line", "exact": math.sqrt(math.pi)}
+    e = {"type": "is", "warp": "normal", "mean": 1.0, "std": 2.0}
+    u = pts(N, 1)[:, 0]
+    y = 1.0 + 2.0 * stats.norm.ppf(u)
+    want = np.mean(np.exp(-y * y) / (stats.norm.pdf((y - 1.0) / 2.0) / 2.0))
+    assert est(f, e, 1, N).estimate[0] == pytest.approx(want, rel=1e-12)
+    df = mcqcl.estimate(f, "random", d=1, n=4096, trials=64, seed=SEED, estimator=e)
+    assert abs(df.error.mean()) < 4 * df.error.std(ddof=1) / 8
+    exact = mcqcl.estimate(f, "random", d=1, n=[16, 4096], trials=4, seed=SEED,
+                           estimator={"type": "is", "warp": "normal",
+                                      "std": math.sqrt(0.5)})
+    assert np.abs(exact.error).max() < 1e-12     # p proportional to f
+    with pytest.raises(McqclError, match="real_line domain has not"):
+        mcqcl.estimate(f, "random", d=1, n=16)
