@@ -150,26 +150,37 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     s.check_d(D)
     dev = get_device(device)
 
-    # requested N -> the design actually used; then group the N used into passes.
-    used = {req: s.design(req, D) if s.grid else Design(0, req, req) for req in ns}
+    used, passes = plan_passes(s, ns, D)
+    wanted = {u.n for u in used.values()}
     results: dict[int, tuple[np.ndarray, float]] = {}
-    todo = sorted({u.n for u in used.values()})
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
                     local_size=local_size)
-    while todo:
-        n_pass = todo[-1]
-        design = next(u for u in used.values() if u.n == n_pass)
+    for _, design in passes:
+        n_pass = design.n
         res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,
                               strata_k=design.k, design_table=design.table,
                               report_powers=s.extensible, **geometry)
         for n_got, sums in res.sums.items():
-            if n_got in todo:
+            if n_got in wanted and n_got not in results:
                 results[n_got] = (f.estimates(sums, n_got),
                                   res.seconds * n_got / n_pass / trials,
                                   f.extras(sums, n_got))
-                todo.remove(n_got)
     return trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
                       results, trials)
+
+
+def plan_passes(s, ns, D: int) -> tuple[dict[int, Design], list[tuple[int, Design]]]:
+    """Requested N -> the design used, and the fused passes that give them all, as
+    (a requested N, its design), largest first: a pass of an extensible sampler also
+    reports every power of two below its N, so those need no pass of their own."""
+    used = {req: s.design(req, D) if s.grid else Design(0, req, req) for req in ns}
+    todo = sorted({u.n for u in used.values()})
+    passes = []
+    while todo:
+        n_pass = todo[-1]
+        passes.append(next((r, u) for r, u in used.items() if u.n == n_pass))
+        todo = [n for n in todo[:-1] if not (s.extensible and n & (n - 1) == 0)]
+    return used, passes
 
 
 def point_dim(spec, f, d: int) -> int:

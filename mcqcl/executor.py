@@ -45,19 +45,12 @@ class Pass:
 
 
 def cell_passes(cell: Cell) -> list[Pass]:
-    """The passes :func:`mcqcl.api.estimate` runs for a cell, in its order: the largest N
-    still missing, which (for an extensible sampler) also reports every power of two
-    below it."""
-    s = SAMPLERS[cell.sampler]
-    used = {req: s.design(req, cell.sampler_d).n if s.grid else req for req in cell.ns}
-    todo = sorted(set(used.values()))
-    passes = []
-    while todo:
-        n_pass = todo[-1]
-        passes.append(Pass(n_pass, next(r for r, u in used.items() if u == n_pass)))
-        todo = [n for n in todo[:-1]
-                if not (s.extensible and n & (n - 1) == 0 and n < n_pass)]
-    return passes
+    """The passes :func:`mcqcl.api.estimate` runs for a cell, in its order
+    (:func:`mcqcl.api.plan_passes`)."""
+    from .api import plan_passes
+
+    _, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d)
+    return [Pass(design.n, request) for request, design in passes]
 
 
 @dataclass(frozen=True)
@@ -194,7 +187,7 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
                                   seconds * n_got / p.n / cell.trials,
                                   f.extras(sums, n_got))
     # The rows of api.estimate, then run_cell's post-processing.
-    used = {req: s.design(req, cell.sampler_d).n if s.grid else req for req in cell.ns}
+    used = {req: u.n for req, u in api.plan_passes(s, cell.ns, cell.sampler_d)[0].items()}
     df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,
                         cell.trials)
     return runner.cell_frame(cell, df)
