@@ -16,24 +16,13 @@ import mcqcl
 from mcqcl import estimators
 from mcqcl.registry import McqclError, resolve_integrand
 
-SEED = 11
-N = 4096
-HEMI_Z2 = {"name": "z2", "expr": "x[2] * x[2]", "domain": "hemisphere",
-           "exact": 2 * math.pi / 3}
-EXP2 = {"name": "exp2", "expr": "exp(x[0] + x[1])", "exact": (math.e - 1) ** 2}
+# shared with tests/test_estimators.py: its seed, N, integrands, point and estimate helpers
+from test_estimators import (CV_G, EXP2, HEMI_Z2, N, SEED,  # noqa: E402
+                             cosine_hemisphere, est, pts, uniform_hemisphere)
+
 HALF = {"expr": "x[0] * exp(-x[0])", "domain": "half_line", "exact": 1.0}
 DISK = {"expr": "x[0] * x[0]", "domain": "disk", "exact": math.pi / 4}
-CV_G = {"expr": "1.0 + x[0] + x[1]", "exact": 2.0}
 ONE_MINUS_EPS = 1.0 - 2.0 ** -53
-
-
-def pts(n, D, trial=0, sampler="sobol", randomize="owen"):
-    return mcqcl.points(sampler, n, D, randomize=randomize, seed=SEED, trial=trial)
-
-
-def est(spec, estimator, d, n, sampler="sobol", randomize="owen", trials=1, **kw):
-    return mcqcl.estimate(spec, sampler, d=d, n=n, trials=trials, randomize=randomize,
-                          seed=SEED, estimator=estimator, **kw)
 
 
 # ---- NumPy oracles of the warps (sample -> (y, p); pdf(y) -> p) --------------------------
@@ -68,30 +57,10 @@ def tab_pdf(y, w):
     return np.prod(np.where((y >= 0) & (y < 1), (cdf[b + 1] - cdf[b]) * k, 0.0), axis=1)
 
 
-def concentric(u0, u1):
-    a, b = 2 * u0 - 1, 2 * u1 - 1
-    xm = np.abs(a) > np.abs(b)
-    r = np.where(xm, a, b)
-    other = np.where(xm, b, a)
-    ratio = other / np.where(r == 0, 1.0, r)
-    t = np.where(xm, 0.25 * ratio, 0.5 - 0.25 * ratio) * np.pi
-    return r * np.cos(t), r * np.sin(t)
-
-
 def direction(z, u1):
     s = np.sqrt(np.maximum(0.0, (1 - z) * (1 + z)))
     phi = 2 * np.pi * u1
     return np.stack([s * np.cos(phi), s * np.sin(phi), z], 1)
-
-
-def cosine_hemisphere(u):
-    x, y = concentric(u[:, 0], u[:, 1])
-    z = np.sqrt(np.maximum(0.0, 1 - x * x - y * y))
-    return np.stack([x, y, z], 1), z / np.pi
-
-
-def uniform_hemisphere(u):
-    return direction(u[:, 0], u[:, 1]), np.full(len(u), 0.5 / np.pi)
 
 
 def cone(u, c):
