@@ -230,6 +230,14 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         return pd.concat([frames[c.cell_id] for c in study.cells if c.cell_id in frames],
                          ignore_index=True)
 
+    # trials.csv grows by appending each completed cell (rewriting it per cell would be
+    # quadratic in the cells); it is rewritten in plan order at the end. cells/ holds
+    # the atomic copy that --resume reads.
+    trials_path = out / "trials.csv"
+    if frames:
+        _atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
+    else:
+        _atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
     bar = _progress(sum(c.samples for c in todo), len(study.cells), quiet)
     done = len(study.cells) - len(todo)
     t_start = time.perf_counter()
@@ -238,7 +246,9 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
                                      bar.update if bar is not None else lambda n: None):
             _atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
             frames[cell.cell_id] = df
-            _atomic_csv(out / "trials.csv", combined())
+            with open(trials_path, "a") as fh:
+                df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,
+                                                         float_format="%.17g")
             done += 1
             if bar is not None:
                 bar.set_description(f"cells {done}/{len(study.cells)}")
