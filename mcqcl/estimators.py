@@ -717,15 +717,6 @@ def normalize(spec, path: str = "estimator") -> dict:
     return spec
 
 
-def label(spec, domain: str = "cube", path: str = "estimator") -> str:
-    """The ``estimator`` column value a spec gives (without compiling anything)."""
-    spec = normalize(spec, path)
-    dom = domain_of(domain)
-    xd = 1 if dom.coords is None else dom.coords
-    base = Integrand("label", "integrand_expr.h", None, np.zeros(1), float("nan"), "0.0")
-    return ESTIMATORS[spec["type"]].build(base, spec, dom, xd, path).estimator
-
-
 def compose(base: Integrand, spec, domain: str, d: int, path: str = "estimator") -> Integrand:
     """``base`` (f on ``domain``, dimension d for the cube) under an estimator."""
     spec = normalize(spec, path)
