@@ -526,8 +526,9 @@ def plan_cells(study: Study) -> list[Cell]:
                     if k not in ENTRY_OVERRIDES and k != "estimators"}
             for d in ds:
                 for ei, est in enumerate(g.get("estimators") or [None]):
-                    spec = dict(base) if est is None or est == {"type": "mc"} and \
-                        domain == "cube" else dict(base, estimator=est)
+                    # plain MC on the cube is the bare integrand (its cell id unchanged)
+                    plain = est is None or (est == {"type": "mc"} and domain == "cube")
+                    spec = dict(base) if plain else dict(base, estimator=est)
                     epath = f"{gpath}.estimators[{ei}]" if est is not None else gpath
                     try:
                         f = resolve_integrand(spec, d, gpath, estimator_where=epath)
