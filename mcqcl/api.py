@@ -12,7 +12,8 @@ import pandas as pd
 
 from . import engine
 from .device import get_device
-from .registry import SAMPLERS, Design, McqclError, resolve_integrand
+from .errors import McqclError
+from .registry import SAMPLERS, Design, resolve_integrand
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                  "estimate", "exact", "error", "seconds", "estimator", "exact_kind",

@@ -7,7 +7,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
-from .registry import McqclError
+from .errors import McqclError
 
 
 def check_results(out: str | Path) -> pd.DataFrame:

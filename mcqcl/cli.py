@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .registry import McqclError
-
-EXIT_FAIL = 1
-EXIT_USAGE = 2
+from .errors import EXIT_FAIL, EXIT_INTERRUPTED, McqclError
 
 
 def _cmd_run(args) -> int:
@@ -231,10 +228,10 @@ def main(argv=None) -> int:
         return args.func(args)
     except McqclError as exc:
         print(f"mcqcl: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return exc.exit_code
     except KeyboardInterrupt:
         print("mcqcl: interrupted; completed cells are kept (use --resume)", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from .registry import McqclError
+from .errors import McqclError
 
 
 def _pair(text: str) -> tuple[int, int]:

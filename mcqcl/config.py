@@ -18,12 +18,8 @@ import yaml
 
 from .estimators import DOMAINS
 from .estimators import normalize as normalize_estimator
-from .registry import (INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, McqclError,
-                       resolve_integrand)
-
-
-class StudyError(McqclError):
-    """A study file that cannot run as written."""
+from .errors import McqclError, StudyError
+from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, resolve_integrand
 
 
 TOP_KEYS = {

@@ -15,14 +15,10 @@ from dataclasses import dataclass
 
 import pyopencl as cl
 
-from .registry import McqclError
+from .errors import McqclBuildError, McqclError
 
 _INSTALL_HINT = ("install an OpenCL platform; the embedded CPU one is "
                  "'pip install pocl-binary-distribution'")
-
-
-class McqclBuildError(McqclError):
-    """An OpenCL program failed to build; the message carries the build log."""
 
 
 @dataclass

@@ -20,8 +20,9 @@ import pyopencl as cl
 
 from . import codegen
 from .codegen import LOG2_BLOCK
-from .device import Device, McqclBuildError, get_device, require_fp64
-from .registry import SAMPLERS, Integrand, McqclError
+from .device import Device, get_device, require_fp64
+from .errors import McqclBuildError, McqclError
+from .registry import SAMPLERS, Integrand
 
 BLOCK = 1 << LOG2_BLOCK
 DEFAULT_LANES = 16

@@ -34,7 +34,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .registry import Integrand, McqclError
+from .errors import McqclError
+from .registry import Integrand
 
 
 # ---- domains ---------------------------------------------------------------------------

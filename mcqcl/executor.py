@@ -29,7 +29,8 @@ import numpy as np
 import pandas as pd
 
 from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
-from .registry import SAMPLERS, Design, McqclError
+from .errors import McqclError
+from .registry import SAMPLERS, Design
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (dask[distributed] >= 2024.1), "
              "or run without --scheduler (the in-process local executor)")

@@ -55,7 +55,8 @@ import numpy as np
 from scipy.stats import qmc as _scipy_qmc
 
 from . import api, tables
-from .registry import SAMPLERS, McqclError
+from .errors import McqclError
+from .registry import SAMPLERS
 
 __all__ = ["Sobol", "Halton", "LatinHypercube"]
 

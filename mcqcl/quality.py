@@ -20,7 +20,7 @@ import pyopencl as cl
 
 from . import codegen, tables
 from .device import get_device, require_fp64
-from .registry import McqclError
+from .errors import McqclError
 
 DISCREPANCIES = ("l2_star", "centered", "wrap_around", "mixture")
 """The methods of :func:`discrepancy`, in the order :func:`quality_table` reports them."""

@@ -240,7 +240,8 @@ def sampler_sets(sampler: str, n: int, d: int, *, randomize: str = "none", seed:
     """The point sets of trials 0 .. trials - 1 (one set when the sampler and
     randomization are deterministic: every trial would repeat it)."""
     from .api import points
-    from .registry import SAMPLERS, McqclError
+    from .errors import McqclError
+    from .registry import SAMPLERS
 
     if sampler not in SAMPLERS:
         raise McqclError(f"sampler: unknown sampler {sampler!r}; choose one of "
@@ -547,7 +548,7 @@ def worst_projections(sampler: str, n: int, d: int, *, randomize: str = "none", 
         median score over them), ``metric``, ``sampler``, ``randomize``, ``n``, ``d``.
     """
     from .api import points
-    from .registry import McqclError
+    from .errors import McqclError
 
     if top is not None and (isinstance(top, bool) or not isinstance(top, int) or top < 1):
         raise McqclError(f"top: expected an integer >= 1 or None, got {top!r}")

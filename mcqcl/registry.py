@@ -13,10 +13,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from . import genz, quadrature, tables
-
-
-class McqclError(Exception):
-    """An error caused by the user's input, with a message meant for them."""
+from .errors import McqclError
 
 
 @dataclass(frozen=True)

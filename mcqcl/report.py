@@ -25,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
-from .registry import McqclError
+from .errors import McqclError
 
 REPORT_NAME = "report.md"
 NOTE_CHARS = 90

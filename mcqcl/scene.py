@@ -49,7 +49,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .registry import Integrand, McqclError
+from .errors import McqclError
+from .registry import Integrand
 
 STRATEGIES = {
     "bsdf": "BSDF sampling: the direction from the BSDF's warp",

@@ -6,7 +6,7 @@ import pytest
 @pytest.fixture(scope="session")
 def dev():
     from mcqcl.device import get_device, has_fp64
-    from mcqcl.registry import McqclError
+    from mcqcl.errors import McqclError
 
     try:
         d = get_device()

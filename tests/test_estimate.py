@@ -6,7 +6,7 @@ import pytest
 
 import mcqcl
 from mcqcl import genz
-from mcqcl.registry import McqclError
+from mcqcl.errors import McqclError
 
 FAMILIES = list(genz.FAMILIES)
 RANDOMIZED = [("random", "none"), ("jittered", "none"), ("halton", "permute_digits"),

@@ -101,7 +101,7 @@ def test_jittered_one_point_per_stratum(dev):
 
 
 def test_jittered_rejects_non_grid_n(dev):
-    with pytest.raises(mcqcl.registry.McqclError, match="nearest design has n = 125"):
+    with pytest.raises(mcqcl.McqclError, match="nearest design has n = 125"):
         mcqcl.points("jittered", 120, 3, device=dev)
 
 
@@ -128,9 +128,9 @@ def test_points_stay_below_one(dev, sampler, randomize):
 
 def test_empty_and_invalid_requests(dev):
     assert mcqcl.points("sobol", 0, 3, device=dev).shape == (0, 3)
-    with pytest.raises(mcqcl.registry.McqclError, match="choose one of none, shift, owen"):
+    with pytest.raises(mcqcl.McqclError, match="choose one of none, shift, owen"):
         mcqcl.points("sobol", 4, 2, randomize="permute_digits", device=dev)
-    with pytest.raises(mcqcl.registry.McqclError, match="unknown sampler 'sobel'"):
+    with pytest.raises(mcqcl.McqclError, match="unknown sampler 'sobel'"):
         mcqcl.points("sobel", 4, 2, device=dev)
-    with pytest.raises(mcqcl.registry.McqclError, match="d <= 21201"):
+    with pytest.raises(mcqcl.McqclError, match="d <= 21201"):
         mcqcl.points("sobol", 4, 21202, device=dev)

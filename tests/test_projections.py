@@ -81,7 +81,7 @@ def test_projection_scores_refuse_bad_arguments():
         qp.projection_scores(x, metric="star")
     with pytest.raises(QualityError, match="d >= 2"):
         qp.projection_scores(x[:, :1])
-    with pytest.raises(mcqcl.registry.McqclError, match="top: expected"):
+    with pytest.raises(mcqcl.McqclError, match="top: expected"):
         qp.worst_projections("halton", 8, 3, top=0)
 
 

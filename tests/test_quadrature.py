@@ -86,5 +86,5 @@ def test_midpoint_shift_is_unbiased(dev):
 def test_requested_n_maps_to_reachable_sizes(dev):
     df = mcqcl.estimate({"name": "genz_gaussian"}, "simpson", d=2, n=[100, 1000], device=dev)
     assert df.n.tolist() == [121, 961] and df.n_requested.tolist() == [100, 1000]
-    with pytest.raises(mcqcl.registry.McqclError, match="nearest design has n = 121"):
+    with pytest.raises(mcqcl.McqclError, match="nearest design has n = 121"):
         mcqcl.points("simpson", 100, 2, device=dev)

@@ -15,7 +15,8 @@ from scipy.stats import qmc
 
 import mcqcl
 from mcqcl import codegen, genz, tables
-from mcqcl.registry import RANDOMIZATIONS, SAMPLERS, McqclError, cmj_columns
+from mcqcl.errors import McqclError
+from mcqcl.registry import RANDOMIZATIONS, SAMPLERS, cmj_columns
 
 M64 = (1 << 64) - 1
 

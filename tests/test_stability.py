@@ -15,7 +15,8 @@ import pytest
 from scipy.stats import qmc
 
 import mcqcl
-from mcqcl.registry import SAMPLERS, McqclError
+from mcqcl.errors import McqclError
+from mcqcl.registry import SAMPLERS
 
 
 # ---- accumulation ---------------------------------------------------------------------

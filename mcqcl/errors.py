@@ -1,0 +1,55 @@
+"""The errors mcqcl raises for its users, and the exit codes the CLI maps them to.
+
+The bottom layer: every other module may import this one, and it imports nothing of
+mcqcl's. An :class:`McqclError` is caused by the user's input (a study file, an argument,
+a device choice) and carries a message meant for them; anything else is a bug.
+
+Exit codes of the ``mcqcl`` command (one table, also in ``docs/cli.md``):
+
+====  =====================================================================
+0     success (for ``check``: every expectation holds)
+1     one or more expectations failed
+2     bad input: a study file, an argument, a results directory
+3     the OpenCL device or a kernel build failed
+4     ``check`` on a results directory whose run did not complete
+130   interrupted (Ctrl-C); completed cells are kept for ``--resume``
+====  =====================================================================
+"""
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_FAIL = 1
+EXIT_USAGE = 2
+EXIT_DEVICE = 3
+EXIT_INCOMPLETE = 4
+EXIT_INTERRUPTED = 130
+
+
+class McqclError(Exception):
+    """An error caused by the user's input, with a message meant for them."""
+
+    exit_code = EXIT_USAGE
+
+
+class McqclValueError(McqclError, ValueError):
+    """An argument or study value outside what mcqcl accepts."""
+
+
+class McqclTypeError(McqclError, TypeError):
+    """An argument or study value of the wrong type."""
+
+
+class StudyError(McqclValueError):
+    """A study file that cannot run as written."""
+
+
+class McqclBuildError(McqclError):
+    """An OpenCL program failed to build; the message carries the build log."""
+
+    exit_code = EXIT_DEVICE
+
+
+class McqclDeviceError(McqclError):
+    """No usable OpenCL device (none found, no fp64, a selector that matches nothing)."""
+
+    exit_code = EXIT_DEVICE
