@@ -143,13 +143,13 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         if not isinstance(spec, dict):
             raise McqclError(f"integrand: expected a name or a mapping, got {spec!r}")
         spec = dict(spec, estimator=estimator)
-    f = resolve_integrand(spec, d)
+    dev = get_device(device)
+    f = resolve_integrand(spec, d, device=dev)
     if trials < f.min_trials:
         raise McqclError(f"trials: estimator {f.estimator} needs at least {f.min_trials} "
                          f"trials, got {trials}")
     D = point_dim(spec, f, d)
     s.check_d(D)
-    dev = get_device(device)
 
     used, passes = plan_passes(s, ns, D)
     wanted = {u.n for u in used.values()}

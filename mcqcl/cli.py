@@ -143,7 +143,7 @@ def _cmd_source(args) -> int:
     if not 0 <= args.cell < len(study.cells):
         raise McqclError(f"--cell: expected 0 .. {len(study.cells) - 1}, got {args.cell}")
     c = study.cells[args.cell]
-    f = resolve_integrand(c.integrand_spec, c.d)
+    f = resolve_integrand(c.integrand_spec, c.d, reference=False)  # source only: no run
     from .engine import DEFAULT_LANES, lanes_for
 
     # exactly the program the engine builds: the points' dimension and lane count

@@ -142,6 +142,8 @@ class Cell:
     """The estimator's label (trials.csv column ``estimator``)."""
     point_d: int = 0
     """The sampler's dimension (an estimator may need more uniforms than d); 0: d."""
+    smoothness: str = field(default="smooth", compare=False)
+    """The theory class of the function of the uniforms (the resolved integrand's)."""
 
     @property
     def key(self) -> tuple:
@@ -485,10 +487,51 @@ def parse_study(data: Any) -> Study:
                   targets=[float(t) for t in targets], description=description,
                   executor=executor)
     study.cells = plan_cells(study)
-    from .metrics import metrics_spec  # (mcqcl.metrics imports this module)
-
     study.metrics = metrics_spec(data, ns)
     return study
+
+# ---- metrics: point-set quality (computed by mcqcl.metrics) ----------------------------
+METRICS = ("l2_star", "centered", "wrap_around", "mixture")
+"""Names accepted in ``metrics:`` (those of :data:`mcqcl.quality.DISCREPANCIES`; a test keeps them equal)."""
+
+METRICS_DEFAULT_MAX_N = 1 << 13
+METRICS_MAX_MAX_N = 1 << 16
+METRICS_DEFAULT_TRIALS = 16
+
+
+
+def metrics_spec(data: dict, ns: list[int] | None = None) -> dict:
+    """Validate ``metrics``, ``metrics_max_n`` and ``metrics_trials`` of a study mapping.
+
+    Returns ``{}`` when ``metrics`` is absent (or an empty list), else
+    ``{"metrics": [...], "max_n": int, "trials": int}``. ``ns``, the study's N ladder,
+    lets a ``metrics_max_n`` below every N be refused.
+    """
+    raw = data.get("metrics")
+    if raw is None or raw == []:
+        for k in ("metrics_max_n", "metrics_trials"):
+            if k in data:
+                raise _err(k, "only with a non-empty 'metrics' list")
+        return {}
+    if not isinstance(raw, list):
+        raise _err("metrics", f"expected a list of metric names ({', '.join(METRICS)}), "
+                   f"got {raw!r}")
+    for i, m in enumerate(raw):
+        if m not in METRICS:
+            raise _err(f"metrics[{i}]", f"unknown metric {m!r}; choose one of "
+                       f"{', '.join(METRICS)}")
+    if len(set(raw)) != len(raw):
+        raise _err("metrics", f"duplicate values in {raw}")
+    max_n = data.get("metrics_max_n", METRICS_DEFAULT_MAX_N)
+    if not _is_int(max_n) or not 1 <= max_n <= METRICS_MAX_MAX_N:
+        raise _err("metrics_max_n", f"expected an integer in 1 .. {METRICS_MAX_MAX_N}, got {max_n!r}")
+    trials = data.get("metrics_trials", METRICS_DEFAULT_TRIALS)
+    if not _is_int(trials) or trials < 1:
+        raise _err("metrics_trials", f"expected an integer >= 1, got {trials!r}")
+    if ns and min(ns) > max_n:
+        raise _err("metrics_max_n", f"{max_n} is below every N of the study (smallest "
+                   f"{min(ns)}): no discrepancy to compute")
+    return {"metrics": list(raw), "max_n": int(max_n), "trials": int(trials)}
 
 
 def plan_cells(study: Study) -> list[Cell]:
@@ -527,7 +570,10 @@ def plan_cells(study: Study) -> list[Cell]:
                     spec = dict(base) if plain else dict(base, estimator=est)
                     epath = f"{gpath}.estimators[{ei}]" if est is not None else gpath
                     try:
-                        f = resolve_integrand(spec, d, gpath, estimator_where=epath)
+                        # validation only: a scene's estimated reference is run by
+                        # the executor, on the study's device
+                        f = resolve_integrand(spec, d, gpath, estimator_where=epath,
+                                              reference=False)
                         if trials < f.min_trials:
                             raise StudyError(
                                 f"{epath}: {f.estimator} needs at least {f.min_trials} "
@@ -549,7 +595,7 @@ def plan_cells(study: Study) -> list[Cell]:
                     if ns:
                         cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials,
                                           ns, spec, deterministic, f.estimator,
-                                          D if D != d else 0))
+                                          D if D != d else 0, f.smoothness))
     if not cells:
         raise StudyError("samplers x integrands x dims: no cell to run (the entries' "
                          "dims and n overrides leave nothing in common)")

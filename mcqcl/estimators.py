@@ -29,13 +29,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
 
 from .errors import McqclError
-from .registry import Integrand
+from .registry import Integrand, rougher
 
 
 # ---- domains ---------------------------------------------------------------------------
@@ -114,6 +115,10 @@ class Warp:
     params: Mapping[str, str]
     build: Callable[[dict, int, str], WarpCode]   # (spec, coords, path) -> code
     description: str
+    smoothness: str = "smooth"
+    """What the warp does to the function of the uniforms (theory, see
+    :data:`mcqcl.registry.SMOOTHNESS`): ``rejection`` for a rejection warp (the point
+    set's structure is lost), ``discontinuous`` where the density has an edge (a cone)."""
 
 
 def _cube_uniform(spec, xd, path):
@@ -277,7 +282,8 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
     Warp("disk_rejection", ("disk",), {"candidates": "candidate pairs from the square per "
                                                      "point, 8 .. 32 (default 16)"},
          _disk_rejection, "rejection from [-1, 1]^2: the first candidate inside the disk, "
-         "2 uniforms per candidate; QMC structure is lost (see warps.h)"),
+         "2 uniforms per candidate; QMC structure is lost (see warps.h)",
+         smoothness="rejection"),
     Warp("uniform_hemisphere", ("hemisphere",), {},
          _direction("mcq_sample_uniform_hemisphere(u[0], u[1])",
                     "mcq_uniform_hemisphere_pdf({c})"), "uniform in solid angle, 1/(2 pi)"),
@@ -289,7 +295,7 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
          "uniform in solid angle, 1/(4 pi)"),
     Warp("cone", ("hemisphere", "sphere"),
          {"cos_theta_max": "the cone's half-angle cosine, about +z"}, _cone,
-         "uniform in a cone about +z (zero density outside it)"),
+         "uniform in a cone about +z (zero density outside it)", smoothness="discontinuous"),
     Warp("exponential", ("half_line",), {"rate": "a > 0: density a exp(-a t)"},
          _exponential, "t = -log(1 - u)/a (inversion)"),
     Warp("normal", ("real_line",), {"mean": "the mean (default 0)",
@@ -299,7 +305,8 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
          {"density": "OpenCL C expression in x: a normalized pdf on [0, 1]",
           "bound": "m >= the density's maximum (acceptance rate 1/m)",
           "candidates": "candidate pairs per coordinate (default 16)"},
-         _rejection, "rejection sampling of a bounded 1-D pdf per dimension (warps.h)"),
+         _rejection, "rejection sampling of a bounded 1-D pdf per dimension (warps.h)",
+         smoothness="rejection"),
     Warp("change_of_variables", tuple(DOMAINS),
          {"map": "OpenCL C expressions in u[0 ..], one per coordinate",
           "density": "OpenCL C expression in x[0 ..]: the mapped point's density "
@@ -307,6 +314,12 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
           "uniforms": "uniforms the map reads (default: the coordinates)"},
          _change_of_variables, "a general change of variables x = T(u) with its density"),
 ]}
+
+
+def warp_of_label(label: str) -> Warp | None:
+    """The catalogue entry of a warp as a label shows it: ``name``, ``name(params)`` or
+    ``name*count``; None for a label that is no warp's."""
+    return WARPS.get(re.match(r"[a-z_]*", label).group())
 
 
 def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
@@ -404,10 +417,17 @@ def _single_value(gen: _Gen, j: int, name: str = "mcq_est_value_") -> str:
 
 
 def _compose(base: Integrand, label: str, code: str, data: list[float], uniforms: int,
-             channels: int = 1, finish=None) -> Integrand:
+             channels: int = 1, finish=None, *, warps: tuple[str, ...] = (),
+             smoothness: str = "smooth") -> Integrand:
+    """The composed integrand; its smoothness class is the worst of the base integrand's,
+    the warps' and the estimator's own (``smoothness``: a one-sample MIS choice is a jump
+    in the function of the uniforms)."""
+    for w in warps:
+        smoothness = rougher(smoothness, warp_of_label(w).smoothness)
     return dataclasses.replace(base, code=code, params=np.asarray(data, dtype=np.float64),
                                dim=uniforms, channels=channels, finish=finish,
-                               estimator=label)
+                               estimator=label,
+                               smoothness=rougher(base.smoothness, smoothness))
 
 
 # ---- estimator types --------------------------------------------------------------------
@@ -431,7 +451,8 @@ def _is(base, spec, domain, xd, path, default_label=None):
     label = spec.get("name") or default_label or f"is:{wname}"
     if not code.draws:
         body = _single_value(gen, j, "mcq_integrand")
-        return _compose(base, label, gen.source(body), gen.data, code.uniforms)
+        return _compose(base, label, gen.source(body), gen.data, code.uniforms,
+                        warps=(wname,))
     # A rejection warp: a second channel sums the candidates each point used, so the
     # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
     draws = code.draws.replace("@J", str(j))
@@ -453,7 +474,7 @@ def _is(base, spec, domain, xd, path, default_label=None):
             return {"acceptance_rate": accepts * float(n) / sums[:, 1]}
 
     f = _compose(base, label, gen.source(body), gen.data, code.uniforms, channels=2,
-                 finish=finish)
+                 finish=finish, warps=(wname,))
     return dataclasses.replace(f, diagnostics=diagnostics)
 
 
@@ -521,7 +542,7 @@ def _mis(base, spec, domain, xd, path):
     if mode not in MIS_MODES:
         raise McqclError(f"{path}.mode: expected one of {', '.join(MIS_MODES)}, got {mode!r}")
     gen = _Gen(base, xd)
-    codes, counts, names = [], [], []
+    codes, counts, names, warp_names = [], [], [], []
     for i, st in enumerate(strategies):
         sp = f"{path}.strategies[{i}]"
         st = {"warp": st} if isinstance(st, str) else st
@@ -535,6 +556,7 @@ def _mis(base, spec, domain, xd, path):
         codes.append(code)
         counts.append(int(c))
         names.append(wname if c == 1 else f"{wname}*{c}")
+        warp_names.append(wname)
     S = len(codes)
     total = sum(counts)
     fracs = [c / total for c in counts]
@@ -592,7 +614,9 @@ def _mis(base, spec, domain, xd, path):
     label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
                                  + "+".join(names))
-    return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U)
+    return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U,
+                    warps=tuple(warp_names),
+                    smoothness="discontinuous" if mode == "one_sample" else "smooth")
 
 
 COEFFICIENTS = ("optimal", "cross")
@@ -656,7 +680,8 @@ def _control_variate(base, spec, domain, xd, path):
         body = ("MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
                 f"{{\n{head}    return a - {_lit(fixed)} * b;\n}}\n")
         label = spec.get("name") or f"cv:{fixed:g}"
-        return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms)
+        return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
+                        warps=(wname,))
     body = ("#define MCQ_K 4\n"
             "/* channels: a = f/p, b = g/p - G, a b, b b (beta is formed on the host) */\n"
             "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
@@ -664,7 +689,7 @@ def _control_variate(base, spec, domain, xd, path):
             f"{{\n{head}    out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;\n}}\n")
     label = spec.get("name") or f"cv:{coef}"
     f = _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
-                 channels=4, finish=_cv_finish(coef))
+                 channels=4, finish=_cv_finish(coef), warps=(wname,))
     return dataclasses.replace(f, min_trials=2) if coef == "cross" else f
 
 

@@ -147,7 +147,7 @@ def run_unit(unit: Unit, seed: int, device=None):
     s = SAMPLERS[cell.sampler]
     n = unit.n_pass
     design = s.design(unit.request, cell.sampler_d) if s.grid else Design(0, n, n)
-    f = resolve_integrand(cell.integrand_spec, cell.d)
+    f = resolve_integrand(cell.integrand_spec, cell.d, device=dev)
     piece = engine.run_blocks(dev, cell.sampler, cell.randomize, f, cell.sampler_d, n,
                               unit.trials, seed, block_first=unit.block_first,
                               log2_blocks=unit.log2_blocks, strata_k=design.k,

@@ -44,7 +44,7 @@ from fractions import Fraction
 import numpy as np
 from scipy import integrate, special
 
-__all__ = ["FAMILIES", "PARAMS", "broadcast_params", "exact", "evaluate"]
+__all__ = ["FAMILIES", "PARAMS", "SMOOTHNESS", "broadcast_params", "exact", "evaluate"]
 
 FAMILIES = (
     "genz_oscillatory",
@@ -54,6 +54,11 @@ FAMILIES = (
     "genz_continuous",
     "genz_discontinuous",
 )
+
+#: family -> smoothness class (theory: a kink caps a scrambled net at N^-1, a jump
+#: costs a point set its bounded variation)
+SMOOTHNESS = {name: "smooth" for name in FAMILIES} | {
+    "genz_continuous": "kink", "genz_discontinuous": "discontinuous"}
 
 PARAMS = {
     "a": "difficulty (scalar or per-dimension list), default 5.0",

@@ -32,11 +32,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .config import Study, _err, _is_int
+from .config import METRICS, Study, metrics_spec
 from .registry import SAMPLERS
-
-METRICS = ("l2_star", "centered", "wrap_around", "mixture")
-"""Names accepted in ``metrics:`` (those of :data:`mcqcl.quality.DISCREPANCIES`)."""
+from .store import atomic_csv
 
 QUANTITY = {
     "l2_star": "L2-star discrepancy: sqrt of Warnock's formula (scipy 'L2-star')",
@@ -46,49 +44,9 @@ QUANTITY = {
 }
 """What each number in quality.csv is (also its ``quantity`` column)."""
 
-DEFAULT_MAX_N = 1 << 13
-MAX_MAX_N = 1 << 16
-DEFAULT_TRIALS = 16
-
-
 QUALITY_COLUMNS = ["sampler", "randomize", "d", "n", "metric", "mean", "std", "min", "max",
                    "trials", "quantity"]
 SLOPE_KEYS = ["sampler", "randomize", "d", "metric"]
-
-
-# ---- the study keys ---------------------------------------------------------------------
-def metrics_spec(data: dict, ns: list[int] | None = None) -> dict:
-    """Validate ``metrics``, ``metrics_max_n`` and ``metrics_trials`` of a study mapping.
-
-    Returns ``{}`` when ``metrics`` is absent (or an empty list), else
-    ``{"metrics": [...], "max_n": int, "trials": int}``. ``ns``, the study's N ladder,
-    lets a ``metrics_max_n`` below every N be refused.
-    """
-    raw = data.get("metrics")
-    if raw is None or raw == []:
-        for k in ("metrics_max_n", "metrics_trials"):
-            if k in data:
-                raise _err(k, "only with a non-empty 'metrics' list")
-        return {}
-    if not isinstance(raw, list):
-        raise _err("metrics", f"expected a list of metric names ({', '.join(METRICS)}), "
-                   f"got {raw!r}")
-    for i, m in enumerate(raw):
-        if m not in METRICS:
-            raise _err(f"metrics[{i}]", f"unknown metric {m!r}; choose one of "
-                       f"{', '.join(METRICS)}")
-    if len(set(raw)) != len(raw):
-        raise _err("metrics", f"duplicate values in {raw}")
-    max_n = data.get("metrics_max_n", DEFAULT_MAX_N)
-    if not _is_int(max_n) or not 1 <= max_n <= MAX_MAX_N:
-        raise _err("metrics_max_n", f"expected an integer in 1 .. {MAX_MAX_N}, got {max_n!r}")
-    trials = data.get("metrics_trials", DEFAULT_TRIALS)
-    if not _is_int(trials) or trials < 1:
-        raise _err("metrics_trials", f"expected an integer >= 1, got {trials!r}")
-    if ns and min(ns) > max_n:
-        raise _err("metrics_max_n", f"{max_n} is below every N of the study (smallest "
-                   f"{min(ns)}): no discrepancy to compute")
-    return {"metrics": list(raw), "max_n": int(max_n), "trials": int(trials)}
 
 
 def _spec(study: Study) -> dict:
@@ -201,15 +159,14 @@ def study_quality(study: Study, out_dir, *, device=None,
     spec = _spec(study)
     if not spec:
         return None
-    from .runner import _atomic_csv
 
     out_dir = Path(out_dir)
     per_trial = quality_trials(study, device=device)
     quality = summarize_quality(per_trial)
     slopes = fit_quality_slopes(per_trial, n_min=study.fit.get("n_min"),
                                 n_max=study.fit.get("n_max"), seed=study.seed)
-    _atomic_csv(out_dir / "quality.csv", quality)
-    _atomic_csv(out_dir / "quality_slopes.csv", slopes)
+    atomic_csv(out_dir / "quality.csv", quality)
+    atomic_csv(out_dir / "quality_slopes.csv", slopes)
     if make_plots:
         from .qualityplots import write_discrepancy_plots
 

@@ -16,36 +16,56 @@ from . import genz, quadrature, tables
 from .errors import McqclError
 
 
+#: Smoothness classes, from the best to the worst for a point set's rate: what an
+#: integrand family declares and what an estimator can make of it (the worse one wins).
+SMOOTHNESS = ("smooth", "kink", "discontinuous", "rejection")
+
+
+def rougher(a: str, b: str) -> str:
+    """The worse of two smoothness classes."""
+    return max(a, b, key=SMOOTHNESS.index)
+
+
 @dataclass(frozen=True)
 class Randomization:
-    """random: False for a deterministic choice (every trial gives the same points)."""
+    """random: False for a deterministic choice (every trial gives the same points).
+
+    kind: what theory needs to know (:mod:`mcqcl.analysis.theory`): ``none`` (the
+        deterministic point set, or a deterministic permutation of it), ``rqmc`` (a
+        randomization that keeps the point set's discrepancy: shifts, digit
+        permutations), ``scramble`` (nested or linear scrambling, which gives a digital
+        net the N^-3/2 rate on smooth integrands).
+    """
 
     name: str
     define: str
     description: str
     random: bool = True
+    kind: str = "rqmc"
 
 
 RANDOMIZATIONS: Mapping[str, Randomization] = {
     r.name: r
     for r in [
         Randomization("none", "MCQ_RANDOMIZE_NONE", "the deterministic point set",
-                      random=False),
+                      random=False, kind="none"),
         Randomization("shift", "MCQ_RANDOMIZE_SHIFT",
                       "random shift per trial and dimension: digital (XOR) for sobol, "
                       "Cranley-Patterson frac(x + U) for the others"),
         Randomization("owen", "MCQ_RANDOMIZE_OWEN",
                       "hash-based nested (Owen) scrambling per trial and dimension: nested "
                       "uniform on sobol's base-2 digits, nested random affine digit "
-                      "permutations in base b on halton and hammersley"),
+                      "permutations in base b on halton and hammersley", kind="scramble"),
         Randomization("lms", "MCQ_RANDOMIZE_LMS",
                       "random linear matrix scramble (lower-triangular, unit diagonal, "
-                      "over GF(2)) plus a digital shift, per trial and dimension"),
+                      "over GF(2)) plus a digital shift, per trial and dimension",
+                      kind="scramble"),
         Randomization("permute_digits", "MCQ_RANDOMIZE_PERMUTE_DIGITS",
                       "independent random digit permutations per dimension and digit"),
         Randomization("faure", "MCQ_RANDOMIZE_FAURE",
                       "Faure's deterministic digit permutations per base (the same for "
-                      "every trial: a structural choice, not a randomization)", random=False),
+                      "every trial: a structural choice, not a randomization)", random=False,
+                      kind="none"),
         Randomization("shift_baker", "MCQ_RANDOMIZE_SHIFT_BAKER",
                       "Cranley-Patterson shift, then the baker's (tent) transform "
                       "1 - |2x - 1|"),
@@ -148,6 +168,14 @@ class Sampler:
         reports the N actually used.
     table: host tables uploaded for an extensible sampler, as uint64, for dimension d.
     weighted: a quadrature rule (points carry weights; deterministic unless shifted).
+    family: the theory class (:mod:`mcqcl.analysis.theory`): ``mc`` (iid), ``stratified``
+        (one point per cell of a grid), ``lhs`` (one point per row in every dimension),
+        ``qmc`` (a low-discrepancy sequence or point set), ``rule`` (a tensor quadrature
+        rule, whose rate is its order).
+    digital_net: a (t, m, s)-net in base 2 in every 2^m prefix, so scrambling
+        (``owen``, ``lms``) gives it the N^-3/2 rate on smooth integrands.
+    theory: a sampler's own theory where the family's table does not hold:
+        (randomize, smoothness, d) -> (rate, description), or None to use the table.
     """
 
     name: str
@@ -162,6 +190,9 @@ class Sampler:
     table: Callable[[int], np.ndarray] | None = None
     halton_bases: bool = False
     weighted: bool = False
+    family: str = "qmc"
+    digital_net: bool = False
+    theory: Callable[[str, str, int], tuple[float, str] | None] | None = None
 
     @property
     def grid(self) -> bool:
@@ -180,6 +211,26 @@ class Sampler:
             raise McqclError(f"{where}: {self.name} supports d <= {self.max_d}, got {d}")
 
 
+def _cmj_theory(randomize: str, smoothness: str, d: int):
+    if d > 2:
+        # jittered within each dimension pair, pairs independent: only the parts of f
+        # that live in one pair are stratified
+        return (-0.5, "multi-jittered pairs, d > 2: N^-1/2 (each pair stratified, the "
+                      "pairs independent)")
+    if smoothness == "smooth":
+        return (math.nan, "multi-jittered, Kensler's correlated variant: N^(-1/2-1/d) holds "
+                          "for independent jitter (Chiu, Shirley, Wang 1994); here the "
+                          "sub-cell offsets are shared along rows and columns, so no rate is "
+                          "proven: between N^-1/2 and N^-1 (about N^-0.8 measured in d = 2)")
+    return None
+
+
+def _lattice_theory(randomize: str, smoothness: str, d: int):
+    if randomize == "shift_baker" and smoothness == "smooth":
+        return (-2.0, "lattice + baker's transform: ~N^-2 for smooth f (Hickernell 2002)")
+    return None
+
+
 def _sobol_table(d: int) -> np.ndarray:
     return np.ascontiguousarray(tables.sobol_direction_numbers(d).reshape(-1))
 
@@ -196,20 +247,23 @@ SAMPLERS: Mapping[str, Sampler] = {
     s.name: s
     for s in [
         Sampler("random", "sampler_random.h", ("none",), extensible=True, always_random=True,
+                family="mc",
                 order="index order; u_ij = Philox4x32-10(counter=(i, j/2, trial), key=seed)",
                 description="iid uniform (plain Monte Carlo)"),
         Sampler("jittered", "sampler_jittered.h", ("none",), extensible=False,
-                design=_jittered_design, always_random=True,
+                design=_jittered_design, always_random=True, family="stratified",
                 order="stratum i = sum_j i_j k^j (dimension 0 fastest), one jitter each",
                 description="stratified: k^d strata, one uniform point in each"),
         Sampler("latin_hypercube", "sampler_latin_hypercube.h", ("none",), extensible=False,
                 design=_set_design("latin_hypercube", 1 << 32), always_random=True,
+                family="lhs",
                 order="index order; point i is in row pi_j(i) of N in dimension j, pi_j a "
                       "hash permutation (Kensler 2013) per trial and dimension, one jitter",
                 description="Latin hypercube (N-rooks): one point per 1/N row in every "
                             "dimension, any N"),
         Sampler("multi_jittered", "sampler_multi_jittered.h", ("none",), extensible=False,
-                design=_cmj_design, always_random=True,
+                design=_cmj_design, always_random=True, family="stratified",
+                theory=_cmj_theory,
                 order="Kensler's correlated multi-jittered pattern on dimension pairs (0, 1), "
                       "(2, 3), ... (an odd last dimension: Latin hypercube); sample order "
                       "shuffled by a hash permutation",
@@ -228,11 +282,12 @@ SAMPLERS: Mapping[str, Sampler] = {
                       "d - 1 primes), point 0 is the origin",
                 description="Hammersley point set of N points, any N"),
         Sampler("sobol", "sampler_sobol.h", ("none", "shift", "owen", "lms"), extensible=True,
-                max_d=tables.SOBOL_MAX_DIM, table=_sobol_table,
+                max_d=tables.SOBOL_MAX_DIM, table=_sobol_table, digital_net=True,
                 order="Gray-code order, point 0 is the origin (as scipy.stats.qmc.Sobol)",
                 description="Sobol' sequence, Joe-Kuo new-joe-kuo-6.21201 direction numbers"),
         Sampler("lattice", "sampler_lattice.h", ("none", "shift", "shift_baker"),
                 extensible=True, max_d=tables.LATTICE_MAX_DIM, table=_lattice_table,
+                theory=_lattice_theory,
                 order="radical-inverse order: x_i = frac(phi_2(i) z), so every 2^m prefix "
                       "is a lattice; point 0 is the origin",
                 description="rank-1 lattice sequence, Cools-Kuo-Nuyens "
@@ -241,6 +296,7 @@ SAMPLERS: Mapping[str, Sampler] = {
         Sampler(rule.name, "sampler_tensor.h",
                 ("none", "shift") if rule.name == "midpoint" else ("none",),
                 extensible=False, design=_rule_design(rule.name), weighted=True,
+                family="rule",
                 order="tensor grid, index i = sum_j i_j k^j (dimension 0 fastest), "
                       "nodes ascending",
                 description=f"tensor {rule.description}")
@@ -251,16 +307,22 @@ SAMPLERS: Mapping[str, Sampler] = {
 
 @dataclass(frozen=True)
 class IntegrandFamily:
+    """smoothness: the theory class of the family (:mod:`mcqcl.analysis.theory`):
+    ``smooth``, ``kink`` (continuous, a discontinuous first derivative) or
+    ``discontinuous``."""
+
     name: str
     header: str
     define: str | None
     params: Mapping[str, str]
     description: str
+    smoothness: str = "smooth"
 
 
 INTEGRAND_FAMILIES: Mapping[str, IntegrandFamily] = {
     name: IntegrandFamily(name, "integrand_genz.h", "MCQ_" + name.upper(), genz.PARAMS,
-                          f"Genz {name[5:].replace('_', ' ')} family")
+                          f"Genz {name[5:].replace('_', ' ')} family",
+                          smoothness=genz.SMOOTHNESS[name])
     for name in genz.FAMILIES
 }
 EXPR_PARAMS = {"expr": "OpenCL C expression in x[0] .. x[d-1] and d",
@@ -295,6 +357,11 @@ class Integrand:
     """The estimator's label (trials.csv column ``estimator``)."""
     min_trials: int = 1
     """Trials the estimator needs (a cross-fitted control variate: 2)."""
+    smoothness: str = "smooth"
+    """The theory class of the function of the uniforms the sampler sees (the integrand
+    composed with its estimator): ``smooth``, ``kink``, ``discontinuous`` or
+    ``rejection`` (a rejection warp: the accepted points are a data-dependent subsequence
+    and the point set's structure is lost). See :data:`SMOOTHNESS`."""
     diagnostics: Callable | None = field(default=None, compare=False)
     """(sums (trials, channels), n) -> {column: per-trial values}: what a pass records
     beside the estimate (a rejection warp's ``acceptance_rate``)."""
@@ -317,12 +384,18 @@ class Integrand:
 
 
 def resolve_integrand(spec, d: int, where: str = "integrand", *,
-                      estimator_where: str | None = None) -> Integrand:
+                      estimator_where: str | None = None, reference: bool = True,
+                      device=None) -> Integrand:
     """Turn a user's integrand spec (a name, or a dict) into an :class:`Integrand` at d.
 
     An ``expr`` integrand may name its ``domain`` (cube, disk, hemisphere, sphere,
     half_line; see :mod:`mcqcl.estimators`) and any integrand an ``estimator``; the result
     is then the composed integrand the kernel sums (its ``dim`` is the point dimension).
+
+    A scene without an analytic reference needs an estimated one, a device run: with
+    ``reference=False`` (validation and planning) its ``exact`` is NaN and nothing runs;
+    otherwise the reference runs on ``device`` (cached by content, see
+    :func:`mcqcl.scene.estimated_reference`).
     """
     if isinstance(spec, str):
         spec = {"name": spec}
@@ -331,7 +404,7 @@ def resolve_integrand(spec, d: int, where: str = "integrand", *,
     spec = dict(spec)
     if "scene" in spec:  # a rendering scene + strategy (mcqcl/scene.py): its own fixed dim
         from .scene import entry_integrand
-        return entry_integrand(spec, d, where)
+        return entry_integrand(spec, d, where, reference=reference, device=device)
     estimator = spec.pop("estimator", None)
     domain = spec.pop("domain", "cube")
     base = _resolve_base(spec, d, where, domain)
@@ -376,4 +449,4 @@ def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
     except ValueError as exc:
         raise McqclError(f"{where}: {exc}") from None
     return Integrand(name, fam.header, fam.define, np.concatenate([a, u]),
-                     float(genz.exact(name, a, u)))
+                     float(genz.exact(name, a, u)), smoothness=fam.smoothness)

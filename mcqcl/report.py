@@ -25,6 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
+from .store import atomic_write_text
 from .errors import McqclError
 
 REPORT_NAME = "report.md"
@@ -689,12 +690,11 @@ def build_report(out) -> str:
 
 def write_report(out) -> Path:
     """Write ``<out>/report.md`` atomically (see :func:`build_report`); returns its path."""
-    from .runner import _atomic_write_text
 
     out = Path(out)
     text = build_report(out)
     path = out / REPORT_NAME
-    _atomic_write_text(path, text)
+    atomic_write_text(path, text)
     return path
 
 

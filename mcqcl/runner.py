@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import os
 import platform
 import sys
 import time
@@ -21,22 +20,13 @@ from . import __version__, analysis, api, codegen, estimators, plots
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
 from .executor import make_executor
+from .store import atomic_csv, atomic_write_text
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                  "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
                  "exact_se", "acceptance_rate"]
 KEYS = analysis.CELL_KEYS + ["estimator"]
 """The cell keys of every table: an estimator is one more axis of a study."""
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def _atomic_csv(path: Path, frame: pd.DataFrame) -> None:
-    _atomic_write_text(path, frame.to_csv(index=False, float_format="%.17g"))
 
 
 def _now() -> str:
@@ -119,12 +109,15 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     checks = (analysis.check_expectations(slopes, study.expect) if study.expect
               else pd.DataFrame())
     # The rate theory gives depends on the points' dimension, which an estimator may make
-    # larger than the integrand's d (two-strategy MIS: 2 d).
-    point_d = {(c.sampler, c.randomize, c.integrand, c.d, c.estimator): c.sampler_d
-               for c in study.cells}
-    theory = [analysis.theory_rate(r.sampler, r.randomize, r.integrand, point_d.get(
-                  (r.sampler, str(r.randomize), r.integrand, int(r.d), r.estimator),
-                  int(r.d)), estimator=r.estimator) for r in slopes.itertuples()]
+    # larger than the integrand's d (two-strategy MIS: 2 d), and on the smoothness class
+    # of the resolved integrand (its family's, made rougher by the estimator's warps).
+    cells = {(c.sampler, c.randomize, c.integrand, c.d, c.estimator): c for c in study.cells}
+    theory = []
+    for r in slopes.itertuples():
+        c = cells.get((r.sampler, str(r.randomize), r.integrand, int(r.d), r.estimator))
+        theory.append(analysis.theory_rate(
+            r.sampler, r.randomize, r.integrand, c.sampler_d if c else int(r.d),
+            estimator=r.estimator, smoothness=c.smoothness if c else None))
     slopes["theory_slope"] = [t[0] for t in theory]
     slopes["theory"] = [t[1] for t in theory]
     slopes["window_slope"] = [_rule_window_slope(r, summary) for r in slopes.itertuples()]
@@ -150,12 +143,12 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
     variance = estimators.variance_table(trials, seed=study.seed)
     if not variance.empty:
-        _atomic_csv(out / "variance.csv", variance)
+        atomic_csv(out / "variance.csv", variance)
     if not cross.empty:
-        _atomic_csv(out / "crossover.csv", cross)
-    _atomic_csv(out / "summary.csv", summary)
-    _atomic_csv(out / "slopes.csv", slopes)
-    _atomic_csv(out / "accuracy_time.csv", acc)
+        atomic_csv(out / "crossover.csv", cross)
+    atomic_csv(out / "summary.csv", summary)
+    atomic_csv(out / "slopes.csv", slopes)
+    atomic_csv(out / "accuracy_time.csv", acc)
     return {"summary": summary, "slopes": slopes, "accuracy": acc, "checks": checks}
 
 
@@ -206,7 +199,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         if not resume or stale.stem not in wanted:
             stale.unlink()
     if study.source:
-        _atomic_write_text(out / "study.yaml", study.source)
+        atomic_write_text(out / "study.yaml", study.source)
     devices = executor.devices()
     run = {"mcqcl_version": __version__, "kernels_version": codegen.kernels_version(),
            "device": devices[0] if devices else None, "python": sys.version.split()[0],
@@ -214,7 +207,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
            "end": None, "status": "running", "resumed": resume,
            "executor": executor.describe(),
            "cells": len(study.cells), "study": study.resolved()}
-    _atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+    atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
 
     frames: dict[str, pd.DataFrame] = {}
     todo: list[Cell] = []
@@ -235,16 +228,16 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     # the atomic copy that --resume reads.
     trials_path = out / "trials.csv"
     if frames:
-        _atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
+        atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
     else:
-        _atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
+        atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
     bar = _progress(sum(c.samples for c in todo), len(study.cells), quiet)
     done = len(study.cells) - len(todo)
     t_start = time.perf_counter()
     try:
         for cell, df in executor.run(todo, study.seed,
                                      bar.update if bar is not None else lambda n: None):
-            _atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
+            atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
             frames[cell.cell_id] = df
             with open(trials_path, "a") as fh:
                 df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,
@@ -258,7 +251,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     devices = executor.devices()
     executor.close()  # free the workers before the analysis
     trials = combined()
-    _atomic_csv(out / "trials.csv", trials)
+    atomic_csv(out / "trials.csv", trials)
     results = analyse(out, study, trials)
     if make_plots:
         plots.write_study_plots(results["summary"], results["slopes"], out / "plots")
@@ -273,7 +266,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         run["device"] = devices[0]
     if len(devices) > 1:
         run["devices"] = devices
-    _atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+    atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
     try:  # report.md, from the files above: a failure here must not cost the results
         from .report import write_report
 

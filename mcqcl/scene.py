@@ -979,12 +979,13 @@ def entry_dim(spec, where: str = "integrand") -> int:
 
 
 def entry_integrand(spec, d: int | None = None, where: str = "integrand", *,
-                    reference: bool = True) -> SceneIntegrand:
-    """The integrand of a scene entry; ``d`` (when given) must be its fixed dimension."""
+                    reference: bool = True, device=None) -> SceneIntegrand:
+    """The integrand of a scene entry; ``d`` (when given) must be its fixed dimension.
+    An estimated reference runs on ``device`` unless ``reference`` is False."""
     entry = check_entry(spec, where)
     f = scene_integrand(entry["scene"], entry["strategy"], name=entry.get("name"),
                         reference=reference, reference_settings=entry.get("reference"),
-                        where=f"{where}.scene")
+                        device=device, where=f"{where}.scene")
     if d is not None and d != f.dim:
         raise McqclError(f"{where}: the {entry['strategy']} estimator of this scene takes "
                          f"{f.dim} uniforms per sample, so d must be {f.dim}, got {d}")

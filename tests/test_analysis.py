@@ -285,9 +285,12 @@ def test_theory_rate_table():
     for s in ("halton", "sobol", "hammersley", "lattice"):
         assert theory_rate(s, "none", "f", 3)[0] == -1.0
         assert "QMC" in theory_rate(s, None, "f", 3)[1]
-    for r in ("shift", "permute_digits", "faure"):
+    for r in ("shift", "permute_digits"):
         rate, desc = theory_rate("halton", r, "f", 3)
         assert rate == -1.0 and desc.startswith("RQMC")
+    # Faure's permutations are deterministic: the QMC theory of a fixed point set
+    rate, desc = theory_rate("halton", "faure", "f", 3)
+    assert rate == -1.0 and desc.startswith("QMC")
     assert theory_rate("sobol", "owen", "f", 3)[0] == -1.5
     assert theory_rate("sobol", "lms", "f", 3)[0] == -1.5
     rate, desc = theory_rate("sobol", "owen", "genz_continuous", 3)
