@@ -87,7 +87,7 @@ class PassResult:
     n_total: int
 
 
-def _table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Buffer:
+def table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Buffer:
     s = SAMPLERS[sampler]
     if design_table is not None:
         host = design_table
@@ -217,7 +217,7 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
         group = 1
     ctx, queue = dev.context, dev.queue
     mf = cl.mem_flags
-    table = _table_buffer(dev, sampler, d, design_table)
+    table = table_buffer(dev, sampler, d, design_table)
     params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                        hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
     # Launches of m aligned blocks; m divides the slice, so each launch is a subtree.
@@ -349,7 +349,7 @@ def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *
     if n == 0 or d == 0:
         return out
     buf = cl.Buffer(dev.context, cl.mem_flags.WRITE_ONLY, size=out.nbytes)
-    table = _table_buffer(dev, sampler, d, design_table)
+    table = table_buffer(dev, sampler, d, design_table)
     cl.Kernel(prg, "mcq_points")(dev.queue, (n, d), None, np.uint64(n), np.uint32(d), np.uint64(start),
                    np.uint32(trial), np.uint64(seed), np.uint64(set_n), np.uint64(strata_k),
                    table, buf)

@@ -34,7 +34,7 @@ __all__ = [
 _LINE_KEYS = ("sampler", "randomize")
 #: Reference slopes drawn on the convergence plot, with their labels.
 _REFERENCE_SLOPES = ((-0.5, "N^-1/2"), (-1.0, "N^-1"), (-1.5, "N^-3/2"))
-_MARKERS = "osD^v<>pX*h"
+MARKERS = "osD^v<>pX*h"
 _DPI = 120
 
 
@@ -48,7 +48,7 @@ def _new_figure(figsize=(7.0, 5.0)) -> tuple[Figure, object]:
     return fig, fig.add_subplot()
 
 
-def _save(fig: Figure, path) -> None:
+def save_figure(fig: Figure, path) -> None:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=_DPI, format="png")
@@ -115,7 +115,7 @@ def _finite(x) -> bool:
         return False
 
 
-def _slope_label(name: str, row) -> str:
+def slope_label(name: str, row) -> str:
     """``"sobol/owen: slope -1.52 [-1.60, -1.45]"`` (interval omitted if NaN)."""
     if row is None or not _finite(row.get("slope")):
         return name
@@ -125,7 +125,7 @@ def _slope_label(name: str, row) -> str:
     return label
 
 
-def _fmt_d(d) -> str:
+def fmt_d(d) -> str:
     try:
         f = float(d)
         return str(int(f)) if f.is_integer() else str(d)
@@ -133,7 +133,7 @@ def _fmt_d(d) -> str:
         return str(d)
 
 
-def _safe_name(name) -> str:
+def safe_name(name) -> str:
     """Keep ``[A-Za-z0-9_-]``, replace every other character by ``_``."""
     return re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
 
@@ -200,8 +200,8 @@ def convergence_plot(
         n, r, se = n[ok], r[ok], se[ok]
         n_all.extend(n)
         first.append((n[0], r[0]))
-        (line,) = ax.plot(n, r, marker=_MARKERS[i % len(_MARKERS)], markersize=4,
-                          linewidth=1.2, label=_slope_label(name, _slope_row(srows, key)))
+        (line,) = ax.plot(n, r, marker=MARKERS[i % len(MARKERS)], markersize=4,
+                          linewidth=1.2, label=slope_label(name, _slope_row(srows, key)))
         bar = np.isfinite(se)
         if bar.any():
             # keep lower bars above 0 on the log axis
@@ -238,10 +238,10 @@ def convergence_plot(
                 ha="center", va="center", color="0.4")
     ax.set_xlabel("N (samples per trial)")
     ax.set_ylabel("RMSE")
-    ax.set_title(title if title is not None else f"{integrand}, d = {_fmt_d(d)}")
+    ax.set_title(title if title is not None else f"{integrand}, d = {fmt_d(d)}")
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -285,7 +285,7 @@ def work_precision_plot(
         if not ok.any():
             continue
         any_line = True
-        ax.plot(t[ok], r[ok], marker=_MARKERS[i % len(_MARKERS)], markersize=4,
+        ax.plot(t[ok], r[ok], marker=MARKERS[i % len(MARKERS)], markersize=4,
                 linewidth=1.2, label=name)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -297,10 +297,10 @@ def work_precision_plot(
     ax.set_xlabel("seconds per trial")
     ax.set_ylabel("RMSE")
     ax.set_title(title if title is not None
-                 else f"{integrand}, d = {_fmt_d(d)}: work-precision")
+                 else f"{integrand}, d = {fmt_d(d)}: work-precision")
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -351,7 +351,7 @@ def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) 
     ax.set_ylabel(f"x{j}")
     ax.set_title(title if title is not None else f"n = {n}, dims {i}, {j}")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -385,12 +385,12 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
     for _, combo in combos.iterrows():
         integrand = combo.get("integrand", "all")
         d = combo.get("d", "all")
-        stem = f"{_safe_name(integrand)}_d{_safe_name(_fmt_d(d))}"
+        stem = f"{safe_name(integrand)}_d{safe_name(fmt_d(d))}"
         p = outdir / f"convergence_{stem}.png"
         title = None
         if "exact_kind" in summary.columns and (
                 _select(summary, integrand, d)["exact_kind"] == "estimated").any():
-            title = f"{integrand}, d = {_fmt_d(d)} (error vs an estimated reference)"
+            title = f"{integrand}, d = {fmt_d(d)} (error vs an estimated reference)"
         convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title)
         written.append(p)
         p = outdir / f"work_precision_{stem}.png"

@@ -42,7 +42,7 @@ class QualityError(McqclError, ValueError):
     """A bad argument to a quality measure (a ValueError, and an McqclError for the CLI)."""
 
 
-def _unit_points(points, what: str = "points") -> np.ndarray:
+def unit_points(points, what: str = "points") -> np.ndarray:
     x = np.asarray(points, dtype=np.float64)
     if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] < 1:
         raise QualityError(f"{what}: expected an array of shape (n, d) with n, d >= 1, "
@@ -136,7 +136,7 @@ def discrepancy(points, method: str = "centered", *, device=None) -> float:
     if method not in DISCREPANCIES:
         raise QualityError(f"method: unknown discrepancy {method!r}; choose one of "
                            + ", ".join(DISCREPANCIES))
-    x = _unit_points(points)
+    x = unit_points(points)
     n, d = x.shape
     dev = get_device(device)
     require_fp64(dev)
@@ -262,7 +262,7 @@ def star_discrepancy(points, *, max_cells: int = _MAX_STAR_CELLS, n_starts: int 
        approximate the star discrepancy based on threshold accepting", SIAM J. Numer.
        Anal. 50 (2012), 781-807.
     """
-    x = _unit_points(points)
+    x = unit_points(points)
     n, d = x.shape
     if d == 1:
         s = np.sort(x[:, 0])
@@ -419,7 +419,7 @@ def elementary_interval_test(points, base: int = 2, m: int | None = None) -> dic
     .. [1] H. Niederreiter, Random Number Generation and Quasi-Monte Carlo Methods,
        SIAM, 1992, Ch. 4 ((t, m, s)-nets).
     """
-    x = _unit_points(points)
+    x = unit_points(points)
     n, s = x.shape
     if base < 2:
         raise QualityError(f"base: expected an integer >= 2, got {base}")
@@ -483,7 +483,7 @@ def power_spectrum(points, *, resolution: int = 64) -> np.ndarray:
     k = np.arange(-(resolution // 2), resolution // 2)
     total = np.zeros((resolution, resolution))
     for pts in sets:
-        x = _unit_points(pts)
+        x = unit_points(pts)
         if x.shape[1] != 2:
             raise QualityError(f"points: power_spectrum takes 2-D points, got d = {x.shape[1]}")
         e1 = np.exp(-2j * np.pi * np.outer(x[:, 0], k))

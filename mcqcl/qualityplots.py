@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-from .plots import _MARKERS, _fmt_d, _safe_name, _save, _slope_label
+from .plots import MARKERS, fmt_d, safe_name, save_figure, slope_label
 
 __all__ = ["discrepancy_plot", "write_discrepancy_plots", "projections", "spectrum_plot",
            "sampler_sets", "projection_scores", "worst_projections", "worst_projections_plot"]
@@ -60,9 +60,9 @@ def discrepancy_plot(quality: pd.DataFrame, slopes: pd.DataFrame | None, metric:
                 hit = slopes[(slopes["metric"] == metric) & (slopes["sampler"] == sampler)
                              & (slopes["randomize"] == randomize) & (slopes["d"] == d)]
                 srow = hit.iloc[0] if len(hit) else None
-            (line,) = ax.plot(n[ok], m[ok], marker=_MARKERS[i % len(_MARKERS)], markersize=4,
+            (line,) = ax.plot(n[ok], m[ok], marker=MARKERS[i % len(MARKERS)], markersize=4,
                               linewidth=1.2,
-                              label=_slope_label(f"{sampler}/{randomize}", srow))
+                              label=slope_label(f"{sampler}/{randomize}", srow))
             lo = rows["min"].to_numpy(float)[ok]
             hi = rows["max"].to_numpy(float)[ok]
             if (hi > lo).any():
@@ -79,12 +79,12 @@ def discrepancy_plot(quality: pd.DataFrame, slopes: pd.DataFrame | None, metric:
         ax.set_yscale("log")
         ax.set_xlabel("N (points; shaded: the slope-fit window)")
         ax.set_ylabel(_METRIC_LABEL.get(metric, metric) + ", mean over trials")
-        ax.set_title(f"{metric}" + (f", d = {_fmt_d(d)}" if d is not None else ""))
+        ax.set_title(f"{metric}" + (f", d = {fmt_d(d)}" if d is not None else ""))
         ax.grid(True, which="major", color="0.9", linewidth=0.6)
         if ax.lines:
             ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -94,7 +94,7 @@ def write_discrepancy_plots(quality: pd.DataFrame, slopes: pd.DataFrame | None,
     outdir = Path(outdir)
     written = []
     for metric in quality["metric"].drop_duplicates():
-        p = outdir / f"discrepancy_{_safe_name(metric)}.png"
+        p = outdir / f"discrepancy_{safe_name(metric)}.png"
         discrepancy_plot(quality, slopes, metric, path=p)
         written.append(p)
     return written
@@ -164,7 +164,7 @@ def _scatter_grid(rows, *, path=None, title: str | None = None) -> Figure:
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -231,7 +231,7 @@ def spectrum_plot(point_sets: Mapping[str, Sequence[np.ndarray]], *, resolution:
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return fig
 
 
@@ -465,12 +465,12 @@ def projection_scores(points, pairs=None, *, metric: str = "centered") -> pd.Dat
     d = 200 at n = 256 in 0.2 s, the subset of d = 21201 at n = 256 in ~7 s, against
     ~0.7 ms per pair for ``mcqcl.discrepancy`` (its launch cost at this size).
     """
-    from .quality import DISCREPANCIES, QualityError, _unit_points
+    from .quality import DISCREPANCIES, QualityError, unit_points
 
     if metric not in DISCREPANCIES:
         raise QualityError(f"metric: unknown discrepancy {metric!r}; choose one of "
                            + ", ".join(DISCREPANCIES))
-    x = _unit_points(points)
+    x = unit_points(points)
     n, d = x.shape
     if d < 2:
         raise QualityError(f"points: a 2-D projection needs d >= 2, got d = {d}")

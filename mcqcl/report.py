@@ -25,6 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
+from .analysis import as_flag
 from .store import atomic_write_text
 from .errors import McqclError
 
@@ -99,11 +100,6 @@ def _seconds(v) -> str:
     return f"{_g(x / (86400 * 365.25))} years"
 
 
-def _flag(v) -> bool | None:
-    """A boolean column's value as read from a CSV: True, False or None (NA)."""
-    return analysis._flag(v)
-
-
 def _text(v) -> str:
     if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
         return ""
@@ -122,13 +118,13 @@ def _short(v, limit: int = NOTE_CHARS) -> str:
     return t if len(t) <= limit else t[: limit - 1].rstrip() + "…"
 
 
-def _fmt_d(d) -> str:
+def fmt_d(d) -> str:
     x = _num(d)
     return str(int(x)) if math.isfinite(x) and x == round(x) else str(d)
 
 
-def _safe_name(name) -> str:
-    from .plots import _safe_name as safe  # the plots' own file names
+def safe_name(name) -> str:
+    from .plots import safe_name as safe  # the plots' own file names
 
     return safe(name)
 
@@ -181,7 +177,7 @@ def _read_study_file(out: Path) -> dict:
 def _cell_key(row) -> tuple:
     get = row.get if hasattr(row, "get") else (lambda k, default=None: getattr(row, k, default))
     return (_text(get("sampler", "")), _text(get("randomize", "none")) or "none",
-            _text(get("integrand", "")), _fmt_d(get("d", "")),
+            _text(get("integrand", "")), fmt_d(get("d", "")),
             _text(get("estimator", "mc")) or "mc")
 
 
@@ -220,12 +216,12 @@ def _groups(frames: list[pd.DataFrame | None], study: _Study) -> list[tuple[str,
     seen: set[tuple[str, str]] = set()
     for f in frames:
         if f is not None and {"integrand", "d"} <= set(f.columns):
-            seen.update((_text(i), _fmt_d(d)) for i, d in zip(f["integrand"], f["d"]))
+            seen.update((_text(i), fmt_d(d)) for i, d in zip(f["integrand"], f["d"]))
     return sorted(seen, key=lambda g: (study.integrand_order(g[0]), _num(g[1]), g[1]))
 
 
 def _in_group(frame: pd.DataFrame, integrand: str, d: str) -> pd.DataFrame:
-    mask = (frame["integrand"].map(_text) == integrand) & (frame["d"].map(_fmt_d) == d)
+    mask = (frame["integrand"].map(_text) == integrand) & (frame["d"].map(fmt_d) == d)
     return frame[mask]
 
 
@@ -301,8 +297,6 @@ def _checks(out: Path, study: _Study, slopes) -> pd.DataFrame | None:
     """The expectations checked as ``mcqcl check`` does, else slopes.csv's verdict."""
     if not study.expect or slopes is None or slopes.empty:
         return None
-    from . import analysis
-
     try:
         view = slopes.drop(columns=["expectation", "passed"], errors="ignore")
         return analysis.check_expectations(view, study.expect)
@@ -317,7 +311,7 @@ def _verdict(study: _Study, slopes, checks) -> list[str]:
     if checks is None:
         if slopes is None or "passed" not in slopes.columns:
             return lines + ["Expectations could not be checked (no slopes.csv).", ""]
-        flags = [_flag(v) for v in slopes["passed"]]
+        flags = [as_flag(v) for v in slopes["passed"]]
         npass, nfail = sum(f is True for f in flags), sum(f is False for f in flags)
         head = "PASS" if nfail == 0 and npass else "FAIL"
         return lines + [f"**{head}**: {npass} cells PASS, {nfail} FAIL (slopes.csv's "
@@ -342,7 +336,7 @@ def _verdict(study: _Study, slopes, checks) -> list[str]:
                 fails.append("matches no cell")
                 continue
             what = _label(r, "estimator" in r and _text(r.get("estimator")) not in ("", "mc"))
-            what += f" d={_fmt_d(r.get('d'))}: "
+            what += f" d={fmt_d(r.get('d'))}: "
             what += _md(r.get("note")) or _slope_ci(r.get("slope"), r.get("ci_low"),
                                                       r.get("ci_high"))
             fails.append(what)
@@ -373,7 +367,7 @@ def _cell_verdicts(checks, slopes) -> dict:
             out[k] = out.get(k, True) and bool(r["passed"])
     elif slopes is not None and "passed" in slopes.columns:
         for _, r in slopes.iterrows():
-            f = _flag(r.get("passed"))
+            f = as_flag(r.get("passed"))
             if f is not None:
                 out[_cell_key(r)] = f
     return out
@@ -381,7 +375,7 @@ def _cell_verdicts(checks, slopes) -> dict:
 
 def _status_text(r) -> str:
     status = _text(r.get("status"))
-    heavy = _flag(r.get("heavy_tail"))
+    heavy = as_flag(r.get("heavy_tail"))
     parts = [status] if status else []
     if heavy and status != "heavy_tail":
         parts.append("heavy_tail")
@@ -452,7 +446,7 @@ def _convergence(out: Path, study: _Study, slopes, summary, verdicts,
             lines += [_table(["cell", "slope [95% CI]", "theory", "status", "expect",
                               "N max", "rel. RMSE", "note"], rows,
                              ["l", "l", "l", "l", "l", "r", "r", "l"]), ""]
-        stem = f"{_safe_name(integrand)}_d{_safe_name(d)}"
+        stem = f"{safe_name(integrand)}_d{safe_name(d)}"
         for kind, alt in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds")):
             rel_path = f"plots/{kind}_{stem}.png"
             if (out / rel_path).is_file():
@@ -499,7 +493,7 @@ def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
                         sec = _num(lo["seconds_per_trial"])
                         shown[k, t] = (f"≤ {_seconds(sec)} (exact)", sec, True)
                     continue
-                if (_flag(r.get("extrapolated")) and lo is not None and math.isfinite(n)
+                if (as_flag(r.get("extrapolated")) and lo is not None and math.isfinite(n)
                         and n < _num(lo["n"])
                         and math.isfinite(_num(lo["seconds_per_trial"]))):
                     sec = _num(lo["seconds_per_trial"])
@@ -508,7 +502,7 @@ def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
                 text = _seconds(sec)
                 if math.isfinite(n):
                     text += f" (N {_n(n, ceil=True)})"
-                extrapolated = bool(_flag(r.get("extrapolated")))
+                extrapolated = bool(as_flag(r.get("extrapolated")))
                 shown[k, t] = (text + (" *" if extrapolated else ""), sec, not extrapolated)
         best = {}
         for t in targets:
@@ -570,7 +564,7 @@ def _variance(study: _Study, var, slopes, with_estimator: bool) -> list[str]:
             if fit is not None:
                 if _text(fit.get("status")) == "plateau":
                     notes.append("biased? the error plateaus (slopes.csv)")
-                if _flag(fit.get("heavy_tail")):
+                if as_flag(fit.get("heavy_tail")):
                     notes.append("heavy-tailed errors")
             if _num(r.get("variance")) == 0.0:
                 notes.append("zero variance")
@@ -595,7 +589,7 @@ def _quality(out: Path, qs) -> list[str]:
     metrics = list(dict.fromkeys(qs["metric"].map(_text)))
     cells: dict = {}
     for _, r in qs.iterrows():
-        key = (_label(r, False), _fmt_d(r.get("d")))
+        key = (_label(r, False), fmt_d(r.get("d")))
         cells.setdefault(key, {})[_text(r["metric"])] = r
     rows = []
     for (label, d), by_metric in cells.items():
@@ -614,7 +608,7 @@ def _quality(out: Path, qs) -> list[str]:
                 lines.append(f"- `{_md(m)}`: {_md(q)}")
         lines.append("")
     for m in metrics:
-        rel_path = f"plots/discrepancy_{_safe_name(m)}.png"
+        rel_path = f"plots/discrepancy_{safe_name(m)}.png"
         if (out / rel_path).is_file():
             lines.append(f"![{_md(m)} discrepancy vs N]({rel_path})")
     if lines[-1] != "":
@@ -635,7 +629,7 @@ def _crossover(study: _Study, cross, with_estimator: bool) -> list[str]:
             n = _n(r.get("n_crossover"))
             if n == _DASH and not _text(r.get("note")):
                 continue   # no crossing, no comparison (e.g. an exact cell)
-            if n != _DASH and _flag(r.get("extrapolated")):
+            if n != _DASH and as_flag(r.get("extrapolated")):
                 n += " *"
             rows.append([_md(integrand), d, _label(r, with_estimator),
                          _slope(r.get("baseline_slope")), _slope(r.get("slope")), n,

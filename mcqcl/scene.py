@@ -1041,7 +1041,7 @@ def render(scene, strategy: str, spp: int, *, sampler: str = "random", randomize
     prm = params(sc, lay, "image")
     mf = cl.mem_flags
     pbuf = cl.Buffer(dev.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=prm)
-    table = engine._table_buffer(dev, sampler, lay.dim)
+    table = engine.table_buffer(dev, sampler, lay.dim)
     out = np.empty(w * h)
     obuf = cl.Buffer(dev.context, mf.WRITE_ONLY, size=out.nbytes)
     cl.Kernel(prg, "mcq_render")(dev.queue, (w * h,), (1,), np.uint32(w), np.uint32(h),

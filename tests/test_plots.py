@@ -156,8 +156,8 @@ def test_point_set_plot(tmp_path):
 
 
 def test_sanitize():
-    assert plots._safe_name("genz/oscillatory (a=1.5)") == "genz_oscillatory__a_1_5_"
-    assert plots._safe_name("ok-name_1") == "ok-name_1"
+    assert plots.safe_name("genz/oscillatory (a=1.5)") == "genz_oscillatory__a_1_5_"
+    assert plots.safe_name("ok-name_1") == "ok-name_1"
 
 
 def test_import_leaves_pyplot_alone():

@@ -814,7 +814,7 @@ _CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
 _SELECTORS = tuple(CELL_KEYS)
 
 
-def _flag(v) -> bool | None:
+def as_flag(v) -> bool | None:
     """A heavy_tail value as read from a frame or a CSV: True, False or None (NA)."""
     if v is None or v is pd.NA:
         return None
@@ -963,7 +963,7 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
             hi_ci = float(cell.get("ci_high", np.nan))
             note = ""
             if cond == "heavy_tail":
-                flag = _flag(cell.get("heavy_tail"))
+                flag = as_flag(cell.get("heavy_tail"))
                 if flag is None:
                     note = (f"heavy tails not tested (fewer than {HEAVY_TAIL_MIN_TRIALS} "
                             "trials at every usable N)")
