@@ -176,14 +176,15 @@ inline ulong mcq_hash4(ulong seed, uint trial, uint j, uint tag)
     return mcq_mix64(h ^ (ulong)j * 0xd1b54a32d192ed03UL);
 }
 
-/* 32-bit lane-wise hash for values that differ per lane. */
-MCQ_INLINE mcq_uint mcq_hash32(mcq_uint x)
-{
-    x ^= x >> 16; x *= 0x21f0aaadu;
-    x ^= x >> 15; x *= 0x735a2d97u;
-    x ^= x >> 15;
+/* 32-bit hash, for lanes (values that differ per lane) and for scalars: one body. */
+#define MCQ_HASH32_BODY(x)                                                      \
+    x ^= x >> 16; x *= 0x21f0aaadu;                                             \
+    x ^= x >> 15; x *= 0x735a2d97u;                                             \
+    x ^= x >> 15;                                                               \
     return x;
-}
+
+MCQ_INLINE mcq_uint mcq_hash32(mcq_uint x) { MCQ_HASH32_BODY(x) }
+inline uint mcq_hash32_scalar(uint x) { MCQ_HASH32_BODY(x) }
 
 /* Bit reversal of 32-bit words, for lanes and for scalars (LLVM turns both into its
  * bitreverse, a few instructions with GFNI). */

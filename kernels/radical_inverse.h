@@ -152,11 +152,14 @@ inline uint mcq_owen_digit_count(uint base)
  * pair (pi(r), pi(r')) is uniform over distinct pairs (the affine group is sharply
  * 2-transitive): the properties Owen's mean and variance of nested uniform scrambling
  * rest on, at a few integer operations per digit and no cycle walking. */
+#define MCQ_OWEN_DIGIT_AFFINE(T, h, b)                                          \
+    const T hq = h / b;                                                         \
+    const T c = h - hq * b;                                                     \
+    const T a = (T)1u + hq % (b - 1u);
+
 MCQ_INLINE mcq_uint mcq_owen_digit(mcq_uint r, mcq_uint h, uint b)
 {
-    const mcq_uint hq = h / b;
-    const mcq_uint c = h - hq * b;
-    const mcq_uint a = (mcq_uint)1u + hq % (b - 1u);
+    MCQ_OWEN_DIGIT_AFFINE(mcq_uint, h, b)
     if (b < 65536u) return (a * r + c) % b;
     return mcq_convert_uint((mcq_convert_ulong(a) * mcq_convert_ulong(r) + mcq_convert_ulong(c)) % (ulong)b);
 }
@@ -631,20 +634,10 @@ inline uint mcq_owen_low_min(uint b)
     return b == 2 ? 0 : mcq_owen_digits_within(b, MCQ_OWEN_SHARE < MCQ_OWEN_TAB_MAX ? MCQ_OWEN_SHARE : MCQ_OWEN_TAB_MAX);
 }
 
-/* mcq_hash32 and mcq_owen_digit for one value (the same arithmetic; b < 65536). */
-inline uint mcq_owen_hash32_scalar(uint x)
-{
-    x ^= x >> 16; x *= 0x21f0aaadu;
-    x ^= x >> 15; x *= 0x735a2d97u;
-    x ^= x >> 15;
-    return x;
-}
-
+/* mcq_owen_digit for one value (the same body; b < 65536). */
 inline uint mcq_owen_digit_scalar(uint r, uint h, uint b)
 {
-    const uint hq = h / b;
-    const uint c = h - hq * b;
-    const uint a = 1u + hq % (b - 1u);
+    MCQ_OWEN_DIGIT_AFFINE(uint, h, b)
     return (a * r + c) % b;
 }
 
@@ -669,8 +662,8 @@ typedef struct {
 /* The quotient's part of the tail hash (mcq_owen_radical_inverse: high_lo, high_hi). */
 inline uint mcq_owen_tail_part(ulong high, ulong seed)
 {
-    return mcq_owen_hash32_scalar((uint)high ^ (uint)(seed >> 32)) ^
-           mcq_owen_hash32_scalar((uint)(high >> 32) + 0x85ebca6bu);
+    return mcq_hash32_scalar((uint)high ^ (uint)(seed >> 32)) ^
+           mcq_hash32_scalar((uint)(high >> 32) + 0x85ebca6bu);
 }
 
 inline void mcq_owen_set_digit(mcq_halton_stream *s, uint j, uint l, uint k, uint d)
@@ -757,7 +750,7 @@ inline void mcq_owen_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_lan
             const uint r = dg[k];
             const double t = (double)mcq_owen_digit_scalar(r, hk[k], b) * f[k];
             xk[k + 1] = xk[k] + t;
-            hk[k + 1] = mcq_owen_hash32_scalar(hk[k] ^ (r * MCQ_OWEN_HASH_MUL + MCQ_OWEN_HASH_ADD));
+            hk[k + 1] = mcq_hash32_scalar(hk[k] ^ (r * MCQ_OWEN_HASH_MUL + MCQ_OWEN_HASH_ADD));
         }
         const uint u = v >= c[0] ? v - c[0] : v + T - c[0];
         tx[u].s[0] = xk[L];
