@@ -3,7 +3,7 @@
  *
  * A work-item handles MCQ_W lanes at once (MCQ_W in 1, 2, 4, 8, 16): every lane walks its
  * own aligned block of indices and all lanes take the same control path, so PoCL emits
- * vector code (see PERF_NOTES: explicit lanes were ~5x faster than scalar work-items).
+ * vector code (measured: explicit lanes ran ~5x faster than scalar work-items).
  * Code is written once over the lane types mcq_real / mcq_ulong / mcq_uint / mcq_long.
  *
  * Hot loops use operators, as_type() and the helpers below rather than OpenCL builtins

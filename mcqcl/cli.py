@@ -1,11 +1,12 @@
-"""The ``mcqcl`` command line: run, check, report, list, devices, points, quality,
-plot-points, plot-spectrum, source."""
+"""The ``mcqcl`` command line: run, check, report, list, list-cells, devices, points,
+quality, plot-points, plot-spectrum, source."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from .errors import EXIT_FAIL, EXIT_INTERRUPTED, McqclError
+from .errors import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_PIPE, McqclError
 
 
 def _cmd_run(args) -> int:
@@ -22,14 +23,42 @@ def _cmd_run(args) -> int:
         print(f"results: {out}")
         if not checks.empty:
             print(format_checks(checks))
+    if args.check and not checks.empty and not bool(checks.passed.all()):
+        return EXIT_FAIL
     return 0
 
 
+def _write_output(target: str, text: str) -> None:
+    """Write ``text`` to the file ``target``, or to stdout for ``-``."""
+    if target == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    from pathlib import Path
+
+    path = Path(target)
+    try:
+        if path.parent != Path(""):
+            path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    except OSError as exc:
+        raise McqclError(f"cannot write {target}: {exc.strerror or exc}") from None
+
+
 def _cmd_check(args) -> int:
-    from .check import check_results, format_checks
+    import json
+
+    from .check import check_results, format_checks, junit_xml, verdict_json
 
     checks = check_results(args.dir)
-    print(format_checks(checks))
+    doc = verdict_json(args.dir, checks)
+    if args.junit:
+        _write_output(args.junit, junit_xml(doc))
+    if args.json:
+        _write_output(args.json, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    # With a machine-readable document on stdout, the table goes to stderr.
+    to_stdout = "-" not in (args.json, args.junit)
+    print(format_checks(checks), file=sys.stdout if to_stdout else sys.stderr)
     return 0 if checks.empty or bool(checks.passed.all()) else EXIT_FAIL
 
 
@@ -37,6 +66,10 @@ def _cmd_report(args) -> int:
     from .report import write_report
 
     print(write_report(args.dir))
+    if args.html:
+        from .htmlreport import write_html_report
+
+        print(write_html_report(args.dir))
     return 0
 
 
@@ -120,17 +153,64 @@ def _cmd_points(args) -> int:
     return 0
 
 
+def _sig(v) -> str:
+    """4 significant digits (a table of discrepancies spans many decades)."""
+    import math
+
+    if isinstance(v, float) and math.isnan(v):
+        return "nan"
+    if isinstance(v, float) and v == int(v) and abs(v) < 1e6:
+        return str(int(v))
+    return f"{v:.4g}"
+
+
 def _cmd_quality(args) -> int:
     from .quality import quality_table
 
     table = quality_table(args.sampler, args.n, args.d, randomize=args.randomize,
                           seed=args.seed, trials=args.trials, device=args.device)
     wide = table.pivot_table(index=["sampler", "randomize", "d", "n", "trial"],
-                             columns="metric", values="value").reset_index()
+                             columns="metric", values="value", dropna=False).reset_index()
     wide.columns.name = None
+    if args.star:
+        from .api import points
+        from .quality import star_discrepancy
+
+        values, kinds = [], []
+        for trial in wide["trial"]:
+            x = points(args.sampler, args.n, args.d, randomize=args.randomize,
+                       seed=args.seed, trial=int(trial), device=args.device)
+            value, kind = star_discrepancy(x)
+            values.append(value)
+            kinds.append(kind)
+        wide["star"] = values
+        wide["star_kind"] = kinds
     if args.out:
         wide.to_csv(args.out, index=False, float_format="%.17g")
-    print(wide.to_string(index=False))
+    print(wide.to_string(index=False, float_format=_sig))
+    return 0
+
+
+def _cell_rows(study) -> list[list[str]]:
+    rows = []
+    for i, c in enumerate(study.cells_in_yaml_order()):
+        ns = sorted(c.ns)
+        rows.append([str(i), c.sampler, c.randomize, c.integrand, str(c.d), c.estimator,
+                     str(c.trials), f"{ns[0]}..{ns[-1]} ({len(ns)})", f"{c.samples:.3g}",
+                     c.cell_id])
+    return rows
+
+
+def _cmd_list_cells(args) -> int:
+    from .config import load_study
+
+    study = load_study(args.study)
+    header = ["cell", "sampler", "randomize", "integrand", "d", "estimator", "trials",
+              "N (count)", "samples", "cell_id"]
+    rows = [header] + _cell_rows(study)
+    widths = [max(len(r[j]) for r in rows) for j in range(len(header))]
+    for r in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
     return 0
 
 
@@ -140,9 +220,11 @@ def _cmd_source(args) -> int:
     from .registry import resolve_integrand
 
     study = load_study(args.study)
-    if not 0 <= args.cell < len(study.cells):
-        raise McqclError(f"--cell: expected 0 .. {len(study.cells) - 1}, got {args.cell}")
-    c = study.cells[args.cell]
+    cells = study.cells_in_yaml_order()
+    if not 0 <= args.cell < len(cells):
+        raise McqclError(f"--cell: expected 0 .. {len(cells) - 1} (see 'mcqcl list-cells "
+                         f"{args.study}'), got {args.cell}")
+    c = cells[args.cell]
     f = resolve_integrand(c.integrand_spec, c.d, reference=False)  # source only: no run
     from .engine import DEFAULT_LANES, lanes_for
 
@@ -152,73 +234,153 @@ def _cmd_source(args) -> int:
     return 0
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, unless it is None, False or already in the help."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (action.default is None or action.default is argparse.SUPPRESS
+                or action.nargs == 0 or "default" in text or not action.option_strings):
+            return text
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from .registry import RANDOMIZATIONS, SAMPLERS
+
     p = argparse.ArgumentParser(prog="mcqcl", description="OpenCL convergence studies of "
-                                "Monte Carlo, quasi-Monte Carlo and quadrature.")
+                                "Monte Carlo, quasi-Monte Carlo and quadrature.",
+                                epilog="exit codes: 0 ok, 1 an expectation failed, 2 bad "
+                                "input, 3 device or kernel build, 4 check on an "
+                                "incomplete run, 130 interrupted, 141 closed pipe; "
+                                "'mcqcl VERB --help' describes each verb",
+                                formatter_class=HelpFormatter)
     from . import __version__
 
     p.add_argument("--version", action="version", version=f"mcqcl {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="VERB")
+    samplers = list(SAMPLERS)
+    randomizations = list(RANDOMIZATIONS)
+    device_help = ("OpenCL device: P or P:D indices or a name substring such as pocl "
+                   "(default: MCQCL_DEVICE, else PoCL's CPU device; see 'mcqcl devices')")
 
-    r = sub.add_parser("run", help="run a study file")
+    r = sub.add_parser("run", help="run a study file",
+                       description="Run a study: every cell's trials, then the tables, "
+                       "plots, report.md and report.html in the output directory. Exits 0 "
+                       "even when an expectation fails, unless --check is given.")
     r.add_argument("study", help="study YAML file")
-    r.add_argument("--out", help="output directory (default results/<name>/)")
-    r.add_argument("--device", help="OpenCL device selector, e.g. 0:0 or pocl")
-    r.add_argument("--resume", action="store_true", help="skip cells already complete")
+    r.add_argument("--out", metavar="DIR", help="output directory (default results/<name>/)")
+    r.add_argument("--device", metavar="SEL", help=device_help)
+    r.add_argument("--resume", action="store_true",
+                   help="skip cells already complete in --out")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    r.add_argument("--check", action="store_true",
+                   help="exit 1 when an expectation fails (as 'mcqcl check' does); "
+                        "without it a finished run exits 0")
     r.add_argument("--scheduler", metavar="ADDR",
-                   help="run on Dask (pip install 'mcqcl[dask]'): a scheduler address such "
-                        "as tcp://host:8786, or local:N for a LocalCluster of N worker "
-                        "processes here; 'local' runs in-process (the default, unless the "
-                        "study's executor says otherwise)")
+                   help="run on Dask (pip install 'mcqcl[dask]', from a clone "
+                        "'.[dask]'): a scheduler address such as tcp://host:8786, or "
+                        "local:N for a LocalCluster of N worker processes here; 'local' "
+                        "runs in-process (the default, unless the study's executor says "
+                        "otherwise)")
     r.set_defaults(func=_cmd_run)
 
-    c = sub.add_parser("check", help="check a finished study's expectations")
+    c = sub.add_parser("check", help="check a finished study's expectations",
+                       description="Re-evaluate the study's expect entries against "
+                       "DIR/slopes.csv: a table per matched cell, a summary line, and "
+                       "optionally JUnit XML and JSON for CI. Exit 0 when every "
+                       "expectation holds, 1 when one fails. Expectations are numbered "
+                       "from 1, as in report.md.")
     c.add_argument("dir", help="results directory of 'mcqcl run'")
+    c.add_argument("--junit", metavar="FILE",
+                   help="also write JUnit XML: one test case per expectation ('-': stdout)")
+    c.add_argument("--json", metavar="FILE",
+                   help="also write the verdicts as JSON ('-': stdout; the table then "
+                        "goes to stderr)")
     c.set_defaults(func=_cmd_check)
 
-    rp = sub.add_parser("report", help="(re)write DIR/report.md from a results directory")
+    rp = sub.add_parser("report", help="(re)write DIR/report.md from a results directory",
+                        description="Rewrite DIR/report.md (and with --html DIR/report.html) "
+                        "from the results directory's files; no device needed.")
     rp.add_argument("dir", help="results directory of 'mcqcl run'")
+    rp.add_argument("--html", action="store_true",
+                    help="also write DIR/report.html, one self-contained page")
     rp.set_defaults(func=_cmd_report)
 
-    sub.add_parser("list", help="samplers, randomizations, integrands").set_defaults(func=_cmd_list)
+    sub.add_parser("list", help="samplers, randomizations, integrands, estimators, scenes",
+                   description="Everything a study file can name.").set_defaults(
+        func=_cmd_list)
 
-    d = sub.add_parser("devices", help="OpenCL platforms and devices")
-    d.add_argument("--device", help="selector to resolve")
+    lc = sub.add_parser("list-cells", help="the cells of a study, with their index",
+                        description="The cells a study runs, in the study file's order "
+                        "(samplers, then integrands, dims, estimators), with the index "
+                        "'mcqcl source --cell' takes. Runs nothing.")
+    lc.add_argument("study", help="study YAML file")
+    lc.set_defaults(func=_cmd_list_cells)
+
+    d = sub.add_parser("devices", help="OpenCL platforms and devices",
+                       description="OpenCL platforms and devices; the one mcqcl uses is "
+                       "starred.")
+    d.add_argument("--device", metavar="SEL", help="selector to resolve (" + device_help
+                   + ")")
     d.set_defaults(func=_cmd_devices)
 
-    pt = sub.add_parser("points", help="write points as CSV")
-    pt.add_argument("sampler")
-    pt.add_argument("--n", type=int, required=True)
-    pt.add_argument("--d", type=int, required=True)
-    pt.add_argument("--randomize", default="none")
-    pt.add_argument("--seed", type=int, default=0)
-    pt.add_argument("--trial", type=int, default=0)
-    pt.add_argument("--start", type=int, default=0)
-    pt.add_argument("--device")
-    pt.add_argument("--out", help="FILE.csv or FILE.npy (default: CSV on stdout)")
-    pt.add_argument("--plot", help="also write a scatter plot of dims 0,1 to this PNG")
+    pt = sub.add_parser("points", help="write points as CSV",
+                        description="Points start .. start+n-1 of a sampler in [0,1)^d, "
+                        "as CSV (one point per line) or .npy.")
+    pt.add_argument("sampler", choices=samplers, metavar="SAMPLER",
+                    help="one of " + ", ".join(samplers))
+    pt.add_argument("--n", type=int, required=True, help="number of points (required)")
+    pt.add_argument("--d", type=int, required=True, help="dimension (required)")
+    pt.add_argument("--randomize", default="none", choices=randomizations, metavar="R",
+                    help="randomization, one of " + ", ".join(randomizations) +
+                         " (which a sampler allows: 'mcqcl list')")
+    pt.add_argument("--seed", type=int, default=0, help="the study seed")
+    pt.add_argument("--trial", type=int, default=0,
+                    help="trial whose randomization is drawn")
+    pt.add_argument("--start", type=int, default=0,
+                    help="index of the first point (extensible samplers only)")
+    pt.add_argument("--device", metavar="SEL", help=device_help)
+    pt.add_argument("--out", metavar="FILE",
+                    help="FILE.csv or FILE.npy (default: CSV on stdout)")
+    pt.add_argument("--plot", metavar="FILE",
+                    help="also write a scatter plot of dims 0,1 to this PNG")
     pt.set_defaults(func=_cmd_points)
 
-    q = sub.add_parser("quality", help="discrepancies and t-value of a point set")
-    q.add_argument("sampler")
-    q.add_argument("--n", type=int, required=True)
-    q.add_argument("--d", type=int, required=True)
-    q.add_argument("--randomize", default="none")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--trials", type=int, default=1)
-    q.add_argument("--device")
-    q.add_argument("--out", help="also write the table as CSV")
+    q = sub.add_parser("quality", help="discrepancies and t-value of a point set",
+                       description="The L2-star, centered, wrap-around and mixture "
+                       "discrepancies, the star discrepancy and the t-value (Sobol) of "
+                       "one or more randomizations of a point set; 4 significant digits.")
+    q.add_argument("sampler", choices=samplers, metavar="SAMPLER",
+                   help="one of " + ", ".join(samplers))
+    q.add_argument("--n", type=int, required=True, help="number of points (required)")
+    q.add_argument("--d", type=int, required=True, help="dimension (required)")
+    q.add_argument("--randomize", default="none", choices=randomizations, metavar="R",
+                   help="randomization, one of " + ", ".join(randomizations))
+    q.add_argument("--seed", type=int, default=0, help="the study seed")
+    q.add_argument("--trials", type=int, default=1,
+                   help="randomizations (trials 0 .. T-1), one row each")
+    q.add_argument("--no-star", dest="star", action="store_false",
+                   help="skip the star discrepancy (exact up to 2^24 grid cells, else a "
+                        "lower bound from a local search; column star_kind)")
+    q.add_argument("--device", metavar="SEL", help=device_help)
+    q.add_argument("--out", metavar="FILE",
+                   help="also write the table as CSV (full precision)")
     q.set_defaults(func=_cmd_quality)
 
     from .cli_plots import add_commands as add_plot_commands
 
     add_plot_commands(sub)  # plot-points, plot-spectrum
 
-    s = sub.add_parser("source", help="print the generated kernel source of a cell")
-    s.add_argument("study")
-    s.add_argument("--cell", type=int, default=0, help="cell index in plan order")
+    s = sub.add_parser("source", help="print the generated kernel source of a cell",
+                       description="The OpenCL C program the engine builds for one cell.")
+    s.add_argument("study", help="study YAML file")
+    s.add_argument("--cell", type=int, default=0,
+                   help="cell index in the study file's order, as 'mcqcl list-cells' "
+                        "prints it")
     s.set_defaults(func=_cmd_source)
+    for verb in sub.choices.values():
+        verb.formatter_class = HelpFormatter
     return p
 
 
@@ -232,6 +394,15 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("mcqcl: interrupted; completed cells are kept (use --resume)", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader went away (`mcqcl list | head -1`): no traceback; stdout goes to
+        # /dev/null so the interpreter's final flush cannot fail again.
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+        return EXIT_PIPE
 
 
 if __name__ == "__main__":

@@ -67,14 +67,18 @@ def _cmd_plot_spectrum(args) -> int:
     return 0
 
 
+DEVICE_HELP = ("OpenCL device: P or P:D indices or a name substring such as pocl "
+               "(default: MCQCL_DEVICE, else PoCL's CPU device; see 'mcqcl devices')")
+
+
 def add_commands(sub) -> None:
     """Add ``plot-points`` and ``plot-spectrum`` to the ``mcqcl`` subparsers."""
     pp = sub.add_parser("plot-points", help="PNG of 2-D projections of a point set",
                         description="Scatter plots of the projections of a point set on "
                         "pairs of dimensions; one row per randomization.")
-    pp.add_argument("sampler")
-    pp.add_argument("--n", type=int, required=True)
-    pp.add_argument("--d", type=int, required=True)
+    pp.add_argument("sampler", help="sampler name ('mcqcl list')")
+    pp.add_argument("--n", type=int, required=True, help="number of points (required)")
+    pp.add_argument("--d", type=int, required=True, help="dimension (required)")
     pp.add_argument("--pairs", type=_pair, nargs="+", default=None, metavar="I,J",
                     help="1-based dimension pairs, e.g. --pairs 9,10 19,20 29,30 "
                          "(default 1,2, or the --worst ones)")
@@ -88,10 +92,11 @@ def add_commands(sub) -> None:
                     help="discrepancy that ranks the pairs with --worst (default centered)")
     pp.add_argument("--randomize", nargs="+", default=["none"], metavar="R",
                     help="one or more randomizations, one row each (default none)")
-    pp.add_argument("--seed", type=int, default=0)
-    pp.add_argument("--trial", type=int, default=0)
-    pp.add_argument("--device")
-    pp.add_argument("--out", required=True, help="FILE.png")
+    pp.add_argument("--seed", type=int, default=0, help="the study seed (default 0)")
+    pp.add_argument("--trial", type=int, default=0,
+                    help="trial whose randomization is drawn (default 0)")
+    pp.add_argument("--device", metavar="SEL", help=DEVICE_HELP)
+    pp.add_argument("--out", required=True, metavar="FILE", help="FILE.png (required)")
     pp.set_defaults(func=_cmd_plot_points)
 
     ps = sub.add_parser("plot-spectrum", help="PNG of the Fourier power spectrum of 2-D "
@@ -101,14 +106,14 @@ def add_commands(sub) -> None:
     ps.add_argument("sampler", nargs="+",
                     help="sampler names, one row each; NAME/RANDOMIZE picks a "
                          "randomization per row (e.g. sobol/owen)")
-    ps.add_argument("--n", type=int, required=True)
+    ps.add_argument("--n", type=int, required=True, help="number of points (required)")
     ps.add_argument("--randomize", default="none",
                     help="randomization of the samplers named without one (default none)")
     ps.add_argument("--trials", type=int, default=16,
                     help="point sets averaged (default 16; 1 for a deterministic set)")
     ps.add_argument("--resolution", type=int, default=64,
                     help="R: frequencies in [-R/2, R/2)^2 (even, default 64)")
-    ps.add_argument("--seed", type=int, default=0)
-    ps.add_argument("--device")
-    ps.add_argument("--out", required=True, help="FILE.png")
+    ps.add_argument("--seed", type=int, default=0, help="the study seed (default 0)")
+    ps.add_argument("--device", metavar="SEL", help=DEVICE_HELP)
+    ps.add_argument("--out", required=True, metavar="FILE", help="FILE.png (required)")
     ps.set_defaults(func=_cmd_plot_spectrum)

@@ -13,6 +13,7 @@ Exit codes of the ``mcqcl`` command (one table, also in ``docs/cli.md``):
 3     the OpenCL device or a kernel build failed
 4     ``check`` on a results directory whose run did not complete
 130   interrupted (Ctrl-C); completed cells are kept for ``--resume``
+141   the reader of stdout went away (``mcqcl list | head -1``), as for SIGPIPE
 ====  =====================================================================
 """
 from __future__ import annotations
@@ -23,6 +24,7 @@ EXIT_USAGE = 2
 EXIT_DEVICE = 3
 EXIT_INCOMPLETE = 4
 EXIT_INTERRUPTED = 130
+EXIT_PIPE = 141
 
 
 class McqclError(Exception):
