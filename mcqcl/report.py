@@ -642,8 +642,13 @@ def _crossover(study: _Study, cross, with_estimator: bool) -> list[str]:
 
 
 # ---- the report ---------------------------------------------------------------------
-def build_report(out) -> str:
-    """The Markdown text of ``<out>/report.md`` from the files of a results directory."""
+def read_results(out) -> dict:
+    """Everything a report shows, read once from a results directory: ``run, study``
+    (names and order), the frames ``slopes, summary, accuracy, variance,
+    quality_slopes, crossover`` (None where absent), ``checks`` (the expectations
+    re-checked, or None), ``verdicts`` (per cell key: its expectations hold or not),
+    ``with_estimator`` and ``estimated`` (cell keys with an estimated reference).
+    Shared by report.md and report.html (:mod:`mcqcl.htmlreport`)."""
     out = Path(out)
     if not out.is_dir():
         raise McqclError(f"{out}: no such results directory")
@@ -661,22 +666,32 @@ def build_report(out) -> str:
 
     tables = [f for f in (slopes, summary, acc, var, cross) if f is not None]
     estimators_seen = {e for f in tables if "estimator" in f.columns for e in f["estimator"]}
-    with_estimator = bool(estimators_seen - {"mc"})
     estimated = set()
     for f in (slopes, summary):
         if f is not None and "exact_kind" in f.columns:
             estimated |= {_cell_key(r) for _, r in f.iterrows()
                           if _text(r.get("exact_kind")) == "estimated"}
     checks = _checks(out, study, slopes)
+    return {"out": out, "run": run, "study": study, "slopes": slopes, "summary": summary,
+            "accuracy": acc, "variance": var, "quality_slopes": quality_slopes,
+            "crossover": cross, "checks": checks,
+            "verdicts": _cell_verdicts(checks, slopes),
+            "with_estimator": bool(estimators_seen - {"mc"}), "estimated": estimated}
 
+
+def build_report(out) -> str:
+    """The Markdown text of ``<out>/report.md`` from the files of a results directory."""
+    r = read_results(out)
+    out, run, study, slopes = r["out"], r["run"], r["study"], r["slopes"]
+    with_estimator = r["with_estimator"]
     lines = _header(out, run, study, slopes)
-    lines += _verdict(study, slopes, checks)
-    lines += _convergence(out, study, slopes, summary, _cell_verdicts(checks, slopes),
-                          with_estimator, estimated)
-    lines += _accuracy(study, acc, summary, with_estimator)
-    lines += _variance(study, var, slopes, with_estimator)
-    lines += _quality(out, quality_slopes)
-    lines += _crossover(study, cross, with_estimator)
+    lines += _verdict(study, slopes, r["checks"])
+    lines += _convergence(out, study, slopes, r["summary"], r["verdicts"],
+                          with_estimator, r["estimated"])
+    lines += _accuracy(study, r["accuracy"], r["summary"], with_estimator)
+    lines += _variance(study, r["variance"], slopes, with_estimator)
+    lines += _quality(out, r["quality_slopes"])
+    lines += _crossover(study, r["crossover"], with_estimator)
     while lines and lines[-1] == "":
         lines.pop()
     return "\n".join(lines) + "\n"
@@ -692,4 +707,23 @@ def write_report(out) -> Path:
     return path
 
 
-__all__ = ["REPORT_NAME", "build_report", "write_report"]
+# ---- shared with mcqcl.htmlreport: the same numbers, order and wording ---------------
+number_text = _g
+"""3 significant digits; NaN as a dash."""
+slope_text = _slope
+n_text = _n
+seconds_text = _seconds
+flag_value = _flag
+plain_text = _text
+short_text = _short
+d_text = _fmt_d
+cell_key = _cell_key
+status_text = _status_text
+study_groups = _groups
+in_group = _in_group
+in_study_order = _ordered
+plot_stem = _safe_name
+DASH = _DASH
+
+
+__all__ = ["REPORT_NAME", "build_report", "write_report", "read_results"]

@@ -267,10 +267,14 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     if len(devices) > 1:
         run["devices"] = devices
     atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
-    try:  # report.md, from the files above: a failure here must not cost the results
-        from .report import write_report
+    # report.md and report.html, from the files above: a failure here must not cost
+    # the results
+    from .htmlreport import write_html_report
+    from .report import write_report
 
-        write_report(out)
-    except Exception as exc:
-        print(f"mcqcl: warning: {out / 'report.md'} not written: {exc!r}", file=sys.stderr)
+    for name, write in (("report.md", write_report), ("report.html", write_html_report)):
+        try:
+            write(out)
+        except Exception as exc:
+            print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
     return out
