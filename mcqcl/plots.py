@@ -24,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 __all__ = [
+    "integrand_params",
     "convergence_plot",
     "work_precision_plot",
     "point_set_plot",
@@ -116,12 +117,17 @@ def _finite(x) -> bool:
 
 
 def slope_label(name: str, row) -> str:
-    """``"sobol/owen: slope -1.52 [-1.60, -1.45]"`` (interval omitted if NaN)."""
+    """``"sobol/owen: slope -1.52 [-1.60, -1.45], theory -1.50"``: the interval is the
+    95% bootstrap CI the legend title names (``t CI`` for a deterministic cell's OLS
+    interval); interval and theory omitted where NaN."""
     if row is None or not _finite(row.get("slope")):
         return name
     label = f"{name}: slope {float(row['slope']):.2f}"
     if _finite(row.get("ci_low")) and _finite(row.get("ci_high")):
-        label += f" [{float(row['ci_low']):.2f}, {float(row['ci_high']):.2f}]"
+        kind = "" if str(row.get("method", "bootstrap")) in ("bootstrap", "nan") else "t CI "
+        label += f" [{kind}{float(row['ci_low']):.2f}, {float(row['ci_high']):.2f}]"
+    if _finite(row.get("theory_slope")):
+        label += f", theory {float(row['theory_slope']):.2f}"
     return label
 
 
@@ -131,6 +137,62 @@ def fmt_d(d) -> str:
         return str(int(f)) if f.is_integer() else str(d)
     except (TypeError, ValueError):
         return str(d)
+
+
+def integrand_params(entry: dict) -> str:
+    """Short text of a study's integrand entry for a title: ``"a = 5, u = 0.5"``, an
+    expression (``"1.0 + cos(2*M_PI*x[0]) * x[1]"``, cut at 48 characters) or a scene's
+    ``"strategy bsdf"``; nested values (a scene's geometry) are left out."""
+    if not isinstance(entry, dict):
+        return ""
+    parts = []
+    if isinstance(entry.get("expr"), str):
+        expr = " ".join(entry["expr"].split())
+        parts.append(expr if len(expr) <= 48 else expr[:47] + "…")
+    if isinstance(entry.get("strategy"), str):
+        parts.append(f"strategy {entry['strategy']}")
+    skip = {"name", "expr", "strategy", "exact", "dims", "n", "trials", "estimators",
+            "reference", "scene", "domain"}
+    for k, v in entry.items():
+        if k in skip or isinstance(v, (dict, list, tuple)) or v is None:
+            continue
+        parts.append(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}")
+    if isinstance(entry.get("domain"), str) and entry["domain"] != "cube":
+        parts.append(f"on the {entry['domain']}")
+    return ", ".join(parts)
+
+
+def _trials_text(rows: pd.DataFrame) -> str:
+    """``"32 trials"`` or ``"32-256 trials"`` (cells may differ)."""
+    if "trials" not in rows.columns or len(rows) == 0:
+        return ""
+    t = pd.to_numeric(rows["trials"], errors="coerce").dropna()
+    if t.empty:
+        return ""
+    lo, hi = int(t.min()), int(t.max())
+    return f"{lo} trial{'s' if hi != 1 else ''}" if lo == hi else f"{lo}–{hi} trials"
+
+
+def _title(integrand, d, params: str | None, rows: pd.DataFrame, what: str = "") -> str:
+    head = f"{integrand} ({params})" if params else f"{integrand}"
+    tail = ", ".join(x for x in (f"d = {fmt_d(d)}", _trials_text(rows)) if x)
+    tail += f": {what}" if what else ""
+    # a long title on two lines rather than past the figure's edge
+    return f"{head}, {tail}" if len(head) + len(tail) <= 62 else f"{head}\n{tail}"
+
+
+def _legend_below(fig: Figure, ax, title: str | None = None) -> None:
+    """The legend under the axes, outside them (it hides no data), in one or two
+    columns; the figure grows to make room."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    ncol = 2 if len(labels) > 3 and max(len(t) for t in labels) <= 60 else 1
+    rows = -(-len(labels) // ncol) + (1 if title else 0)
+    w, h = fig.get_size_inches()
+    fig.set_size_inches(w, h + 0.19 * rows + 0.25)
+    ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.12),
+              ncol=ncol, fontsize=8, title=title, title_fontsize=8, frameon=False)
 
 
 def safe_name(name) -> str:
@@ -149,6 +211,7 @@ def convergence_plot(
     d,
     path=None,
     title: str | None = None,
+    params: str | None = None,
 ) -> Figure:
     """Log-log plot of RMSE against N for one integrand and dimension.
 
@@ -168,7 +231,10 @@ def convergence_plot(
     path : str or path-like, optional
         When given, the figure is saved there as PNG (dpi 120).
     title : str, optional
-        Axes title (default ``f"{integrand}, d = {d}"``).
+        Axes title (default ``"{integrand} ({params}), d = {d}, {trials} trials"``).
+    params : str, optional
+        The integrand's parameters for the default title
+        (:func:`integrand_params`).
 
     Returns
     -------
@@ -178,17 +244,22 @@ def convergence_plot(
     Notes
     -----
     One line with markers per (sampler, randomize), labelled like
-    ``"sobol/owen: slope -1.52 [-1.60, -1.45]"``; error bars are
-    ``rmse_se`` (skipped where NaN).  Points with zero or NaN RMSE are not
-    drawn.  Dashed light-grey reference lines of slope -1/2, -1 and -3/2
-    start at the largest RMSE at the smallest plotted N.  The fit window
-    ``[min n_lo, max n_hi]`` is shaded when it is narrower than the
-    plotted N range.
+    ``"sobol/owen: slope -1.52 [-1.60, -1.45], theory -1.50"`` (the legend's
+    title names the interval: the 95% bootstrap CI; ``t CI`` marks the OLS
+    interval of a deterministic cell); error bars are ``rmse_se`` (skipped
+    where NaN).  Points with zero or NaN RMSE are not drawn.  Dashed
+    light-grey reference lines of slope -1/2, -1 and -3/2 start at the
+    largest RMSE at the smallest plotted N; each cell with a ``theory_slope``
+    gets a dotted line of that slope in its colour over its fit window.  The
+    fit window ``[min n_lo, max n_hi]`` is shaded (and named in the legend)
+    when it is narrower than the plotted N range.  The legend sits below
+    the axes, where it hides no data.
     """
     fig, ax = _new_figure()
     sub = _select(summary, integrand, d)
     srows = _select(slopes, integrand, d) if slopes is not None else pd.DataFrame()
     n_all, first = [], []          # plotted N; (n, rmse) of each line's first point
+    theory_lines = []              # (n, rmse, theory slope, n_hi, colour) per cell
     for i, (name, key, rows) in enumerate(_lines(sub)):
         n = rows["n"].to_numpy(dtype=float)
         r = rows["rmse"].to_numpy(dtype=float)
@@ -200,14 +271,22 @@ def convergence_plot(
         n, r, se = n[ok], r[ok], se[ok]
         n_all.extend(n)
         first.append((n[0], r[0]))
+        srow = _slope_row(srows, key)
         (line,) = ax.plot(n, r, marker=MARKERS[i % len(MARKERS)], markersize=4,
-                          linewidth=1.2, label=slope_label(name, _slope_row(srows, key)))
+                          linewidth=1.2, label=slope_label(name, srow))
         bar = np.isfinite(se)
         if bar.any():
             # keep lower bars above 0 on the log axis
             lower = np.minimum(se[bar], 0.95 * r[bar])
             ax.errorbar(n[bar], r[bar], yerr=[lower, se[bar]], fmt="none",
                         ecolor=line.get_color(), elinewidth=0.8, capsize=2)
+        if srow is not None and _finite(srow.get("theory_slope")):
+            lo = float(srow["n_lo"]) if _finite(srow.get("n_lo")) else n[0]
+            hi = float(srow["n_hi"]) if _finite(srow.get("n_hi")) else n[-1]
+            at = np.flatnonzero(n >= lo)
+            if at.size and hi > n[at[0]]:
+                theory_lines.append((n[at[0]], r[at[0]], float(srow["theory_slope"]),
+                                     hi, line.get_color()))
 
     if n_all:
         n_min, n_max = min(n_all), max(n_all)
@@ -222,15 +301,22 @@ def convergence_plot(
                 ax.annotate(label, (xs[-1], ys[-1]), xytext=(-2, 3),
                             textcoords="offset points", color="0.45",
                             fontsize=8, ha="right", va="bottom")
+        # each cell's theory rate, dotted in its colour over its fit window
+        for n_start, y_start, p, n_end, colour in theory_lines:
+            xs = np.array([n_start, n_end])
+            ax.plot(xs, y_start * (xs / n_start) ** p, linestyle=":", color=colour,
+                    linewidth=1.3, zorder=1, label="_theory")
+        if theory_lines:
+            ax.plot([], [], linestyle=":", color="0.35", linewidth=1.3,
+                    label="theory rate of each cell (dotted, over its fit window)")
         if {"n_lo", "n_hi"} <= set(srows.columns) and len(srows):
             lo = pd.to_numeric(srows["n_lo"], errors="coerce").min()
             hi = pd.to_numeric(srows["n_hi"], errors="coerce").max()
             if _finite(lo) and _finite(hi) and (lo > n_min or hi < n_max):
                 ax.axvspan(lo, hi, color="tab:blue", alpha=0.06, zorder=0,
-                           label="_fit window")
+                           label=f"fit window N = {int(lo)} .. {int(hi)}")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
     else:
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
@@ -238,8 +324,11 @@ def convergence_plot(
                 ha="center", va="center", color="0.4")
     ax.set_xlabel("N (samples per trial)")
     ax.set_ylabel("RMSE")
-    ax.set_title(title if title is not None else f"{integrand}, d = {fmt_d(d)}")
+    ax.set_title(title if title is not None else _title(integrand, d, params, sub))
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
+    has_ci = any(_finite(r.get("ci_low")) for _, r in srows.iterrows()) if len(srows) else False
+    _legend_below(fig, ax, "slope [95% bootstrap CI] of log RMSE on log N" if has_ci
+                  else None)
     fig.tight_layout()
     save_figure(fig, path)
     return fig
@@ -252,6 +341,7 @@ def work_precision_plot(
     d,
     path=None,
     title: str | None = None,
+    params: str | None = None,
 ) -> Figure:
     """Log-log plot of RMSE against seconds per trial for one integrand and dimension.
 
@@ -267,7 +357,10 @@ def work_precision_plot(
     path : str or path-like, optional
         When given, the figure is saved there as PNG (dpi 120).
     title : str, optional
-        Axes title (default ``f"{integrand}, d = {d}: work-precision"``).
+        Axes title (default ``"{integrand} ({params}), d = {d}, {trials} trials:
+        work-precision"``).
+    params : str, optional
+        The integrand's parameters for the default title.
 
     Returns
     -------
@@ -278,7 +371,8 @@ def work_precision_plot(
     """
     fig, ax = _new_figure()
     any_line = False
-    for i, (name, _key, rows) in enumerate(_lines(_select(summary, integrand, d))):
+    sub = _select(summary, integrand, d)
+    for i, (name, _key, rows) in enumerate(_lines(sub)):
         t = rows["seconds_per_trial"].to_numpy(dtype=float)
         r = rows["rmse"].to_numpy(dtype=float)
         ok = np.isfinite(t) & (t > 0) & np.isfinite(r) & (r > 0)
@@ -289,16 +383,15 @@ def work_precision_plot(
                 linewidth=1.2, label=name)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    if any_line:
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
-    else:
+    if not any_line:
         ax.text(0.5, 0.5, "no positive RMSE and timing to plot", transform=ax.transAxes,
                 ha="center", va="center", color="0.4")
     ax.set_xlabel("seconds per trial")
     ax.set_ylabel("RMSE")
     ax.set_title(title if title is not None
-                 else f"{integrand}, d = {fmt_d(d)}: work-precision")
+                 else _title(integrand, d, params, sub, "work-precision"))
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
+    _legend_below(fig, ax)
     fig.tight_layout()
     save_figure(fig, path)
     return fig
@@ -355,7 +448,8 @@ def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) 
     return fig
 
 
-def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir) -> list[Path]:
+def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
+                      integrand_params: dict | None = None) -> list[Path]:
     """Write the convergence and work-precision plots of every (integrand, d).
 
     Parameters
@@ -366,6 +460,9 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         Output of :func:`mcqcl.analysis.fit_slopes`.
     outdir : str or path-like
         Output directory (created if needed).
+    integrand_params : dict, optional
+        Integrand name -> its parameters' text for the titles
+        (:func:`integrand_params` of the study's entries).
 
     Returns
     -------
@@ -387,13 +484,15 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         d = combo.get("d", "all")
         stem = f"{safe_name(integrand)}_d{safe_name(fmt_d(d))}"
         p = outdir / f"convergence_{stem}.png"
+        params = (integrand_params or {}).get(integrand) or None
+        rows = _select(summary, integrand, d)
         title = None
-        if "exact_kind" in summary.columns and (
-                _select(summary, integrand, d)["exact_kind"] == "estimated").any():
-            title = f"{integrand}, d = {fmt_d(d)} (error vs an estimated reference)"
-        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title)
+        if "exact_kind" in summary.columns and (rows["exact_kind"] == "estimated").any():
+            title = _title(integrand, d, params, rows) + "\n(error vs an estimated reference)"
+        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title,
+                         params=params)
         written.append(p)
         p = outdir / f"work_precision_{stem}.png"
-        work_precision_plot(summary, integrand=integrand, d=d, path=p)
+        work_precision_plot(summary, integrand=integrand, d=d, path=p, params=params)
         written.append(p)
     return written

@@ -254,7 +254,9 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     atomic_csv(out / "trials.csv", trials)
     results = analyse(out, study, trials)
     if make_plots:
-        plots.write_study_plots(results["summary"], results["slopes"], out / "plots")
+        plots.write_study_plots(results["summary"], results["slopes"], out / "plots",
+                                integrand_params={g["name"]: plots.integrand_params(g)
+                                                  for g in study.integrands})
     if study.metrics:  # quality.csv, quality_slopes.csv, plots/discrepancy_*.png
         from .metrics import study_quality
 

@@ -58,14 +58,20 @@ def test_write_study_plots_files(study, tmp_path):
         assert len(data) > 5000
 
 
+def _cell_texts(texts):
+    return [t for t in texts if "/" in t.split(":")[0]]
+
+
 def test_convergence_axes_and_legend(study):
     _, summary, slopes = study
     fig = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2)
     ax = fig.axes[0]
     assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
-    assert ax.get_title() == f"{INTEGRAND}, d = 2"
+    assert ax.get_title() == f"{INTEGRAND}, d = 2, {TRIALS} trials"
     texts = _legend_texts(fig)
-    assert len(texts) == len(CELLS)
+    assert len(_cell_texts(texts)) == len(CELLS)
+    assert fig.axes[0].get_legend().get_title().get_text().startswith(
+        "slope [95% bootstrap CI]")
     for sampler, randomize, _ in CELLS:
         row = slopes[(slopes.sampler == sampler) & (slopes.randomize == randomize)
                      & (slopes.d == 2)].iloc[0]
@@ -79,6 +85,65 @@ def test_convergence_axes_and_legend(study):
     for sampler, _, p in CELLS:
         s = slopes[(slopes.sampler == sampler) & (slopes.d == 2)].slope.iloc[0]
         assert abs(s - p) < 0.25
+
+
+def test_legend_hides_no_data(study, tmp_path):
+    _, summary, slopes = study
+    for fig in (plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2,
+                                       path=tmp_path / "c.png"),
+                plots.work_precision_plot(summary, integrand=INTEGRAND, d=2,
+                                          path=tmp_path / "w.png")):
+        ax = fig.axes[0]
+        renderer = fig.canvas.get_renderer()
+        legend_box = ax.get_legend().get_window_extent(renderer)
+        axes_box = ax.get_window_extent(renderer)
+        assert legend_box.y1 <= axes_box.y0          # entirely below the axes
+        fig_box = fig.bbox
+        assert legend_box.y0 >= fig_box.y0 and legend_box.x0 >= fig_box.x0 \
+            and legend_box.x1 <= fig_box.x1          # and inside the figure
+
+
+def test_theory_rates_drawn_per_cell(study):
+    _, summary, slopes = study
+    sl = slopes.copy()
+    sl["theory_slope"] = np.where(sl.sampler == "random", -0.5, -1.5)
+    fig = plots.convergence_plot(summary, sl, integrand=INTEGRAND, d=2)
+    ax = fig.axes[0]
+    dotted = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"
+              and len(ln.get_xdata()) == 2]
+    assert len(dotted) == len(CELLS)
+    got = sorted(np.diff(np.log(ln.get_ydata())) / np.diff(np.log(ln.get_xdata()))
+                 for ln in dotted)
+    assert np.allclose(np.ravel(got), [-1.5, -0.5])
+    texts = _legend_texts(fig)
+    row = sl[(sl.sampler == "sobol") & (sl.d == 2)].iloc[0]
+    assert (f"sobol/owen: slope {row.slope:.2f} [{row.ci_low:.2f}, {row.ci_high:.2f}], "
+            "theory -1.50") in texts
+    assert any(t.startswith("theory rate of each cell") for t in texts)
+    # a cell without a theory rate gets no dotted line
+    sl.loc[sl.sampler == "random", "theory_slope"] = np.nan
+    ax = plots.convergence_plot(summary, sl, integrand=INTEGRAND, d=2).axes[0]
+    assert len([ln for ln in ax.get_lines() if ln.get_linestyle() == ":"
+                and len(ln.get_xdata()) == 2]) == 1
+
+
+def test_titles_carry_parameters_and_trials(study):
+    _, summary, slopes = study
+    params = plots.integrand_params({"name": "g", "a": 5.0, "u": 0.5, "dims": [2]})
+    assert params == "a = 5, u = 0.5"
+    fig = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=3, params=params)
+    assert fig.axes[0].get_title() == f"{INTEGRAND} (a = 5, u = 0.5), d = 3, 8 trials"
+    fig = plots.work_precision_plot(summary, integrand=INTEGRAND, d=3, params=params)
+    assert fig.axes[0].get_title() == \
+        f"{INTEGRAND} (a = 5, u = 0.5)\nd = 3, 8 trials: work-precision"
+    assert plots.integrand_params({"name": "w", "expr": "x[0]  *  x[1]", "exact": 0.25}) \
+        == "x[0] * x[1]"
+    assert plots.integrand_params({"name": "s", "strategy": "bsdf",
+                                   "scene": {"point": {}}}) == "strategy bsdf"
+    mixed = summary.copy()
+    mixed.loc[mixed.sampler == "random", "trials"] = 64
+    assert plots.convergence_plot(mixed, slopes, integrand=INTEGRAND, d=2).axes[0] \
+        .get_title().endswith("d = 2, 8–64 trials")
 
 
 def test_legend_omits_nan_interval(study):
@@ -96,12 +161,15 @@ def test_legend_omits_nan_interval(study):
 def test_fit_window_shaded(study):
     trials, summary, _ = study
     slopes = analysis.fit_slopes(trials, n_min=64, n_boot=50)
-    ax = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2).axes[0]
+    fig = plots.convergence_plot(summary, slopes, integrand=INTEGRAND, d=2)
+    ax = fig.axes[0]
     assert len(ax.patches) == 1
+    assert f"fit window N = 64 .. {NS[-1]}" in _legend_texts(fig)
     # full-range window: nothing shaded
     _, _, full = study
-    ax = plots.convergence_plot(summary, full, integrand=INTEGRAND, d=2).axes[0]
-    assert len(ax.patches) == 0
+    fig = plots.convergence_plot(summary, full, integrand=INTEGRAND, d=2)
+    assert len(fig.axes[0].patches) == 0
+    assert not any(t.startswith("fit window") for t in _legend_texts(fig))
 
 
 def test_zero_rmse_row(study, tmp_path):
