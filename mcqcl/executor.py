@@ -32,7 +32,8 @@ from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
 from .errors import McqclError
 from .registry import SAMPLERS, Design
 
-DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (dask[distributed] >= 2024.1), "
+DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
+             "'.[dask]'; dask[distributed] >= 2024.1), "
              "or run without --scheduler (the in-process local executor)")
 
 
