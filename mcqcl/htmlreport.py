@@ -19,11 +19,12 @@ import base64
 import html
 import json
 import math
-import os
 from pathlib import Path
 
 from . import report as rp
+from .analysis import as_flag
 from .check import describe_cell, summary_line, verdicts
+from .store import atomic_write_text
 
 HTML_NAME = "report.html"
 
@@ -41,7 +42,7 @@ def _num(v) -> float:
 
 
 def _anchor(integrand, d) -> str:
-    return f"plots-{rp.plot_stem(integrand)}-d{rp.plot_stem(rp.d_text(d))}"
+    return f"plots-{rp.safe_name(integrand)}-d{rp.safe_name(rp.fmt_d(d))}"
 
 
 def _cell_name(key: tuple, with_estimator: bool) -> str:
@@ -224,8 +225,8 @@ def _accuracy(res: dict) -> str:
     for _, r in acc.iterrows():
         sec = _num(r["seconds_needed"])
         if math.isfinite(sec):
-            g = (rp.plain_text(r["integrand"]), rp.d_text(r["d"]), _num(r["target_rmse"]))
-            real = not rp.flag_value(r.get("extrapolated"))
+            g = (rp.plain_text(r["integrand"]), rp.fmt_d(r["d"]), _num(r["target_rmse"]))
+            real = not as_flag(r.get("extrapolated"))
             cand = measured.setdefault(g, {True: [], False: []})
             cand[real].append((sec, rp.cell_key(r)))
     for g, cand in measured.items():
@@ -236,7 +237,7 @@ def _accuracy(res: dict) -> str:
         for _, r in grp.iterrows():
             k = rp.cell_key(r)
             t, sec, n = _num(r["target_rmse"]), _num(r["seconds_needed"]), _num(r.get("n_needed"))
-            extra = bool(rp.flag_value(r.get("extrapolated")))
+            extra = bool(as_flag(r.get("extrapolated")))
             fastest = best.get((integrand, d, t)) == k
             text = rp.seconds_text(sec) if math.isfinite(sec) else rp.DASH
             rows.append(([
@@ -306,7 +307,7 @@ def _quality(res: dict) -> str:
     for _, r in qs.iterrows():
         k = rp.cell_key(r)
         s, lo, hi = _num(r.get("slope")), _num(r.get("ci_low")), _num(r.get("ci_high"))
-        rows.append(([_td(_e(_cell_name(k, False))), _num_td(r.get("d"), rp.d_text(r.get("d"))),
+        rows.append(([_td(_e(_cell_name(k, False))), _num_td(r.get("d"), rp.fmt_d(r.get("d"))),
                       _td(_e(r.get("metric"))), _num_td(s, rp.slope_text(s)),
                       _td(_e(f"[{rp.slope_text(lo)}, {rp.slope_text(hi)}]")
                           if math.isfinite(lo) else rp.DASH)], ""))
@@ -330,7 +331,7 @@ def _crossover(res: dict) -> str:
             n = _num(r.get("n_crossover"))
             if not math.isfinite(n) and not rp.plain_text(r.get("note")):
                 continue
-            text = rp.n_text(n) + (" *" if math.isfinite(n) and rp.flag_value(
+            text = rp.n_text(n) + (" *" if math.isfinite(n) and as_flag(
                 r.get("extrapolated")) else "")
             rows.append(([_td(_e(integrand)), _num_td(d, d),
                           _td(_e(_cell_name(rp.cell_key(r), res["with_estimator"]))),
@@ -352,7 +353,7 @@ def _plots(res: dict) -> str:
     groups = rp.study_groups([res["slopes"], res["summary"]], study)
     parts = []
     for integrand, d in groups:
-        stem = f"{rp.plot_stem(integrand)}_d{rp.plot_stem(d)}"
+        stem = f"{rp.safe_name(integrand)}_d{rp.safe_name(d)}"
         figs = []
         for kind, what in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds")):
             p = out / "plots" / f"{kind}_{stem}.png"
@@ -548,11 +549,8 @@ def build_html_report(out) -> str:
 def write_html_report(out) -> Path:
     """Write ``<out>/report.html`` atomically; returns its path."""
     out = Path(out)
-    text = build_html_report(out)
     path = out / HTML_NAME
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    atomic_write_text(path, build_html_report(out))
     return path
 
 

@@ -713,16 +713,13 @@ number_text = _g
 slope_text = _slope
 n_text = _n
 seconds_text = _seconds
-flag_value = _flag
 plain_text = _text
 short_text = _short
-d_text = _fmt_d
 cell_key = _cell_key
 status_text = _status_text
 study_groups = _groups
 in_group = _in_group
 in_study_order = _ordered
-plot_stem = _safe_name
 DASH = _DASH
 
 
