@@ -144,10 +144,10 @@ class Cell:
     """The sampler's dimension (an estimator may need more uniforms than d); 0: d."""
     smoothness: str = field(default="smooth", compare=False)
     """The theory class of the function of the uniforms (the resolved integrand's)."""
-    yaml_index: int = field(default=-1, compare=False)
-    """Position in the study file's order (samplers, then integrands, dims, estimators):
-    the index ``mcqcl source --cell`` and ``mcqcl list-cells`` use. The plan order (of
-    trials.csv) groups cells by compiled variant instead."""
+    index: int = field(default=-1, compare=False, hash=False)
+    """The cell's place in YAML order (samplers x integrands x dims x estimators), the
+    index ``mcqcl list-cells`` prints and ``mcqcl source --cell`` takes. The plan order
+    (of trials.csv) groups cells by compiled variant instead."""
 
     @property
     def key(self) -> tuple:
@@ -203,8 +203,8 @@ class Study:
                 **({"metrics": self.metrics} if self.metrics else {})}
 
     def cells_in_yaml_order(self) -> list[Cell]:
-        """The cells in the study file's order (:attr:`Cell.yaml_index`)."""
-        return sorted(self.cells, key=lambda c: c.yaml_index)
+        """The cells in the study file's order (:attr:`Cell.index`)."""
+        return sorted(self.cells, key=lambda c: c.index)
 
 
 def load_study(path: str | Path) -> Study:
@@ -614,7 +614,7 @@ def plan_cells(study: Study) -> list[Cell]:
             raise StudyError(f"integrands {c.integrand!r}: two estimators have the label "
                              f"{c.estimator!r}; give one a 'name'")
         labels[k] = c.estimator
-    cells = [replace(c, yaml_index=i) for i, c in enumerate(cells)]
+    cells = [replace(c, index=i) for i, c in enumerate(cells)]
     # Cells of one compiled variant (sampler, randomize, integrand code, d) are adjacent.
     return sorted(cells, key=lambda c: (c.sampler, c.randomize, c.integrand, c.d,
                                         c.estimator))
