@@ -84,7 +84,8 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
 
 def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: str = "none",
              seed: int = 0, device=None, estimator=None, lanes: int = engine.DEFAULT_LANES,
-             max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1) -> pd.DataFrame:
+             max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1,
+             progress=None) -> pd.DataFrame:
     """Per-trial estimates of an integral at every N of a ladder.
 
     Parameters
@@ -118,6 +119,9 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         ``estimator`` key of the integrand spec.
     lanes, max_blocks_per_launch, local_size :
         Launch geometry; results are bit-identical whatever their values.
+    progress : callable, optional
+        Called after each device launch with the number of samples (points x trials) it
+        evaluated, e.g. ``tqdm.update``; the results do not depend on it.
 
     Returns
     -------
@@ -160,7 +164,7 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         n_pass = design.n
         res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,
                               strata_k=design.k, design_table=design.table,
-                              report_powers=s.extensible, **geometry)
+                              report_powers=s.extensible, progress=progress, **geometry)
         for n_got, sums in res.sums.items():
             if n_got in wanted and n_got not in results:
                 results[n_got] = (f.estimates(sums, n_got),

@@ -184,13 +184,14 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
                log2_blocks: int | None = None, strata_k: int = 0, design_table=None,
                trial_first: int = 0, lanes: int = DEFAULT_LANES,
                max_blocks_per_launch: int = 1 << 14,
-               local_size: int | None = 1) -> BlockSlice:
+               local_size: int | None = 1, progress=None) -> BlockSlice:
     """The block-tree node over blocks [block_first, block_first + 2^log2_blocks) of a
     pass of ``n_total`` points, for trials [trial_first, trial_first + trials).
 
     ``log2_blocks`` None is the whole pass (the tree's root). ``block_first`` must be a
     multiple of 2^log2_blocks and inside the pass. The sums depend only on the blocks,
-    never on the launch geometry.
+    never on the launch geometry. ``progress``, when given, is called after each launch
+    with the samples (points x trials) it evaluated, for a progress bar within a pass.
     """
     require_fp64(dev)
     if n_total < 1:
@@ -249,7 +250,9 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
                    np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
                    table, params, partials, prefix)
             host = np.empty((nt * K, nb, 2))
-            cl.enqueue_copy(queue, host, partials)
+            cl.enqueue_copy(queue, host, partials)   # blocking: the launch is done
+            if progress is not None:
+                progress(nt * min(nb * BLOCK, n_total - b0 * BLOCK))
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[rows], prefix)
                 pre = prefix_host[rows]
@@ -323,18 +326,21 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
              n_total: int, trials: int, seed: int, *, strata_k: int = 0, design_table=None,
              trial_first: int = 0,
              lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
-             local_size: int | None = 1, report_powers: bool = True) -> PassResult:
+             local_size: int | None = 1, report_powers: bool = True,
+             progress=None) -> PassResult:
     """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
 
     Returns the sums at n_total and, when ``report_powers``, at every power of two
     below it that the block tree or block 0's prefix record can give exactly.
     ``local_size`` None leaves the work-group size to the driver, except on CPU devices
     (one work-item per group, see below); the results do not depend on it.
+    ``progress``: as in :func:`run_blocks`.
     """
     whole = run_blocks(dev, sampler, randomize, integrand, d, n_total, trials, seed,
                        strata_k=strata_k, design_table=design_table,
                        trial_first=trial_first, lanes=lanes,
-                       max_blocks_per_launch=max_blocks_per_launch, local_size=local_size)
+                       max_blocks_per_launch=max_blocks_per_launch, local_size=local_size,
+                       progress=progress)
     return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total)
 
 

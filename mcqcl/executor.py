@@ -219,8 +219,19 @@ class LocalExecutor:
         from . import runner
 
         for cell in cells:
-            df = runner.run_cell(cell, seed, self.dev)
-            progress(cell.samples)
+            # The bar counts a cell's samples as planned (requested N): the launches
+            # count theirs up to that total, the rest when the cell is done.
+            counted = 0
+
+            def launched(samples: int, cell=cell) -> None:
+                nonlocal counted
+                step = min(samples, cell.samples - counted)
+                if step > 0:
+                    counted += step
+                    progress(step)
+
+            df = runner.run_cell(cell, seed, self.dev, progress=launched)
+            progress(cell.samples - counted)
             yield cell, df
 
     def close(self) -> None:

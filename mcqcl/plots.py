@@ -449,7 +449,8 @@ def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) 
 
 
 def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
-                      integrand_params: dict | None = None) -> list[Path]:
+                      integrand_params: dict | None = None,
+                      on_plot=None) -> list[Path]:
     """Write the convergence and work-precision plots of every (integrand, d).
 
     Parameters
@@ -463,6 +464,8 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
     integrand_params : dict, optional
         Integrand name -> its parameters' text for the titles
         (:func:`integrand_params` of the study's entries).
+    on_plot : callable, optional
+        Called as ``on_plot(written, total)`` after each file (a progress line).
 
     Returns
     -------
@@ -492,7 +495,11 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title,
                          params=params)
         written.append(p)
+        if on_plot is not None:
+            on_plot(len(written), 2 * len(combos))
         p = outdir / f"work_precision_{stem}.png"
         work_precision_plot(summary, integrand=integrand, d=d, path=p, params=params)
         written.append(p)
+        if on_plot is not None:
+            on_plot(len(written), 2 * len(combos))
     return written

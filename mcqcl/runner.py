@@ -20,6 +20,7 @@ from . import __version__, analysis, api, codegen, estimators, plots
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
 from .executor import make_executor
+from .progress import StudyProgress
 from .store import atomic_csv, atomic_write_text
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
@@ -33,19 +34,12 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def _progress(total_samples: int, total_cells: int, quiet: bool):
-    if quiet:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total_samples, unit="sample", unit_scale=True, file=sys.stderr,
-                desc=f"cells 0/{total_cells}", dynamic_ncols=True, smoothing=0.1)
-
-
-def run_cell(cell: Cell, seed: int, dev) -> pd.DataFrame:
-    """The trials of one cell, as the trials.csv rows."""
+def run_cell(cell: Cell, seed: int, dev, progress=None) -> pd.DataFrame:
+    """The trials of one cell, as the trials.csv rows (``progress``: as in
+    :func:`mcqcl.api.estimate`)."""
     df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
-                      trials=cell.trials, randomize=cell.randomize, seed=seed, device=dev)
+                      trials=cell.trials, randomize=cell.randomize, seed=seed, device=dev,
+                      progress=progress)
     return cell_frame(cell, df)
 
 
@@ -231,7 +225,8 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
     else:
         atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
-    bar = _progress(sum(c.samples for c in todo), len(study.cells), quiet)
+    progress = StudyProgress(quiet)
+    bar = progress.samples_bar(sum(c.samples for c in todo), len(study.cells))
     done = len(study.cells) - len(todo)
     t_start = time.perf_counter()
     try:
@@ -252,16 +247,20 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     executor.close()  # free the workers before the analysis
     trials = combined()
     atomic_csv(out / "trials.csv", trials)
+    progress.phase("fitting slopes")
     results = analyse(out, study, trials)
     if make_plots:
         plots.write_study_plots(results["summary"], results["slopes"], out / "plots",
                                 integrand_params={g["name"]: plots.integrand_params(g)
-                                                  for g in study.integrands})
+                                                  for g in study.integrands},
+                                on_plot=lambda k, total: progress.step("plots", k, total))
     if study.metrics:  # quality.csv, quality_slopes.csv, plots/discrepancy_*.png
         from .metrics import study_quality
 
+        progress.phase("point-set quality")
         dev = getattr(executor, "dev", getattr(executor, "device", None))
         study_quality(study, out, device=dev, make_plots=make_plots)
+    progress.phase("report")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))
     if devices:
@@ -279,4 +278,5 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
             write(out)
         except Exception as exc:
             print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
+    progress.close()
     return out

@@ -88,11 +88,11 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
     calls = {"n": 0}
     real = runner.run_cell
 
-    def flaky(cell, seed, dev):
+    def flaky(cell, seed, dev, **kw):
         calls["n"] += 1
         if calls["n"] == 3:
             raise KeyboardInterrupt
-        return real(cell, seed, dev)
+        return real(cell, seed, dev, **kw)
 
     monkeypatch.setattr(runner, "run_cell", flaky)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet"]) == 130
@@ -103,7 +103,7 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
     assert json.loads((out / "run.json").read_text())["status"] == "running"
 
     ran = []
-    monkeypatch.setattr(runner, "run_cell", lambda c, s, d: ran.append(c) or real(c, s, d))
+    monkeypatch.setattr(runner, "run_cell", lambda c, s, d, **kw: ran.append(c) or real(c, s, d, **kw))
     assert cli.main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 0
     assert len(ran) == 6 - 2
     full = pd.read_csv(out / "trials.csv")

@@ -255,11 +255,11 @@ def test_resume_across_executors(reference, cluster, tmp_path, monkeypatch):
     calls = {"n": 0}
     real = runner.run_cell
 
-    def flaky(cell, seed, dev):
+    def flaky(cell, seed, dev, **kw):
         calls["n"] += 1
         if calls["n"] == 4:
             raise KeyboardInterrupt
-        return real(cell, seed, dev)
+        return real(cell, seed, dev, **kw)
 
     monkeypatch.setattr(runner, "run_cell", flaky)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet",
