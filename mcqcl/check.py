@@ -17,7 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
-from .errors import McqclError
+from .errors import IncompleteRunError, McqclError
 
 
 def check_results(out: str | Path) -> pd.DataFrame:
@@ -30,6 +30,12 @@ def check_results(out: str | Path) -> pd.DataFrame:
     except FileNotFoundError as exc:
         raise McqclError(f"{out}: not a finished mcqcl run ({Path(exc.filename).name} "
                          "missing); run 'mcqcl run STUDY.yaml' first") from None
+    status = run.get("status")
+    if status is not None and status != "complete":
+        raise IncompleteRunError(
+            f"{out}: the run did not complete (run.json status: {status}); its slopes "
+            "are missing or stale. Finish it with 'mcqcl run STUDY.yaml --out "
+            f"{out} --resume'")
     expect = run.get("study", {}).get("expect") or []
     if not expect:
         return pd.DataFrame(columns=["expectation", "condition", "passed"])

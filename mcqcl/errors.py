@@ -51,6 +51,12 @@ class McqclBuildError(McqclError):
     exit_code = EXIT_DEVICE
 
 
+class IncompleteRunError(McqclError):
+    """``check`` on a results directory whose run did not complete."""
+
+    exit_code = EXIT_INCOMPLETE
+
+
 class McqclDeviceError(McqclError):
     """No usable OpenCL device (none found, no fp64, a selector that matches nothing)."""
 

@@ -119,3 +119,17 @@ def test_json_file_and_unwritable_target(finished, tmp_path, capsys):
     blocker.write_text("")
     assert cli.main(["check", str(out), "--json", str(blocker / "x.json")]) == 2
     assert "cannot write" in capsys.readouterr().err
+
+
+def test_check_on_an_incomplete_run_exits_4(finished, tmp_path, capsys):
+    import shutil
+
+    _, out = finished
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    run = json.loads((copy / "run.json").read_text())
+    run["status"] = "running"
+    (copy / "run.json").write_text(json.dumps(run))
+    assert cli.main(["check", str(copy), "--junit", str(tmp_path / "j.xml")]) == 4
+    assert "the run did not complete (run.json status: running)" in capsys.readouterr().err
+    assert not (tmp_path / "j.xml").exists()
