@@ -190,7 +190,7 @@ def _slopes(res: dict) -> str:
                     if math.isfinite(lo) else rp.DASH, lo if math.isfinite(lo) else None,
                     "nowrap"),
                 _num_td(r.get("theory_slope"), rp.slope_text(r.get("theory_slope"))),
-                _td(_e(theory)),
+                _td(_e(theory), None, "theory"),
                 _td(f'<span class="status {"warn" if status not in ("ok", rp.DASH) else ""}">'
                     f"{_e(status)}</span>", status),
                 _td({True: '<span class="badge pass">PASS</span>',
@@ -199,7 +199,7 @@ def _slopes(res: dict) -> str:
                 _num_td(lr.get("n") if lr is not None else math.nan,
                         rp.n_text(lr.get("n")) if lr is not None else rp.DASH),
                 _num_td(rel),
-                _td(_e(rp.short_text(r.get("note"), 140)))],
+                _td(_e(rp.short_text(r.get("note"), 140)), None, "note")],
                 ("fail " if v is False else "") + ("flagged" if flagged else "")))
     note = ("Slope of log RMSE on log N over the fit window with its 95% bootstrap "
             "interval; theory is the rate expected for the cell (RMSE ~ N^p); rel. RMSE "
@@ -437,6 +437,7 @@ table.data tbody tr:nth-child(even){background:#fafbfd}
 table.data tr.fail td{background:var(--failbg)}
 table.data tr.best td{font-weight:600}
 table.data td.nowrap{white-space:nowrap}
+table.data td.theory{min-width:18ch}table.data td.note{min-width:36ch}
 .badge{display:inline-block;padding:0 6px;border-radius:3px;font-weight:600;font-size:12px}
 .badge.pass{background:var(--passbg);color:var(--pass)}
 .badge.fail{background:var(--failbg);color:var(--fail)}
