@@ -759,7 +759,7 @@ PLAIN_MC = ("random", "none", "mc")
 
 
 def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
-                   confidence: float = 0.95):
+                   confidence: float = 0.95, on_group=None):
     """Per (sampler, randomize, estimator) x integrand x d x N: the variance of the
     per-trial estimates and its ratio to plain MC, with a bootstrap interval.
 
@@ -771,6 +771,8 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
     paired where both cells have the same trials (the same seed and trial give both the
     same random numbers, so their estimates are correlated, and pairing keeps that), at a
     fixed seed. Cells of one trial (deterministic point sets) have no variance: NaN.
+    ``on_group(done, total)``, when given, is called before each (integrand, d, N) group
+    and at the end (a progress line); the results do not depend on it.
     """
     import pandas as pd
 
@@ -780,7 +782,10 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
     rng = np.random.default_rng([seed, 0x5a11])
     alpha = (1.0 - confidence) / 2.0
     rows = []
-    for (integrand, d, n), grp in trials.groupby(["integrand", "d", "n"], sort=True):
+    groups = trials.groupby(["integrand", "d", "n"], sort=True)
+    for done, ((integrand, d, n), grp) in enumerate(groups):
+        if on_group is not None:
+            on_group(done, groups.ngroups)
         cells = {k: g.sort_values("trial") for k, g in
                  grp.groupby(["sampler", "randomize", "estimator"], sort=True)}
         for key, g in cells.items():
@@ -822,6 +827,8 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
             rows.append([key[0], key[1], integrand, d, n, key[2], T, var, rmse, sec, eff,
                          "/".join(base_key) if base is not None else "", ratio, lo, hi,
                          eff_ratio])
+    if on_group is not None:
+        on_group(groups.ngroups, groups.ngroups)
     out = pd.DataFrame(rows, columns=VARIANCE_COLUMNS)
     # Only where there is something to compare with.
     return out if (out["baseline"] != "").any() else pd.DataFrame(columns=VARIANCE_COLUMNS)

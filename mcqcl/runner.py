@@ -88,8 +88,11 @@ def _local_slopes(cell, summary: pd.DataFrame) -> str:
             f"to {local[-1]:.2f} at N={int(sel.n.iloc[-1])}")
 
 
-def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    """Write summary.csv, slopes.csv, accuracy_time.csv and plots/ from the trials."""
+def analyse(out: Path, study: Study, trials: pd.DataFrame,
+            progress: StudyProgress | None = None) -> dict[str, pd.DataFrame]:
+    """Write summary.csv, slopes.csv, accuracy_time.csv and plots/ from the trials
+    (``progress``: the phases' lines)."""
+    progress = progress or StudyProgress(quiet=True)
     if "estimator" not in trials.columns:   # cells written before estimators existed
         trials = trials.assign(estimator="mc")
     trials["estimator"] = trials["estimator"].fillna("mc")
@@ -99,7 +102,9 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     summary = analysis.efficiency(analysis.summarize(trials, cell_keys=KEYS))
     slopes = analysis.fit_slopes(trials, n_min=study.fit.get("n_min"),
                                  n_max=study.fit.get("n_max"), seed=study.seed,
-                                 cell_keys=KEYS)
+                                 cell_keys=KEYS,
+                                 on_cell=lambda k, n: progress.step("fitting slopes", k, n))
+    progress.phase("accuracy and crossover tables")
     checks = (analysis.check_expectations(slopes, study.expect) if study.expect
               else pd.DataFrame())
     # The rate theory gives depends on the points' dimension, which an estimator may make
@@ -135,7 +140,9 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame) -> dict[str, pd.DataF
     slopes = slopes.merge(ref, on=KEYS, how="left")
     acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS)
     cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
-    variance = estimators.variance_table(trials, seed=study.seed)
+    variance = estimators.variance_table(
+        trials, seed=study.seed,
+        on_group=lambda k, n: progress.step("variance table", k, n))
     if not variance.empty:
         atomic_csv(out / "variance.csv", variance)
     if not cross.empty:
@@ -247,8 +254,8 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     executor.close()  # free the workers before the analysis
     trials = combined()
     atomic_csv(out / "trials.csv", trials)
-    progress.phase("fitting slopes")
-    results = analyse(out, study, trials)
+    progress.phase("summary")
+    results = analyse(out, study, trials, progress)
     if make_plots:
         plots.write_study_plots(results["summary"], results["slopes"], out / "plots",
                                 integrand_params={g["name"]: plots.integrand_params(g)

@@ -36,7 +36,8 @@ def test_study_phases_on_stderr_and_quiet(dev, tmp_path, capsys):
     captured = capsys.readouterr()
     assert captured.out == ""
     err = captured.err
-    for line in ("mcqcl: fitting slopes ...", "mcqcl: fitting slopes done (",
+    for line in ("mcqcl: fitting slopes ...", "mcqcl: fitting slopes 2/2",
+                 "mcqcl: fitting slopes done (", "mcqcl: variance table 5/5",
                  "mcqcl: plots 2/2", "mcqcl: report done ("):
         assert line in err, err
     assert "cells 2/2" in err and "sample" in err

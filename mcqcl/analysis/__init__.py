@@ -332,6 +332,7 @@ def fit_slopes(
     n_boot: int = 1000,
     seed: int = 0,
     confidence: float = 0.95,
+    on_cell=None,
 ) -> pd.DataFrame:
     """Convergence slope of log(RMSE) on log(N) per cell, with a confidence interval.
 
@@ -351,6 +352,9 @@ def fit_slopes(
         are reproducible and do not depend on the other cells present.
     confidence : float
         Confidence level of the interval, in (0, 1).
+    on_cell : callable, optional
+        Called as ``on_cell(done, total)`` before each cell's fit and once at the end
+        (a progress line); the results do not depend on it.
 
     Returns
     -------
@@ -437,7 +441,9 @@ def fit_slopes(
     # groupby on NaN keys: match by string form to be robust to NaN != NaN
     groups_by_str = {tuple(map(str, k)): v for k, v in groups.items()}
 
-    for key in all_cells:
+    for done, key in enumerate(all_cells):
+        if on_cell is not None:
+            on_cell(done, len(all_cells))
         key = _as_tuple(key) if keys else ()
         sub = groups_by_str.get(tuple(map(str, key)))
         row = dict(zip(keys, key))
@@ -644,6 +650,8 @@ def fit_slopes(
         row["note"] = "; ".join(notes)
         rows.append(row)
 
+    if on_cell is not None:
+        on_cell(len(all_cells), len(all_cells))
     out = pd.DataFrame(rows, columns=out_cols)
     out["heavy_tail"] = out["heavy_tail"].astype("boolean")
     return out
