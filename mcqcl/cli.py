@@ -13,7 +13,17 @@ def _cmd_run(args) -> int:
     from .config import load_study
     from .runner import run_study
 
-    study = load_study(args.study)  # validates before anything is written
+    from .progress import StudyProgress
+
+    planning = StudyProgress(args.quiet)
+    # validates before anything is written (designs of the rules, scene references)
+    planning.phase("planning the study")
+    try:
+        study = load_study(args.study)
+    except BaseException:
+        planning.abandon()
+        raise
+    planning.close()
     out = run_study(study, args.out, device=args.device, resume=args.resume,
                     quiet=args.quiet, scheduler=args.scheduler)
     from .check import check_results, format_checks

@@ -88,5 +88,11 @@ class StudyProgress:
         if not self.quiet:
             self._finish()
 
+    def abandon(self) -> None:
+        """End the open phase without calling it done (an error follows)."""
+        if not self.quiet and self._open_line:
+            self._write("")
+        self._phase, self._open_line = None, False
+
 
 __all__ = ["StudyProgress", "LOG_INTERVAL"]

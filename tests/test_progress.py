@@ -74,3 +74,16 @@ def test_quiet_progress_writes_nothing():
     p.step("plots", 1, 2)
     p.close()
     assert stream.getvalue() == ""
+
+
+def test_abandoned_phase_ends_its_line():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Tty()
+    p = StudyProgress(stream=stream)
+    p.phase("planning the study")
+    p.abandon()
+    p.close()
+    assert stream.getvalue() == "mcqcl: planning the study ...\n"
