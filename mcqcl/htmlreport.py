@@ -192,7 +192,7 @@ def _slopes(res: dict) -> str:
                 _num_td(r.get("theory_slope"), rp.slope_text(r.get("theory_slope"))),
                 _td(_e(theory), None, "theory"),
                 _td(f'<span class="status {"warn" if status not in ("ok", rp.DASH) else ""}">'
-                    f"{_e(status)}</span>", status),
+                    f"{_e(status)}</span>", status, "status"),
                 _td({True: '<span class="badge pass">PASS</span>',
                      False: '<span class="badge fail">FAIL</span>'}.get(v, ""),
                     {True: "PASS", False: "FAIL"}.get(v, "")),
@@ -437,7 +437,8 @@ table.data tbody tr:nth-child(even){background:#fafbfd}
 table.data tr.fail td{background:var(--failbg)}
 table.data tr.best td{font-weight:600}
 table.data td.nowrap{white-space:nowrap}
-table.data td.theory{min-width:18ch}table.data td.note{min-width:36ch}
+table.data td.theory{min-width:15ch}table.data td.note{min-width:24ch}
+table.data td.status{min-width:13ch}
 .badge{display:inline-block;padding:0 6px;border-radius:3px;font-weight:600;font-size:12px}
 .badge.pass{background:var(--passbg);color:var(--pass)}
 .badge.fail{background:var(--failbg);color:var(--fail)}
