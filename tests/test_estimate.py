@@ -1,5 +1,6 @@
 """The fused estimator against NumPy oracles and statistics: per-point integrand values,
-unbiased means, the N ladder, bit-identical results under any launch geometry."""
+unbiased means, the N ladder. (Estimate = mean of the points and bit-identical results
+under any launch geometry, for every catalogue pair: test_conformance.py.)"""
 import numpy as np
 import pandas as pd
 import pytest
@@ -9,8 +10,6 @@ from mcqcl import genz
 from mcqcl.errors import McqclError
 
 FAMILIES = list(genz.FAMILIES)
-RANDOMIZED = [("random", "none"), ("jittered", "none"), ("halton", "permute_digits"),
-              ("sobol", "shift"), ("sobol", "owen")]
 
 
 def _spec(name, d):
@@ -33,34 +32,17 @@ def test_kernel_integrand_equals_numpy_oracle(dev, family, d):
                                rtol=1e-13, atol=1e-300)
 
 
-@pytest.mark.parametrize("sampler,randomize", [("sobol", "owen"), ("halton", "none"),
-                                                ("random", "none")])
-def test_estimate_equals_mean_of_points(dev, sampler, randomize):
-    spec = _spec("genz_gaussian", 3)
-    ns = [1, 2, 16, 4096, 8192, 3 * 4096 + 5, 32768]
-    df = mcqcl.estimate(spec, sampler, d=3, n=ns, trials=2, randomize=randomize, seed=8,
-                        device=dev)
-    a, u = genz.broadcast_params("genz_gaussian", 3, spec["a"], spec["u"])
-    for t in range(2):
-        x = mcqcl.points(sampler, max(ns), 3, randomize=randomize, seed=8, trial=t,
-                         device=dev)
-        f = genz.evaluate("genz_gaussian", x, a, u)
-        for n in ns:
-            got = df[(df.n == n) & (df.trial == t)].estimate.item()
-            assert got == pytest.approx(np.sum(f[:n]) / n, rel=1e-14)
-
-
-@pytest.mark.parametrize("sampler,randomize", RANDOMIZED)
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("d", [2, 8])
-def test_mean_over_trials_is_unbiased(dev, sampler, randomize, family, d):
-    n = 4096 if sampler != "jittered" else (64 if d == 2 else 256)
-    trials = 32
+def test_mean_over_trials_is_unbiased(dev, family, d):
+    """Every family's kernel mean agrees with its exact integral under plain Monte Carlo.
+    (Every random sampler's unbiasedness: test_conformance.py.)"""
+    n, trials = 4096, 32
     # Moderate parameters: with the default a = 5 the corner peak in d = 8 has integral
     # ~4e-11 against a peak of 1, and 32 x 4096 samples give a skewed, heavy-tailed
     # replicate distribution whose sample standard error is itself unreliable.
-    df = mcqcl.estimate(_spec(family, d), sampler, d=d, n=n, trials=trials,
-                        randomize=randomize, seed=2026, device=dev)
+    df = mcqcl.estimate(_spec(family, d), "random", d=d, n=n, trials=trials, seed=2026,
+                        device=dev)
     est = df.estimate.to_numpy()
     se = est.std(ddof=1) / np.sqrt(trials)
     exact = df.exact.iloc[0]
@@ -85,23 +67,6 @@ def test_sobol_owen_beats_monte_carlo_on_smooth_integrand(dev):
     df = mcqcl.estimate({"name": "genz_gaussian", "a": 2.0}, "sobol", d=2, n=ns,
                         trials=32, randomize="owen", seed=1, device=dev)
     assert fit_slopes(df).iloc[0].slope < -1.2
-
-
-@pytest.mark.parametrize("sampler,randomize", [("sobol", "owen"), ("sobol", "shift"),
-                                                ("halton", "permute_digits"),
-                                                ("random", "none")])
-def test_bit_identical_under_any_launch_geometry(dev, sampler, randomize):
-    spec = {"name": "genz_oscillatory", "a": 1.5, "u": 0.2}
-    ns = [2**k for k in range(0, 18)] + [3 * 4096 + 17]
-    base = mcqcl.estimate(spec, sampler, d=5, n=ns, trials=3, randomize=randomize, seed=5,
-                          device=dev)
-    for geometry in [dict(lanes=1), dict(lanes=4, local_size=4),
-                     dict(lanes=16, max_blocks_per_launch=4), dict(max_blocks_per_launch=1),
-                     dict(local_size=None)]:
-        other = mcqcl.estimate(spec, sampler, d=5, n=ns, trials=3, randomize=randomize,
-                               seed=5, device=dev, **geometry)
-        np.testing.assert_array_equal(base.estimate.to_numpy(), other.estimate.to_numpy(),
-                                      err_msg=str(geometry))
 
 
 def test_ladder_is_prefix_consistent(dev):

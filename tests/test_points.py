@@ -23,16 +23,6 @@ def test_halton_equals_scipy(dev, d, n):
     np.testing.assert_array_equal(ours, ref)
 
 
-@pytest.mark.parametrize("sampler,randomize", [("sobol", "none"), ("sobol", "owen"),
-                                                ("sobol", "shift"), ("halton", "none"),
-                                                ("halton", "permute_digits"), ("random", "none")])
-def test_start_continues_the_sequence(dev, sampler, randomize):
-    full = mcqcl.points(sampler, 300, 5, randomize=randomize, seed=7, trial=3, device=dev)
-    tail = mcqcl.points(sampler, 100, 5, randomize=randomize, seed=7, trial=3, start=200,
-                        device=dev)
-    np.testing.assert_array_equal(full[200:], tail)
-
-
 def test_sobol_far_indices_match_scipy_fast_forward(dev):
     start = 2**29 + 12345
     ours = mcqcl.points("sobol", 64, 3, start=start, device=dev)
@@ -66,17 +56,6 @@ def test_sobol_prefixes_are_0_m_2_nets(dev, randomize):
                            device=dev)
         for m in range(13):
             assert _is_net(pts[: 1 << m], m), (randomize, trial, m)
-
-
-def test_owen_scrambling_is_random_and_uniform(dev):
-    a = mcqcl.points("sobol", 1024, 4, randomize="owen", seed=1, trial=0, device=dev)
-    b = mcqcl.points("sobol", 1024, 4, randomize="owen", seed=1, trial=1, device=dev)
-    assert not np.array_equal(a, b)
-    # The first point of a scrambled net is uniform: over many trials, KS against U(0,1).
-    firsts = np.array([mcqcl.points("sobol", 1, 4, randomize="owen", seed=5, trial=t,
-                                    device=dev)[0] for t in range(200)])
-    for j in range(4):
-        assert stats.kstest(firsts[:, j], "uniform").pvalue > 1e-3
 
 
 def test_halton_permute_digits_keeps_van_der_corput_strata(dev):
@@ -113,17 +92,6 @@ def test_random_is_uniform_and_independent(dev):
     assert np.abs(c - np.eye(3)).max() < 0.05
     other = mcqcl.points("random", 10, 3, seed=9, trial=1, device=dev)
     assert not np.array_equal(pts[:10], other)
-
-
-@pytest.mark.parametrize("sampler,randomize", [("sobol", "owen"), ("sobol", "shift"),
-                                                ("halton", "permute_digits"),
-                                                ("random", "none"), ("sobol", "none"),
-                                                ("halton", "none")])
-def test_points_stay_below_one(dev, sampler, randomize):
-    for trial in range(8):
-        pts = mcqcl.points(sampler, 4096, 6, randomize=randomize, seed=trial, trial=trial,
-                           device=dev)
-        assert pts.min() >= 0.0 and pts.max() < 1.0
 
 
 def test_empty_and_invalid_requests(dev):

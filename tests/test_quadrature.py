@@ -1,11 +1,13 @@
 """Tensor quadrature on the device: exactness to each rule's degree in 1-D and 3-D,
-the O(N^-r/s) slopes of trapezoid and Simpson, and the design mapping of N."""
+the O(N^-r/s) slopes of trapezoid and Simpson, the points as the tensor grid of the
+host rule's nodes, and the design mapping of N."""
 import numpy as np
 import pytest
 
 import mcqcl
 from mcqcl.analysis import fit_slopes
 from mcqcl.quadrature import RULES
+from mcqcl.registry import SAMPLERS
 
 
 def monomial(powers):
@@ -30,19 +32,18 @@ def test_exact_on_polynomials_1d_and_3d(dev, name):
     assert abs(df.error.item()) > 1e-15
 
 
-def test_device_rule_equals_host_rule(dev):
-    from mcqcl import genz
-
-    spec = {"name": "genz_oscillatory", "a": [1.0, 2.0], "u": [0.2, 0.4]}
-    x, w = RULES["simpson"].sizes(8)
-    df = mcqcl.estimate(spec, "simpson", d=2, n=81, device=dev)
-    a, u = genz.broadcast_params("genz_oscillatory", 2, spec["a"], spec["u"])
-    xx = np.stack(np.meshgrid(x, x, indexing="xy"), axis=-1).reshape(-1, 2)
-    ww = np.outer(w, w).ravel()
-    assert df.estimate.item() == pytest.approx(np.dot(ww, genz.evaluate(
-        "genz_oscillatory", xx, a, u)), rel=1e-14)
-    pts = mcqcl.points("simpson", 81, 2, device=dev)
-    np.testing.assert_array_equal(pts, xx)
+@pytest.mark.parametrize("name", [n for n, s in SAMPLERS.items() if s.weighted])
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_points_are_the_tensor_grid_of_the_nodes(dev, name, d):
+    """Point i = sum_j i_j k^j (dimension 0 fastest) has coordinates node[i_j] of the
+    host rule, bit for bit (the conformance suite's pin for every tensor rule)."""
+    for n in (1, 50, 1000):
+        design = SAMPLERS[name].design(n, d)
+        x, _ = RULES[name].sizes(design.size)
+        assert len(x) == design.k
+        i = np.arange(design.n)
+        ref = np.stack([x[(i // design.k**j) % design.k] for j in range(d)], axis=1)
+        np.testing.assert_array_equal(mcqcl.points(name, design.n, d, device=dev), ref)
 
 
 # Windows: errors stay above 1e-11 (far from rounding) and the grids are past their
@@ -73,14 +74,6 @@ def test_gauss_converges_geometrically(dev):
     err = df.error.abs().to_numpy()
     local = np.diff(np.log(err)) / np.diff(np.log(df.n.to_numpy()))
     assert np.all(np.diff(local) < 0) and local[-1] < -5
-
-
-def test_midpoint_shift_is_unbiased(dev):
-    df = mcqcl.estimate({"name": "genz_product_peak", "a": 3.0}, "midpoint", d=2, n=64,
-                        trials=64, randomize="shift", seed=3, device=dev)
-    est = df.estimate.to_numpy()
-    assert est.std() > 0
-    assert abs(est.mean() - df.exact.iloc[0]) < 4 * est.std(ddof=1) / 8
 
 
 def test_requested_n_maps_to_reachable_sizes(dev):

@@ -4,19 +4,19 @@ lms, faure, owen (base b), shift and shift_baker.
 
 Exact things are pinned exactly (formulas with NumPy oracles in exact integer
 arithmetic; the per-trial randomization parameters through a Python copy of the
-kernel's hash), structure by counting (strata, elementary intervals), the rest by
-statistics at fixed seeds; estimates against the points they average and across lane
-widths, bit for bit."""
+kernel's hash), structure by counting (strata, elementary intervals). The checks every
+(sampler, randomize) pair shares (bounds, continuation, trials and seeds, uniformity and
+unbiasedness, estimate = mean of the points, lane and slice identity, stream = direct
+formula) are in test_conformance.py."""
 import numpy as np
 import pyopencl as cl
 import pytest
-from scipy import stats
 from scipy.stats import qmc
 
 import mcqcl
-from mcqcl import codegen, genz, tables
+from mcqcl import codegen, tables
 from mcqcl.errors import McqclError
-from mcqcl.registry import RANDOMIZATIONS, SAMPLERS, cmj_columns
+from mcqcl.registry import SAMPLERS, cmj_columns
 
 M64 = (1 << 64) - 1
 
@@ -109,36 +109,6 @@ def _one_per_row(x: np.ndarray, n: int, grid: bool = False) -> bool:
     return np.array_equal(np.sort(k.astype(np.int64)), np.arange(n))
 
 
-# ---- the catalogue -----------------------------------------------------------------------
-NEW_RANDOMIZED = [("latin_hypercube", "none"), ("multi_jittered", "none"),
-                  ("hammersley", "shift"), ("hammersley", "permute_digits"),
-                  ("hammersley", "owen"), ("halton", "owen"), ("halton", "shift"),
-                  ("sobol", "lms"), ("lattice", "shift"), ("lattice", "shift_baker")]
-NEW_DETERMINISTIC = [("hammersley", "none"), ("hammersley", "faure"), ("halton", "faure"),
-                     ("lattice", "none")]
-
-
-def test_every_pair_works_or_is_refused_clearly(dev):
-    for name, s in SAMPLERS.items():
-        for rnd in RANDOMIZATIONS:
-            n = s.design(16, 2).n if s.grid else 16
-            if rnd in s.randomizations:
-                pts = mcqcl.points(name, n, 2, randomize=rnd, seed=1, device=dev)
-                assert pts.shape == (n, 2) and (pts >= 0).all()
-                assert s.weighted or (pts < 1).all()   # closed rules have nodes at 1
-            else:
-                with pytest.raises(McqclError, match=f"{rnd!r} is not available for "
-                                   f"{name!r}; choose one of {', '.join(s.randomizations)}"):
-                    mcqcl.points(name, n, 2, randomize=rnd, device=dev)
-
-
-def test_faure_is_deterministic_and_flagged(dev):
-    assert not RANDOMIZATIONS["faure"].random
-    a = mcqcl.points("halton", 64, 4, randomize="faure", seed=1, trial=0, device=dev)
-    b = mcqcl.points("halton", 64, 4, randomize="faure", seed=2, trial=5, device=dev)
-    np.testing.assert_array_equal(a, b)
-
-
 # ---- Latin hypercube and multi-jittered ------------------------------------------------------
 @pytest.mark.parametrize("n", [1, 2, 7, 64, 1000, 4099])
 @pytest.mark.parametrize("d", [1, 3, 8])
@@ -204,6 +174,16 @@ def test_hammersley_shift_equals_formula(dev):
     for j in range(1, d):
         ref[:, j] = _cp_shift(halton[:, j - 1], _unit53(_hash4(seed, trial, j - 1, 5)))
     np.testing.assert_array_equal(pts, ref)
+
+
+def test_hammersley_faure_equals_formula(dev):
+    n, d = 600, 5
+    pts = mcqcl.points("hammersley", n, d, randomize="faure", device=dev)
+    np.testing.assert_array_equal(pts[:, 0], np.arange(n) / n)
+    for j, b in zip(range(1, d), tables.first_primes(d - 1)):
+        sigma = _faure(int(b))
+        ref = [_halton_digits(i, int(b), sigma.__getitem__) for i in range(n)]
+        np.testing.assert_array_equal(pts[:, j], ref, err_msg=f"dimension {j}")
 
 
 @pytest.mark.parametrize("randomize", ["permute_digits", "owen", "faure", "shift"])
@@ -372,147 +352,3 @@ def test_lattice_vector_provenance():
                                245333, 283199, 408519, 391023]
     with pytest.raises(McqclError, match="d <= 3600"):
         SAMPLERS["lattice"].check_d(3601)
-
-
-# ---- uniformity -------------------------------------------------------------------------------
-@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED)
-def test_first_point_is_uniform_over_trials(dev, sampler, randomize):
-    n = 16 if SAMPLERS[sampler].grid else 1
-    d = 3
-    firsts = np.array([mcqcl.points(sampler, n, d, randomize=randomize, seed=5, trial=t,
-                                    device=dev)[0] for t in range(300)])
-    for j in range(d):
-        assert stats.kstest(firsts[:, j], "uniform").pvalue > 1e-3, j
-
-
-# ---- estimates -------------------------------------------------------------------------------
-def _spec(name, d):
-    a = list(np.linspace(1.0, 3.0, d))
-    u = list(np.linspace(0.3, 0.7, d))
-    return {"name": name, "a": a, "u": u}
-
-
-@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED)
-@pytest.mark.parametrize("family", ["genz_gaussian", "genz_oscillatory"])
-@pytest.mark.parametrize("d", [2, 8])
-def test_mean_over_trials_is_unbiased(dev, sampler, randomize, family, d):
-    trials = 32
-    df = mcqcl.estimate(_spec(family, d), sampler, d=d, n=1024, trials=trials,
-                        randomize=randomize, seed=2026, device=dev)
-    est = df.estimate.to_numpy()
-    se = est.std(ddof=1) / np.sqrt(trials)
-    exact = df.exact.iloc[0]
-    assert abs(est.mean() - exact) <= 4 * se + 1e-15 * abs(exact), (est.mean(), exact, se)
-
-
-@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED + NEW_DETERMINISTIC)
-def test_estimate_equals_mean_of_points(dev, sampler, randomize):
-    spec = _spec("genz_gaussian", 5)
-    a, u = genz.broadcast_params("genz_gaussian", 5, spec["a"], spec["u"])
-    grid = SAMPLERS[sampler].grid
-    ns = [3 * 4096 + 5] if grid else [1, 16, 4096, 3 * 4096 + 5, 32768]
-    trials = 1 if randomize in ("none", "faure") and not SAMPLERS[sampler].always_random else 2
-    for n in ns if grid else [ns]:
-        df = mcqcl.estimate(spec, sampler, d=5, n=n, trials=trials, randomize=randomize,
-                            seed=8, device=dev)
-        for t in range(trials):
-            top = n if grid else max(ns)
-            x = mcqcl.points(sampler, top, 5, randomize=randomize, seed=8, trial=t,
-                             device=dev)
-            f = genz.evaluate("genz_gaussian", x, a, u)
-            for m in ([n] if grid else ns):
-                got = df[(df.n == m) & (df.trial == t)].estimate.item()
-                assert got == pytest.approx(np.sum(f[:m]) / m, rel=1e-13), (m, t)
-
-
-@pytest.mark.parametrize("sampler,randomize", NEW_RANDOMIZED + NEW_DETERMINISTIC)
-def test_bit_identical_across_lane_widths(dev, sampler, randomize):
-    spec = {"name": "genz_oscillatory", "a": 1.5, "u": 0.2}
-    if SAMPLERS[sampler].grid:
-        ns = [3 * 4096 + 17]
-    else:
-        ns = [2**k for k in range(0, 16)] + [3 * 4096 + 17]
-    runs = [mcqcl.estimate(spec, sampler, d=5, n=ns, trials=3, randomize=randomize, seed=5,
-                           device=dev, lanes=lanes).estimate.to_numpy()
-            for lanes in (1, 4, 16)]
-    np.testing.assert_array_equal(runs[0], runs[1])
-    np.testing.assert_array_equal(runs[0], runs[2])
-
-
-# ---- streams against the direct formulas, bit for bit -------------------------------------------
-_PROBE = """
-__kernel void mcq_stream_probe(const ulong first_block, const uint steps, const uint trial,
-                               const ulong seed, const ulong set_n, const ulong strata_k,
-                               __global const ulong *table, __global double *out)
-{
-    mcq_ctx ctx;
-    ctx.seed = seed; ctx.trial = trial; ctx.d = MCQ_D; ctx.n = set_n; ctx.k = strata_k;
-    ctx.table = table;
-    const mcq_ulong i0 = (first_block + MCQ_LANE_IOTA) << MCQ_LOG2_BLOCK;
-    mcq_stream st;
-    mcq_stream_begin(&st, i0, &ctx);
-    for (uint k = 0; k < steps; ++k) {
-        mcq_real x[MCQ_D];
-        mcq_stream_point(&st, i0 + k, x, &ctx);
-        for (uint j = 0; j < MCQ_D; ++j) {
-            double xl[MCQ_W];
-#if MCQ_W == 1
-            xl[0] = x[j];
-#else
-            MCQ_CAT(vstore, MCQ_W)(x[j], 0, xl);
-#endif
-            for (uint l = 0; l < MCQ_W; ++l) out[((size_t)l * steps + k) * MCQ_D + j] = xl[l];
-        }
-        mcq_stream_next(&st, k + 1, &ctx);
-    }
-}
-"""
-
-
-def _stream(dev, sampler, randomize, d, lanes, first_block, seed, trial, set_n=0, k=0):
-    s = SAMPLERS[sampler]
-    variant = codegen.Variant("estimate", sampler, randomize, d, lanes)
-    seen: set = set()
-    src = "".join(f"#define {a} {b}\n" for a, b in variant.defines().items())
-    src += codegen.expand("mcq_common.h", seen) + codegen.expand(s.header, seen) + _PROBE
-    prg = dev.program(("test_samplers_stream", variant, codegen.kernels_version()), src,
-                      codegen.BUILD_OPTIONS)
-    steps = 1 << codegen.LOG2_BLOCK
-    mf = cl.mem_flags
-    table = s.table(d) if s.table is not None else np.zeros(1, dtype=np.uint64)
-    tb = cl.Buffer(dev.context, mf.READ_ONLY | mf.COPY_HOST_PTR,
-                   hostbuf=np.ascontiguousarray(table, dtype=np.uint64))
-    ob = cl.Buffer(dev.context, mf.WRITE_ONLY, size=lanes * steps * d * 8)
-    cl.Kernel(prg, "mcq_stream_probe")(dev.queue, (1,), (1,), np.uint64(first_block),
-                                       np.uint32(steps), np.uint32(trial), np.uint64(seed),
-                                       np.uint64(set_n), np.uint64(k), tb, ob)
-    out = np.empty((lanes, steps, d))
-    cl.enqueue_copy(dev.queue, out, ob)
-    return out
-
-
-@pytest.mark.parametrize("sampler,randomize", [("lattice", "none"), ("lattice", "shift"),
-                                                ("lattice", "shift_baker"), ("sobol", "lms"),
-                                                ("halton", "faure"), ("halton", "shift"),
-                                                ("halton", "owen")])
-@pytest.mark.parametrize("d,lanes", [(8, 16), (3, 1), (40, 4)])
-def test_extensible_streams_equal_direct_formula(dev, sampler, randomize, d, lanes):
-    for first_block in [0, 77, (2**32 >> 12) - 1, (2**53 >> 12) - 2, (2**60 >> 12) + 7]:
-        got = _stream(dev, sampler, randomize, d, lanes, first_block, 11, 3)
-        for lane in range(lanes):
-            ref = mcqcl.points(sampler, got.shape[1], d, randomize=randomize, seed=11,
-                               trial=3, start=(first_block + lane) << codegen.LOG2_BLOCK,
-                               device=dev)
-            np.testing.assert_array_equal(got[lane], ref, err_msg=f"block {first_block + lane}")
-
-
-@pytest.mark.parametrize("sampler,randomize", [("hammersley", r) for r in
-                                                SAMPLERS["hammersley"].randomizations]
-                         + [("latin_hypercube", "none"), ("multi_jittered", "none")])
-@pytest.mark.parametrize("d,lanes", [(8, 16), (3, 1), (5, 4)])
-def test_design_streams_equal_direct_formula(dev, sampler, randomize, d, lanes):
-    n = lanes * 4096
-    design = SAMPLERS[sampler].design(n, d)
-    got = _stream(dev, sampler, randomize, d, lanes, 0, 11, 3, design.n, design.k)
-    ref = mcqcl.points(sampler, n, d, randomize=randomize, seed=11, trial=3, device=dev)
-    np.testing.assert_array_equal(got.reshape(n, d), ref)

@@ -47,18 +47,6 @@ def test_constant_integrand_exact_for_every_sampler(dev, n):
 
 
 # ---- conversion to [0, 1) -----------------------------------------------------------------
-@pytest.mark.parametrize("name", [n for n, s in SAMPLERS.items() if not s.weighted])
-def test_no_sampler_returns_one(dev, name):
-    s = SAMPLERS[name]
-    for rnd in s.randomizations:
-        n = s.design(4096, 2).n if s.grid else 4096
-        for trial in range(4):
-            for start in ([0] if s.grid else [0, 2**32 - 7, 2**53 - 1000, 2**62]):
-                pts = mcqcl.points(name, n, 2, randomize=rnd, seed=trial, trial=trial,
-                                   start=start, device=dev)
-                assert pts.max() < 1.0 and pts.min() >= 0.0, (name, rnd, start)
-
-
 def test_sobol_top_digits_clamp_below_one(dev):
     """Digits all ones (shift/scramble can produce them) map to 1 - 2^-53, not 1."""
     pts = mcqcl.points("sobol", 1 << 14, 8, randomize="owen", seed=123, device=dev)
