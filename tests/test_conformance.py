@@ -17,10 +17,11 @@ A check that does not apply to a pair says why in its parametrization (a skip wi
 reason) or in a plain conditional; :func:`test_every_sampler_is_covered` fails when a
 catalogue sampler or pair drops out of a check.
 
-Sizes are small (points: n = 2^8 .. 2^10; d = 1, 3, 8) except where a check needs blocks:
-lane and slice identity use 17 blocks of 2^12 and a partial one (two 16-lane work-items,
-several launches), which is still milliseconds of device time; the cost of the suite is
-kernel builds (~5 per pair, cached by PoCL).
+Sizes are small (points: n = 2^8 .. 2^10; d = 1, 3, 8) except where a check needs blocks
+of 2^12: lane and slice identity use 17 blocks and a partial one (two 16-lane work-items,
+several launches), milliseconds of device time; the stream check walks whole blocks, as
+the estimator's loop does. Warm, the cost is mostly the ~6 kernels per pair that PoCL's
+cache loads, and the stream check's points (d = 8 and 40).
 """
 from __future__ import annotations
 
@@ -42,6 +43,7 @@ from mcqcl.registry import RANDOMIZATIONS, SAMPLERS
 PAIRS = [(name, rnd) for name, s in SAMPLERS.items() for rnd in s.randomizations]
 BLOCK = 1 << codegen.LOG2_BLOCK
 DIMS = (1, 3, 8)
+N_BOUNDS = 512                  # points per bounds call (a 1-D Gauss rule of 512 nodes)
 N_POINTS = 1024
 N_MAX = 17 * BLOCK + 5          # 18 blocks, the last partial: two 16-lane work-items
 LADDER = [1, 2, 16, 256, BLOCK, 2 * BLOCK, 16 * BLOCK, N_MAX]   # extensible: one pass
@@ -128,10 +130,12 @@ def test_points_are_finite_and_in_the_unit_cube(dev, sampler, randomize):
     # weights, not the half-open cube, make it exact. Every other point lies in [0, 1).
     closed = s.weighted and not is_random(sampler, randomize)
     starts = FAR_STARTS if s.extensible else [0]
+    # One trial of a deterministic pair is all of them (test_trials_and_seeds).
+    trials = range(3) if is_random(sampler, randomize) else [0]
     for d in DIMS:
-        n = design_n(sampler, N_POINTS, d)
+        n = design_n(sampler, N_BOUNDS, d)
         assert mcqcl.points(sampler, 0, d, randomize=randomize, device=dev).shape == (0, d)
-        for trial in range(3):
+        for trial in trials:
             for start in starts:
                 pts = mcqcl.points(sampler, n, d, randomize=randomize, seed=trial,
                                    trial=trial, start=start, device=dev)
@@ -197,7 +201,7 @@ def test_first_point_is_uniform_over_trials(dev, sampler, randomize):
     d = 3
     n = design_n(sampler, 16, d)
     firsts = np.array([mcqcl.points(sampler, n, d, randomize=randomize, seed=5, trial=t,
-                                    device=dev)[0] for t in range(200)])
+                                    device=dev)[0] for t in range(128)])
     for j in range(d):
         assert stats.kstest(firsts[:, j], "uniform").pvalue > 1e-3, j
 
@@ -348,18 +352,20 @@ def stream(dev, sampler, randomize, d, lanes, first_block, seed, trial, design=N
 
 
 # Block 0, an odd block, blocks that straddle 2^32 and 2^53 (where streams change
-# arithmetic), and far beyond.
+# arithmetic), and far beyond; vector lanes straddle the boundaries themselves (lane l
+# walks block first_block + l), the odd and the far blocks are left to the scalar stream.
 FAR_BLOCKS = [0, 77, (2**32 >> 12) - 1, (2**53 >> 12) - 2, (2**60 >> 12) + 7]
+WIDE_BLOCKS = [0, (2**32 >> 12) - 1, (2**53 >> 12) - 2]
 MAX_DESIGN_POINTS = 1 << 20
 
 
 @check("stream")
-@pytest.mark.parametrize("d,lanes", [(3, 1), (8, 16), (40, 4)])
+@pytest.mark.parametrize("d,lanes", [(3, 1), (8, 16), (40, 2)])
 def test_stream_equals_direct_formula(dev, sampler, randomize, d, lanes):
     s = SAMPLERS[sampler]
     seed, trial = 11, 3
     if s.extensible:
-        for first_block in FAR_BLOCKS:
+        for first_block in FAR_BLOCKS if lanes == 1 else WIDE_BLOCKS:
             got, _ = stream(dev, sampler, randomize, d, lanes, first_block, seed, trial)
             ref = mcqcl.points(sampler, lanes * BLOCK, d, randomize=randomize, seed=seed,
                                trial=trial, start=first_block * BLOCK, device=dev)

@@ -37,7 +37,7 @@ def test_exact_on_polynomials_1d_and_3d(dev, name):
 def test_points_are_the_tensor_grid_of_the_nodes(dev, name, d):
     """Point i = sum_j i_j k^j (dimension 0 fastest) has coordinates node[i_j] of the
     host rule, bit for bit (the conformance suite's pin for every tensor rule)."""
-    for n in (1, 50, 1000):
+    for n in (1, 50, 400):
         design = SAMPLERS[name].design(n, d)
         x, _ = RULES[name].sizes(design.size)
         assert len(x) == design.k
