@@ -3,6 +3,8 @@ model): every (sampler, randomize) pair of :data:`mcqcl.registry.SAMPLERS` goes 
 the same checks, so a new catalogue entry is covered the moment it is registered.
 
 - bounds: points are finite and in [0, 1) (a closed quadrature rule's nodes in [0, 1]);
+  randomizations a sampler lacks are refused by name; ``max_d`` works and max_d + 1 is
+  refused by points and estimate;
 - start offset = continuation (extensible samplers); a fixed-size design refuses start > 0;
 - deterministic pairs give the same points for every seed and trial, random pairs differ
   (in every dimension) across trials and across seeds;
@@ -154,6 +156,19 @@ def test_unavailable_randomizations_are_refused_clearly(dev, sampler, randomize)
             with pytest.raises(McqclError, match=f"{other!r} is not available for "
                                f"{sampler!r}; choose one of {', '.join(s.randomizations)}"):
                 mcqcl.points(sampler, n, 2, randomize=other, device=dev)
+
+
+@check("max_d", lambda s, rnd: None if s.max_d else "no dimension limit in the catalogue")
+def test_dimension_limit(dev, sampler, randomize):
+    s = SAMPLERS[sampler]
+    n = design_n(sampler, 4, s.max_d)
+    pts = mcqcl.points(sampler, n, s.max_d, randomize=randomize, seed=1, trial=1, device=dev)
+    assert np.isfinite(pts).all() and pts.min() >= 0.0 and pts.max() < 1.0
+    with pytest.raises(McqclError, match=f"d <= {s.max_d}, got {s.max_d + 1}"):
+        mcqcl.points(sampler, n, s.max_d + 1, randomize=randomize, device=dev)
+    with pytest.raises(McqclError, match=f"d <= {s.max_d}, got {s.max_d + 1}"):
+        mcqcl.estimate(_spec(1) | {"a": 1.0, "u": 0.5}, sampler, d=s.max_d + 1, n=4,
+                       randomize=randomize, device=dev)
 
 
 # ---- start offset = continuation -------------------------------------------------------------
