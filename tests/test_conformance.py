@@ -250,8 +250,9 @@ def test_estimate_equals_mean_of_points(dev, sampler, randomize):
     """The kernel's estimate at every N of the ladder against math.fsum of the NumPy
     oracle on mcqcl.points, rel 1e-14 (~45 ulp): mcq_exp is within 2 ulp of np.exp
     (test_math.py) and -cl-mad-enable may contract the exponent's sum, so each f(x_i)
-    differs by a few ulp; the kernel's sums are compensated and fsum is exact, and the
-    positive integrand has no cancellation, so the means differ by a few ulp too."""
+    differs by a few ulp (a rule's weight, a product of d scaled 1-D weights, by d more);
+    the kernel's sums are compensated and fsum is exact, and the positive integrand has
+    no cancellation, so the means differ by a few ulp too."""
     s = SAMPLERS[sampler]
     trials = 2
     df = _estimate(dev, sampler, randomize, trials=trials)
@@ -265,12 +266,14 @@ def test_estimate_equals_mean_of_points(dev, sampler, randomize):
             x = mcqcl.points(sampler, n, D_EST, randomize=randomize, seed=SEED, trial=t,
                              device=dev)
             f = genz.evaluate("genz_gaussian", x, a, u)
-            if s.weighted:
-                f = f * _tensor_weights(sampler, n, D_EST) * n  # estimate = sum w_i f_i
             for m in (used if s.extensible else [n]):
+                if s.weighted:   # a rule's estimate is sum_i w_i f(x_i)
+                    want = math.fsum(_tensor_weights(sampler, n, D_EST) * f)
+                else:
+                    want = math.fsum(f[:m]) / m
                 got = rows[rows.n == m].estimate.to_numpy()
                 assert len(got) >= 1 and (got == got[0]).all()
-                assert got[0] == pytest.approx(math.fsum(f[:m]) / m, rel=1e-14, abs=0), (m, t)
+                assert got[0] == pytest.approx(want, rel=1e-14, abs=0), (m, t)
         per_trial.append(rows.sort_values(["n", "n_requested"]).estimate.to_numpy())
     if is_random(sampler, randomize):
         assert (per_trial[0] != per_trial[1]).all()
