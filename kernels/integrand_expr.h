@@ -1,6 +1,7 @@
-/* integrand_expr.h: a user integrand given as an OpenCL C expression in x[0] .. x[d-1]
- * and d (d = MCQ_XD; MCQ_USER_EXPR, defined by the generated prelude). The expression is evaluated
- * over lane vectors, so it may use any OpenCL math builtin and arithmetic operator. */
+/* integrand_expr.h: a user integrand, an expression in x[0] .. x[d-1] and d (d = MCQ_XD):
+ * MCQ_USER_EXPR, defined by the generated prelude from the expression's parse tree
+ * (mcqcl/expr.py; or trusted raw OpenCL C), with the helper functions it calls in
+ * MCQ_USER_HELPERS. The expression is evaluated over lane vectors. */
 #ifndef MCQ_INTEGRAND_EXPR_H
 #define MCQ_INTEGRAND_EXPR_H
 #include "mcq_common.h"
@@ -21,6 +22,9 @@ MCQ_SAFE_POW_BEGIN
 #undef powr
 #define pow(a, b) mcq_user_pow(a, b)
 #define powr(a, b) mcq_user_powr(a, b)
+#ifdef MCQ_USER_HELPERS
+MCQ_USER_HELPERS
+#endif
 MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)
 {
     const int d = MCQ_XD;

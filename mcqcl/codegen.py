@@ -91,10 +91,12 @@ class Variant:
         lines += [f"#define {k} {v}" for k, v in self.defines().items()]
         if self.integrand is not None and self.integrand[2] is not None:
             lines.append(f"#define MCQ_USER_EXPR ({self.integrand[2]})")
+            if self.integrand[4]:  # one generated line (mcqcl.expr): reductions
+                lines.append(f"#define MCQ_USER_HELPERS {self.integrand[4]}")
         seen: set[str] = set()
         body = [expand("mcq_common.h", seen), expand(SAMPLERS[self.sampler].header, seen)]
         if self.kernel == "estimate":
-            header, _, _, code = self.integrand
+            header, _, _, code, _ = self.integrand
             if code is not None:
                 body.append(f"/* ---- generated: {header} ---- */\n" + expand_text(code, seen))
             else:
@@ -111,7 +113,7 @@ class Variant:
         integrand = self.integrand
         if integrand is not None and integrand[3] is not None:
             digest = hashlib.sha256(integrand[3].encode()).hexdigest()[:12]
-            integrand = integrand[:3] + (f"<generated {digest}>",)
+            integrand = integrand[:3] + (f"<generated {digest}>",) + integrand[4:]
         text = repr(dataclasses.replace(self, integrand=integrand))
         return text.replace("*/", "* /")
 

@@ -19,6 +19,7 @@ import yaml
 from .estimators import DOMAINS
 from .estimators import normalize as normalize_estimator
 from .errors import McqclError, StudyError
+from .expr import check_exact
 from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, resolve_integrand
 
 
@@ -31,7 +32,8 @@ TOP_KEYS = {
     "dims": "list of dimensions (default [2])",
     "samplers": "list of samplers: a name, or {name, randomize, dims, trials, n}",
     "integrands": "list of integrands: a name, {name, a, u, dims, trials, n}, or "
-                  "{name, expr, exact, domain, dims, trials, n}; any may add "
+                  "{name, expr, exact, domain, dims, trials, n} (docs/expressions.md); "
+                  "any may add "
                   "estimator or estimators",
     "estimators": "list of estimators applied to every integrand without its own "
                   "(default [mc]); see mcqcl.estimators: mc, is, mis, control_variate, "
@@ -207,8 +209,8 @@ class Study:
         return sorted(self.cells, key=lambda c: c.index)
 
 
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file."""
+def load_study(path: str | Path, *, trusted_code: bool = False) -> Study:
+    """Read and validate a study file (``trusted_code``: see :func:`parse_study`)."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -219,7 +221,7 @@ def load_study(path: str | Path) -> Study:
     except yaml.YAMLError as exc:
         raise StudyError(f"{path}: not valid YAML: {exc}") from None
     try:
-        study = parse_study(data)
+        study = parse_study(data, trusted_code=trusted_code)
     except StudyError as exc:
         raise StudyError(f"{path.name}: {exc}") from None
     study.source = text
@@ -287,8 +289,9 @@ def _integrand_entry(raw, i: int) -> dict:
     if "scene" in entry:
         return _scene_entry(entry, path, i)
     _estimator_keys(entry, path)
-    if "expr" in entry:
-        _check_keys(entry, ("name", "expr", "exact", "domain") + ESTIMATOR_KEYS
+    if "expr" in entry or "opencl" in entry:
+        key = "expr" if "expr" in entry else "opencl"
+        _check_keys(entry, ("name", key, "exact", "domain") + ESTIMATOR_KEYS
                     + ENTRY_OVERRIDES, path)
         if "domain" in entry and entry["domain"] not in DOMAINS:
             raise _err(f"{path}.domain", f"unknown domain {entry['domain']!r}; choose one "
@@ -299,10 +302,13 @@ def _integrand_entry(raw, i: int) -> dict:
         entry.setdefault("name", f"expr{i}")
         if not isinstance(entry["name"], str):
             raise _err(f"{path}.name", f"expected a string, got {entry['name']!r}")
-        if not isinstance(entry["expr"], str) or not entry["expr"].strip():
-            raise _err(f"{path}.expr", "expected a non-empty OpenCL C expression")
-        if "exact" in entry and not _is_num(entry["exact"]):
-            raise _err(f"{path}.exact", f"expected a number, got {entry['exact']!r}")
+        if not isinstance(entry[key], str) or not entry[key].strip():
+            raise _err(f"{path}.{key}", "expected a non-empty expression (docs/expressions.md)")
+        if "exact" in entry:
+            try:
+                check_exact(entry["exact"], f"{path}.exact")
+            except McqclError as exc:
+                raise StudyError(str(exc)) from None
         return entry
     name = entry.get("name")
     if name not in INTEGRAND_FAMILIES:
@@ -436,11 +442,40 @@ def executor_spec(raw, path: str = "executor") -> dict:
     return out
 
 
-def parse_study(data: Any) -> Study:
-    """Validate a study mapping (the parsed YAML) and plan its cells."""
+def _raw_code_keys(v, path: str = "", depth: int = 0, seen: set | None = None):
+    """The paths of every ``opencl`` key (raw OpenCL C) in a study mapping (each shared
+    YAML alias visited once)."""
+    seen = set() if seen is None else seen
+    if depth > 64 or id(v) in seen:
+        return
+    if isinstance(v, dict):
+        seen.add(id(v))
+        for k, x in v.items():
+            p = f"{path}.{str(k)[:40]}" if path else str(k)[:40]
+            if k == "opencl":
+                yield p
+            else:
+                yield from _raw_code_keys(x, p, depth + 1, seen)
+    elif isinstance(v, list):
+        seen.add(id(v))
+        for i, x in enumerate(v):
+            yield from _raw_code_keys(x, f"{path}[{i}]", depth + 1, seen)
+
+
+def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
+    """Validate a study mapping (the parsed YAML) and plan its cells.
+
+    A study is untrusted input: its expressions are parsed (mcqcl.expr) and only the
+    generated code is compiled. Raw OpenCL C (an ``opencl`` key) runs inside this process
+    and is refused unless ``trusted_code`` (``mcqcl run --trusted-code``)."""
     if not isinstance(data, dict):
         raise StudyError("the study must be a YAML mapping of keys such as name, samplers, "
                          "integrands")
+    if not trusted_code:
+        for p in _raw_code_keys(data):
+            raise _err(p, "raw OpenCL C is trusted code (it runs inside mcqcl's process); "
+                       "write it as an expression ('expr', docs/expressions.md), or run a "
+                       "study you trust with mcqcl run --trusted-code")
     data = copy.deepcopy(data)
     _check_keys(data, tuple(TOP_KEYS), "")
     for req in ("name", "samplers", "integrands", "n"):

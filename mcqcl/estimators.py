@@ -35,6 +35,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from . import expr as expr_lang
 from .errors import McqclError
 from .registry import Integrand, rougher
 
@@ -90,6 +91,21 @@ def _num(spec: Mapping, key: str, path: str, default=None, *, low=None, low_open
     if high is not None and v > high:
         raise McqclError(f"{path}.{key}: expected a number <= {high}, got {v!r}")
     return float(v)
+
+
+def _user_code(value, path: str, scope: expr_lang.Scope, prefix: str,
+               what: str) -> expr_lang.CExpr:
+    """The C of a user expression (mcqcl.expr) at YAML key ``path``, or of trusted raw
+    OpenCL C given as ``{opencl: "..."}`` (refused in untrusted studies by mcqcl.config)."""
+    if isinstance(value, Mapping):
+        if set(value) != {"opencl"} or not isinstance(value["opencl"], str) or not value[
+                "opencl"].strip():
+            raise McqclError(f"{path}: expected {what}, or {{opencl: <trusted OpenCL C>}}")
+        return expr_lang.CExpr(value["opencl"])
+    if not isinstance(value, str) or not value.strip():
+        raise McqclError(f"{path}: expected {what} (docs/expressions.md), got "
+                         f"{type(value).__name__}")
+    return expr_lang.compile_expr(value, path, scope, prefix)
 
 
 # ---- warps -------------------------------------------------------------------------------
@@ -208,10 +224,10 @@ def _exponential(spec, xd, path):
 
 
 def _rejection(spec, xd, path):
-    dens = spec.get("density")
-    if not isinstance(dens, str) or not dens.strip():
-        raise McqclError(f"{path}.density: expected an OpenCL C expression in x (a scalar "
-                         f"in [0, 1]): a pdf on [0, 1], normalized, e.g. \"6.0 * x * (1.0 - x)\"")
+    dens = _user_code(spec.get("density"), f"{path}.density",
+                      expr_lang.Scope(scalars=("x",), d=xd), "mcq_uexpr_rej@J_",
+                      "an expression in x (a scalar in [0, 1]): a pdf on [0, 1], "
+                      "normalized, e.g. \"6.0 * x * (1.0 - x)\"")
     m = _num(spec, "bound", path, low=1.0, low_open=False)   # a pdf on [0, 1] reaches 1
     k = spec.get("candidates", 16)
     if isinstance(k, bool) or not isinstance(k, numbers.Integral) or not 1 <= k <= 32:
@@ -225,8 +241,9 @@ def _rejection(spec, xd, path):
                          f"bound so that it is at most 1e-6")
     ml = _lit(m)
     prelude = (f"/* rejection pdf of strategy @J (user density, <= {m:g} on [0, 1]) */\n"
+               + (f"{dens.helpers}\n" if dens.helpers else "") +
                f"MCQ_INLINE mcq_real mcq_est_rej_pdf_@J(const mcq_real x)\n"
-               f"{{\n    return (mcq_real)({dens});\n}}\n"
+               f"{{\n    return (mcq_real)({dens.expr});\n}}\n"
                f"MCQ_DEFINE_REJECT_SAMPLER(mcq_est_reject_@J, mcq_est_rej_pdf_@J)\n")
     per = 2 * int(k)
     return WarpCode(
@@ -241,23 +258,27 @@ def _rejection(spec, xd, path):
 
 
 def _change_of_variables(spec, xd, path):
-    m = spec.get("map")
-    if isinstance(m, str):
-        m = [m]
-    if not isinstance(m, list) or len(m) != xd or not all(
-            isinstance(e, str) and e.strip() for e in m):
-        raise McqclError(f"{path}.map: expected {xd} OpenCL C expression(s) in u[0] .. "
-                         f"u[{xd - 1}], one per coordinate x[0] .. x[{xd - 1}], got {m!r}")
-    pdf = spec.get("density")
-    if not isinstance(pdf, str) or not pdf.strip():
-        raise McqclError(f"{path}.density: expected an OpenCL C expression in x[0] .. "
-                         f"x[{xd - 1}]: the density of the mapped point (1 / |Jacobian|)")
     uni = spec.get("uniforms", xd)
     if isinstance(uni, bool) or not isinstance(uni, numbers.Integral) or uni < 1:
         raise McqclError(f"{path}.uniforms: expected an integer >= 1, got {uni!r}")
-    assign = " ".join(f"y[{j}] = (mcq_real)({e});" for j, e in enumerate(m))
-    dens = f"{{ const mcq_real *x = y; p = (mcq_real)({pdf}); }}"
-    return WarpCode(f"{assign} {dens}", dens, int(uni))
+    m = spec.get("map")
+    if isinstance(m, (str, Mapping)):
+        m = [m]
+    if not isinstance(m, list) or len(m) != xd:
+        raise McqclError(f"{path}.map: expected {xd} expression(s) in u[0] .. "
+                         f"u[{uni - 1}], one per coordinate x[0] .. x[{xd - 1}], got "
+                         f"{type(m).__name__}" + (f" of {len(m)}" if isinstance(m, list) else ""))
+    maps = [_user_code(e, f"{path}.map[{j}]", expr_lang.point_scope(uni, "u"),
+                       f"mcq_uexpr_cv@J_m{j}_", f"an expression in u[0] .. u[{uni - 1}]")
+            for j, e in enumerate(m)]
+    pdf = _user_code(spec.get("density"), f"{path}.density", expr_lang.point_scope(xd),
+                     "mcq_uexpr_cv@J_p_", f"an expression in x[0] .. x[{xd - 1}]: the "
+                     f"density of the mapped point (1 / |Jacobian|)")
+    assign = " ".join(f"y[{j}] = (mcq_real)({c.expr});" for j, c in enumerate(maps))
+    dens = f"{{ const mcq_real *x = y; p = (mcq_real)({pdf.expr}); }}"
+    helpers = "\n".join(c.helpers for c in [*maps, pdf] if c.helpers)
+    return WarpCode(f"{assign} {dens}", dens, int(uni),
+                    prelude=f"{helpers}\n" if helpers else "")
 
 
 def _normal(spec, xd, path):
@@ -302,14 +323,14 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
                                     "std": "the standard deviation > 0 (default 1)"},
          _normal, "inverse normal CDF (Wichura's AS241), finite at u = 0"),
     Warp("rejection", ("cube",),
-         {"density": "OpenCL C expression in x: a normalized pdf on [0, 1]",
+         {"density": "expression in x: a normalized pdf on [0, 1]",
           "bound": "m >= the density's maximum (acceptance rate 1/m)",
           "candidates": "candidate pairs per coordinate (default 16)"},
          _rejection, "rejection sampling of a bounded 1-D pdf per dimension (warps.h)",
          smoothness="rejection"),
     Warp("change_of_variables", tuple(DOMAINS),
-         {"map": "OpenCL C expressions in u[0 ..], one per coordinate",
-          "density": "OpenCL C expression in x[0 ..]: the mapped point's density "
+         {"map": "expressions in u[0 ..], one per coordinate",
+          "density": "expression in x[0 ..]: the mapped point's density "
                      "(1 / |Jacobian|)",
           "uniforms": "uniforms the map reads (default: the coordinates)"},
          _change_of_variables, "a general change of variables x = T(u) with its density"),
@@ -650,13 +671,20 @@ def _cv_finish(mode: str):
 
 def _control_variate(base, spec, domain, xd, path):
     g = spec.get("g")
-    if not isinstance(g, Mapping) or not isinstance(g.get("expr"), str):
-        raise McqclError(f"{path}.g: expected {{expr: <OpenCL C expression in x[..]>, "
+    if not isinstance(g, Mapping) or ("expr" in g) == ("opencl" in g):
+        raise McqclError(f"{path}.g: expected {{expr: <expression in x[..]>, "
                          f"exact: <its integral over the domain>}}")
-    unknown = set(g) - {"expr", "exact"}
+    gkey = "expr" if "expr" in g else "opencl"
+    unknown = set(g) - {gkey, "exact"}
     if unknown:
-        raise McqclError(f"{path}.g: unknown key(s) {sorted(unknown)}; g takes expr, exact")
-    G = _num(g, "exact", f"{path}.g")
+        raise McqclError(f"{path}.g: unknown key(s) {sorted(unknown)}; g takes {gkey}, exact")
+    if "exact" not in g:
+        raise McqclError(f"{path}.g.exact: required")
+    G = expr_lang.exact_value(g["exact"], xd, f"{path}.g.exact")
+    if not math.isfinite(G):
+        raise McqclError(f"{path}.g.exact: expected a finite number, got {G!r}")
+    gc = _user_code(g[gkey] if gkey == "expr" else {"opencl": g["opencl"]}, f"{path}.g.{gkey}",
+                    expr_lang.point_scope(xd), "mcq_uexpr_g", "an expression in x[..]")
     coef = spec.get("coefficient", "optimal")
     fixed = None
     if isinstance(coef, numbers.Real) and not isinstance(coef, bool):
@@ -670,8 +698,9 @@ def _control_variate(base, spec, domain, xd, path):
     wname, code = _warp({k: v for k, v in spec.items()
                          if k not in ("type", "name", "g", "coefficient")}, domain, xd, path)
     j = gen.strategy(code)
-    gfun = ("MCQ_INLINE mcq_real mcq_cv_g_(const mcq_real *x)\n"
-            f"{{\n    const int d = MCQ_XD;\n    (void)d;\n    return (mcq_real)({g['expr']});\n}}\n")
+    gfun = ((f"{gc.helpers}\n" if gc.helpers else "") +
+            "MCQ_INLINE mcq_real mcq_cv_g_(const mcq_real *x)\n"
+            f"{{\n    const int d = MCQ_XD;\n    (void)d;\n    return (mcq_real)({gc.expr});\n}}\n")
     head = ("    mcq_real y[MCQ_XD];\n"
             f"    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
             "    const mcq_real a = mcq_est_div_(mcq_target_(y, prm), p);\n"

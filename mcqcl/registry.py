@@ -12,6 +12,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from . import expr as expr_lang
 from . import genz, quadrature, tables
 from .errors import McqclError
 
@@ -325,8 +326,11 @@ INTEGRAND_FAMILIES: Mapping[str, IntegrandFamily] = {
                           smoothness=genz.SMOOTHNESS[name])
     for name in genz.FAMILIES
 }
-EXPR_PARAMS = {"expr": "OpenCL C expression in x[0] .. x[d-1] and d",
-               "exact": "exact integral over [0,1]^d (optional; error columns are NaN without it)"}
+EXPR_PARAMS = {"expr": "expression in x[0] .. x[d-1] and d (docs/expressions.md)",
+               "exact": "exact integral over [0,1]^d: a number, an expression in d or a "
+                        "mapping from d (optional; error columns are NaN without it)",
+               "opencl": "instead of expr: raw OpenCL C, trusted code (a study needs "
+                         "mcqcl run --trusted-code)"}
 
 
 @dataclass(frozen=True)
@@ -339,6 +343,8 @@ class Integrand:
     params: np.ndarray = field(compare=False)
     exact: float
     expr: str | None = None
+    """The OpenCL C of an expression integrand (generated from its parse tree, or the
+    trusted ``opencl`` text), compiled as ``MCQ_USER_EXPR``."""
     code: str | None = None
     """Generated OpenCL text defining ``mcq_integrand`` (estimators, scenes): compiled
     after the sampler header, its quoted ``#include`` lines expanded like any kernel
@@ -365,6 +371,9 @@ class Integrand:
     diagnostics: Callable | None = field(default=None, compare=False)
     """(sums (trials, channels), n) -> {column: per-trial values}: what a pass records
     beside the estimate (a rejection warp's ``acceptance_rate``)."""
+    helpers: str | None = None
+    """Generated helper functions ``expr`` calls (an expression's sum/prod), one line,
+    compiled as ``MCQ_USER_HELPERS`` before the integrand."""
 
     def extras(self, sums: np.ndarray, n: int) -> dict:
         """The diagnostic columns at N = n (empty for most integrands)."""
@@ -380,7 +389,7 @@ class Integrand:
 
     @property
     def structural_key(self) -> tuple:
-        return (self.header, self.define, self.expr, self.code)
+        return (self.header, self.define, self.expr, self.code, self.helpers)
 
 
 def resolve_integrand(spec, d: int, where: str = "integrand", *,
@@ -418,20 +427,34 @@ def resolve_integrand(spec, d: int, where: str = "integrand", *,
 
 
 def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
-    if "expr" in spec:
-        unknown = set(spec) - {"name", "expr", "exact", "dims", "trials", "n"}
+    if "expr" in spec or "opencl" in spec:
+        key = "expr" if "expr" in spec else "opencl"
+        unknown = set(spec) - {"name", key, "exact", "dims", "trials", "n"}
         if unknown:
-            raise McqclError(f"{where}: unknown key(s) {sorted(unknown)}; "
-                             f"an expression integrand takes name, expr, exact, domain, "
+            also = " ('expr' and 'opencl' exclude each other)" if {"expr", "opencl"} <= set(
+                spec) else ""
+            raise McqclError(f"{where}: unknown key(s) {sorted(unknown)}{also}; "
+                             f"an expression integrand takes name, {key}, exact, domain, "
                              f"estimator")
-        expr = spec["expr"]
-        if not isinstance(expr, str) or not expr.strip():
-            raise McqclError(f"{where}.expr: expected a non-empty OpenCL C expression")
         exact = spec.get("exact")
-        if exact is not None and not isinstance(exact, (int, float)):
-            raise McqclError(f"{where}.exact: expected a number, got {exact!r}")
+        exact = float("nan") if exact is None else expr_lang.exact_value(
+            exact, d, f"{where}.exact")
+        helpers = None
+        if key == "opencl":  # trusted raw OpenCL C (docs/expressions.md)
+            code = spec["opencl"]
+            if not isinstance(code, str) or not code.strip():
+                raise McqclError(f"{where}.opencl: expected a non-empty OpenCL C expression")
+        else:
+            xd = d
+            if domain != "cube":
+                from .estimators import domain_of
+
+                xd = domain_of(domain, f"{where}.domain").coords or d
+            c = expr_lang.compile_expr(spec["expr"], f"{where}.expr",
+                                       expr_lang.point_scope(xd), "mcq_uexpr_f")
+            code, helpers = c.expr, c.helpers or None
         return Integrand(spec.get("name") or "expr", "integrand_expr.h", None,
-                         np.zeros(1), float("nan") if exact is None else float(exact), expr)
+                         np.zeros(1), exact, code, helpers=helpers)
     name = spec.get("name")
     if name not in INTEGRAND_FAMILIES:
         raise McqclError(f"{where}.name: unknown integrand {name!r}; choose one of "
