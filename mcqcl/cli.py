@@ -19,7 +19,7 @@ def _cmd_run(args) -> int:
     # validates before anything is written (designs of the rules, scene references)
     planning.phase("planning the study")
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, trusted_code=args.trusted_code)
     except BaseException:
         planning.abandon()
         raise
@@ -214,7 +214,7 @@ def _cell_rows(study) -> list[list[str]]:
 def _cmd_list_cells(args) -> int:
     from .config import load_study
 
-    study = load_study(args.study)
+    study = load_study(args.study, trusted_code=args.trusted_code)
     header = ["cell", "sampler", "randomize", "integrand", "d", "estimator", "trials",
               "N (count)", "samples", "cell_id"]
     rows = [header] + _cell_rows(study)
@@ -229,7 +229,7 @@ def _cmd_source(args) -> int:
     from .config import load_study
     from .registry import resolve_integrand
 
-    study = load_study(args.study)
+    study = load_study(args.study, trusted_code=args.trusted_code)
     cells = study.cells_in_yaml_order()
     if not 0 <= args.cell < len(cells):
         raise McqclError(f"--cell: expected 0 .. {len(cells) - 1} (see 'mcqcl list-cells "
@@ -253,6 +253,10 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
                 or action.nargs == 0 or "default" in text or not action.option_strings):
             return text
         return super()._get_help_string(action)
+
+
+TRUSTED_HELP = ("allow raw OpenCL C ('opencl' keys) in the study: it runs inside this "
+                "process, so only for a study you trust (docs/expressions.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -293,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "local:N for a LocalCluster of N worker processes here; 'local' "
                         "runs in-process (the default, unless the study's executor says "
                         "otherwise)")
+    r.add_argument("--trusted-code", action="store_true", help=TRUSTED_HELP)
     r.set_defaults(func=_cmd_run)
 
     c = sub.add_parser("check", help="check a finished study's expectations",
@@ -326,6 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(samplers, then integrands, dims, estimators), with the index "
                         "'mcqcl source --cell' takes. Runs nothing.")
     lc.add_argument("study", help="study YAML file")
+    lc.add_argument("--trusted-code", action="store_true", help=TRUSTED_HELP)
     lc.set_defaults(func=_cmd_list_cells)
 
     d = sub.add_parser("devices", help="OpenCL platforms and devices",
@@ -388,6 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cell", type=int, default=0,
                    help="cell index in the study file's order, as 'mcqcl list-cells' "
                         "prints it")
+    s.add_argument("--trusted-code", action="store_true", help=TRUSTED_HELP)
     s.set_defaults(func=_cmd_source)
     for verb in sub.choices.values():
         verb.formatter_class = HelpFormatter

@@ -158,7 +158,7 @@ class Scope:
         parts = [f"{a}[0] .. {a}[{n - 1}]" for a, n in self.arrays]
         parts += list(self.scalars)
         if self.d is not None:
-            parts.append(f"d (= {self.d})")
+            parts.append("d")
         return ", ".join(parts) or "numbers and constants only"
 
 
@@ -235,7 +235,7 @@ class _Parser:
                         "lines", "&": "pointers", "%": "'%' (use fmod(a, b))", "=": "assignment",
                         "'": "character literals", '"': "strings", "~": "bit operators",
                         "|": "bit operators", ".": "members"}.get(ch)
-                shown = repr(ch) if ch.isprintable() else f"U+{ord(ch):04X}"
+                shown = repr(ch) if ch.isprintable() and ch.isascii() else f"U+{ord(ch):04X}"
                 self.fail(pos, f"character {shown} is not part of the expression language"
                           + (f" (no {what})" if what else "")
                           + "; see docs/expressions.md")

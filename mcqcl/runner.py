@@ -168,19 +168,20 @@ def executor_spec(study: Study, scheduler: str | None = None) -> dict:
 
 def run_study(study, out: str | Path | None = None, *, device=None, resume: bool = False,
               quiet: bool = False, make_plots: bool = True,
-              scheduler: str | None = None) -> Path:
+              scheduler: str | None = None, trusted_code: bool = False) -> Path:
     """Run a study (a path, a parsed mapping or a :class:`Study`) and write its results.
 
     ``scheduler`` overrides the study's ``executor``: ``"local"`` runs in this process,
     ``"local:N"`` on a Dask LocalCluster of N worker processes, and an address such as
     ``"tcp://host:8786"`` on an existing Dask cluster (``pip install mcqcl[dask]``); the
-    results are the same bit for bit. Returns the output directory (default
+    results are the same bit for bit. ``trusted_code`` allows raw OpenCL C (``opencl``
+    keys) in a study given as a path or mapping. Returns the output directory (default
     ``results/<name>/``).
     """
     if isinstance(study, (str, Path)):
-        study = load_study(study)
+        study = load_study(study, trusted_code=trusted_code)
     elif isinstance(study, dict):
-        study = parse_study(study)
+        study = parse_study(study, trusted_code=trusted_code)
     out = Path(out) if out is not None else Path("results") / study.name
     # Connect (or start the cluster) before anything is written: a missing Dask or an
     # unreachable scheduler leaves no trace.

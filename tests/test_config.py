@@ -50,7 +50,9 @@ def test_deterministic_cells_get_one_trial():
     (dict(integrands=[{"name": "genz_gaussian", "b": 1}]), r"integrands\[0\].b: unknown key"),
     (dict(integrands=[{"name": "genz_gaussian", "a": [1, 2, 3, 4]}]), r"integrands\[0\].*'a'"),
     (dict(integrands=[{"name": "w", "expr": ""}]), r"integrands\[0\].expr: expected a non-empty"),
-    (dict(integrands=[{"name": "w", "expr": "x[0]", "exact": "one"}]), r"integrands\[0\].exact: expected a number"),
+    # a string exact is an expression in d (mcqcl.expr)
+    (dict(integrands=[{"name": "w", "expr": "x[0]", "exact": "one"}]), r"integrands\[0\].exact: unknown name 'one'"),
+    (dict(integrands=[{"name": "w", "expr": "x[0]", "exact": [1.0]}]), r"integrands\[0\].exact: expected a number, an expression in d"),
     (dict(trials=0), r"trials: expected an integer >= 1"),
     (dict(trials="many"), r"trials: expected an integer"),
     (dict(n={"powers_of_two": [8, 4]}), r"n.powers_of_two: expected 0 <= lo <= hi"),

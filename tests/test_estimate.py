@@ -95,15 +95,21 @@ def test_expression_integrand(dev):
 
 
 def test_scalar_only_expression_falls_back_to_scalar_lanes(dev):
-    # ?: with scalar arms is not valid over vector lanes; the engine builds it scalar.
-    df = mcqcl.estimate({"expr": "(x[0] < 0.5) ? 1.0 : 0.0", "exact": 0.5}, "sobol", d=1,
-                        n=[1024], device=dev)
-    assert df.estimate.item() == 0.5
+    # Raw OpenCL: ?: with scalar arms is not valid over vector lanes; the engine builds it
+    # scalar. (The expression language casts the arms, so an expr builds over lanes.)
+    for key in ("opencl", "expr"):
+        df = mcqcl.estimate({key: "(x[0] < 0.5) ? 1.0 : 0.0", "exact": 0.5}, "sobol", d=1,
+                            n=[1024], device=dev)
+        assert df.estimate.item() == 0.5
 
 
 def test_bad_expression_shows_expression_and_compiler_message(dev):
-    with pytest.raises(McqclError) as info:
+    with pytest.raises(McqclError) as info:   # an expression: the parser's caret
         mcqcl.estimate({"expr": "x[0] +* 2"}, "random", d=2, n=16, device=dev)
+    msg = str(info.value)
+    assert "x[0] +* 2" in msg and "syntax error" in msg and "^" in msg
+    with pytest.raises(McqclError) as info:   # raw OpenCL: the compiler's message
+        mcqcl.estimate({"opencl": "x[0] +* 2"}, "random", d=2, n=16, device=dev)
     msg = str(info.value)
     assert "x[0] +* 2" in msg and "error" in msg
 

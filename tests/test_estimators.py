@@ -313,7 +313,7 @@ def test_generated_source_holds_only_the_estimator_used():
     (HEMI_Z2, "mc", 3, "hemisphere domain has dimension 2"),
     ({"name": "genz_gaussian", "domain": "disk"}, "mc", 2, "needs an 'expr'"),
     (EXP2, {"type": "is", "warp": "change_of_variables", "map": ["u[0]"],
-            "density": "1.0"}, 2, r"map: expected 2 OpenCL C expression"),
+            "density": "1.0"}, 2, r"map: expected 2 expression"),
     ({"expr": "x[0]", "domain": "disk", "exact": 0.0},
      {"type": "is", "warp": "disk_rejection", "candidates": 4}, 2, "8 .. 32"),
 ])
