@@ -92,10 +92,14 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     ----------
     integrand : str or dict
         A family with parameters, e.g. ``{"name": "genz_gaussian", "a": 5.0, "u": 0.5}``,
-        or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``,
-        optionally on another ``domain`` (``{"expr": "x[2]", "domain": "hemisphere",
+        or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``
+        (mcqcl's expression language, ``docs/expressions.md``; ``exact`` may be an
+        expression in ``d`` or a mapping from d; a bad expression raises
+        :class:`mcqcl.expr.ExpressionError` before any device work), optionally on
+        another ``domain`` (``{"expr": "x[2]", "domain": "hemisphere",
         "exact": math.pi}``: the integral of cos(theta) over the hemisphere in solid
-        angle; see :data:`mcqcl.estimators.DOMAINS`).
+        angle; see :data:`mcqcl.estimators.DOMAINS`). Raw OpenCL C (trusted code) goes
+        under ``{"opencl": "...", "exact": ...}`` instead of ``expr``.
     sampler : str
         A sampler name (``mcqcl list``).
     d : int

@@ -135,10 +135,12 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
             raise McqclBuildError(
                 f"the generated code of integrand {integrand.name!r} with estimator "
                 f"{integrand.estimator!r} does not compile as OpenCL C: check the "
-                f"expressions it was given (expr {integrand.expr!r}, and any g, map or "
-                f"density of the estimator); the compiler says:\n{exc}") from None
+                f"raw OpenCL C it was given (the 'opencl' of the integrand or of the "
+                f"estimator's g, map or density); the compiler says:\n{exc}") from None
+        # (an expression is generated from its parse tree and compiles; this is the
+        # trusted raw 'opencl' text)
         raise McqclBuildError(
-            f"integrand expression {integrand.expr!r} does not compile as OpenCL C "
+            f"integrand code {integrand.expr!r} does not compile as OpenCL C "
             f"(use x[0] .. x[{d - 1}], d, and OpenCL math functions):\n{exc}") from None
 
 

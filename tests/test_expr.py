@@ -409,11 +409,15 @@ def test_raw_opencl_is_refused_in_a_study_without_trusted_code(tmp_path, capsys,
         parse_study(g)
 
 
-def test_raw_opencl_runs_with_trusted_code(dev, tmp_path, monkeypatch):
+def test_raw_opencl_runs_with_trusted_code(dev, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "study.yaml").write_text(yaml.safe_dump(RAW))
     assert cli.main(["run", "study.yaml", "--quiet", "--trusted-code", "--out", "o"]) == 0
     assert (tmp_path / "o" / "trials.csv").is_file()
+    assert cli.main(["source", "study.yaml"]) == 2
+    capsys.readouterr()
+    assert cli.main(["source", "study.yaml", "--trusted-code"]) == 0
+    assert "#define MCQ_USER_EXPR ((x[0] < 0.5) ? 1.0 : 0.0)" in capsys.readouterr().out
     # the API's caller is trusted: the explicit key is the opt-in
     df = mcqcl.estimate(RAW["integrands"][0], "sobol", d=1, n=[1024], device=dev)
     assert df.estimate.item() == 0.5
@@ -424,3 +428,24 @@ def test_raw_opencl_runs_with_trusted_code(dev, tmp_path, monkeypatch):
 def test_opencl_and_expr_exclude_each_other():
     with pytest.raises(McqclError, match="exclude each other"):
         resolve_integrand({"expr": "x[0]", "opencl": "x[0]"}, 1)
+
+
+def test_the_docs_examples_parse():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "expressions.md").read_text()
+    blocks = [yaml.safe_load(b.split("```", 1)[0]) for b in text.split("```yaml\n")[1:]]
+    plain, raw = blocks
+    for g in plain["integrands"]:
+        for d in g.get("dims", [3]):
+            f = resolve_integrand({k: v for k, v in g.items() if k != "dims"}, d)
+            assert np.isfinite(f.exact)
+    x = np.random.default_rng(1).random((3, 200_000))
+    pairs = plain["integrands"][1]
+    assert host(pairs["expr"], 3, x).mean() == pytest.approx(
+        exact_value(pairs["exact"], 3, "k"), rel=0.01)
+    study = {"name": "raw", "n": [16], "dims": [1], "samplers": ["random"],
+             "integrands": [dict(raw["integrands"][0], estimators=raw["estimators"])]}
+    with pytest.raises(StudyError, match="trusted code"):
+        parse_study(study)
+    assert len(parse_study(study, trusted_code=True).cells) == 2
