@@ -33,6 +33,9 @@ MAX_DEPTH = 100
 """Deepest nesting: parentheses, calls and operator chains (the tree's depth)."""
 MAX_REDUCTION_NESTING = 3
 """Most reductions (sum, prod) nested inside one another."""
+MAX_REDUCTION_STEPS = 1 << 18
+"""Most body evaluations of nested reductions per point: d^k for k nested sum/prod (the
+cost of one sample, and of an ``exact`` evaluated on the host)."""
 
 
 class ExpressionError(McqclValueError):
@@ -498,6 +501,11 @@ class _Checker:
                           f"index variable")
             if len(self.bound) >= MAX_REDUCTION_NESTING:
                 self.fail(node, f"at most {MAX_REDUCTION_NESTING} sum/prod may be nested")
+            steps = self.scope.d ** (len(self.bound) + 1)
+            if steps > MAX_REDUCTION_STEPS:
+                self.fail(node, f"{len(self.bound) + 1} nested sum/prod at d = "
+                          f"{self.scope.d} evaluate their body {steps} times per point, "
+                          f"more than {MAX_REDUCTION_STEPS}")
             self.bound.append(var)
             self.number(node.args[1], f"as the body of {node.value}")
             self.bound.pop()

@@ -188,6 +188,15 @@ def test_size_and_depth_are_capped(text, words):
         compile_expr(text, "k", point_scope(2))
 
 
+def test_nested_reductions_are_bounded_in_work():
+    compile_expr("sum(i, sum(j, x[i] * x[j]))", "k", point_scope(512))
+    with pytest.raises(ExpressionError, match="2 nested sum/prod at d = 513 evaluate"):
+        compile_expr("sum(i, sum(j, x[i] * x[j]))", "k", point_scope(513))
+    with pytest.raises(ExpressionError, match="2 nested sum/prod at d = 21201"):
+        exact_value("sum(i, sum(j, sum(k, 1)))", 21201, "integrands[0].exact")
+    assert exact_value("sum(j, j)", 21201, "k") == 21200 * 21201 / 2
+
+
 def test_scopes():
     rej = Scope(scalars=("x",), d=2)
     assert evaluate("6 * x * (1 - x)", "k", rej, {"x": np.array([0.5])}) == 1.5
