@@ -360,9 +360,9 @@ def test_hostile_expressions_are_refused_by_the_cli(tmp_path, capsys, monkeypatc
 
 
 @pytest.mark.parametrize("text,words", HOSTILE, ids=range(len(HOSTILE)))
-def test_hostile_expressions_are_refused_by_the_api(text, words):
+def test_hostile_expressions_are_refused_by_the_api(dev, text, words):
     with pytest.raises(McqclError, match="integrand.expr: ") as info:
-        mcqcl.estimate({"expr": text}, "random", d=2, n=16, device="no-such-device")
+        mcqcl.estimate({"expr": text}, "random", d=2, n=16, device=dev)
     assert isinstance(info.value, ExpressionError) and words in str(info.value)
     assert info.value.exit_code == 2
 
