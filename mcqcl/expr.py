@@ -467,8 +467,9 @@ class _Checker:
             lo, hi = self.index_range(node.args[0])
             if lo < 0 or hi >= n:
                 shown = str(lo) if lo == hi else f"{lo} .. {hi}"
+                at = f" (d = {self.scope.d})" if n == self.scope.d else ""
                 self.fail(node, f"index out of range: {node.value}[{shown}], the point has "
-                          f"{node.value}[0] .. {node.value}[{n - 1}]")
+                          f"{node.value}[0] .. {node.value}[{n - 1}]{at}")
             return
         if k == "neg":
             return self.number(node.args[0], "after '-'")

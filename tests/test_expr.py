@@ -197,6 +197,16 @@ def test_nested_reductions_are_bounded_in_work():
     assert exact_value("sum(j, j)", 21201, "k") == 21200 * 21201 / 2
 
 
+def test_an_index_valid_at_one_d_only_is_refused_at_the_other():
+    study = {"name": "s", "n": [16], "samplers": ["random"], "dims": [8, 2],
+             "integrands": [{"name": "x5", "expr": "x[5]", "exact": 0.5}]}
+    with pytest.raises(StudyError, match=r"integrands\[0\]\.expr: index out of range: "
+                       r"x\[5\], the point has x\[0\] \.\. x\[1\] \(d = 2\)"):
+        parse_study(study)
+    study["dims"] = [8, 6]
+    assert len(parse_study(study).cells) == 2
+
+
 def test_scopes():
     rej = Scope(scalars=("x",), d=2)
     assert evaluate("6 * x * (1 - x)", "k", rej, {"x": np.array([0.5])}) == 1.5
