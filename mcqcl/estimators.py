@@ -710,7 +710,7 @@ def _control_variate(base, spec, domain, xd, path):
                 f"{{\n{head}    return a - {_lit(fixed)} * b;\n}}\n")
         label = spec.get("name") or f"cv:{fixed:g}"
         return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
-                        warps=(wname,))
+                        warps=(wname,), smoothness=gc.smoothness)
     body = ("#define MCQ_K 4\n"
             "/* channels: a = f/p, b = g/p - G, a b, b b (beta is formed on the host) */\n"
             "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
@@ -718,7 +718,8 @@ def _control_variate(base, spec, domain, xd, path):
             f"{{\n{head}    out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;\n}}\n")
     label = spec.get("name") or f"cv:{coef}"
     f = _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
-                 channels=4, finish=_cv_finish(coef), warps=(wname,))
+                 channels=4, finish=_cv_finish(coef), warps=(wname,),
+                 smoothness=gc.smoothness)
     return dataclasses.replace(f, min_trials=2) if coef == "cross" else f
 
 

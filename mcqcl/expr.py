@@ -578,10 +578,40 @@ def parse(text, key: str, scope: Scope) -> Node:
 @dataclass(frozen=True)
 class CExpr:
     """Generated OpenCL C: ``expr`` (one line, no newline, no semicolon) and the helper
-    functions it calls (reductions), to be placed before it (one line each)."""
+    functions it calls (reductions), to be placed before it (one line each);
+    ``smoothness`` the expression's class (:func:`smoothness`)."""
 
     expr: str
     helpers: str = ""
+    smoothness: str = "smooth"
+
+
+KINKS = {"fabs", "abs", "fmin", "fmax", "min", "max", "clamp", "fdim"}
+"""Functions continuous but not differentiable where their arguments meet."""
+JUMPS = {"floor", "ceil", "trunc", "round", "rint", "sign", "step", "fmod", "copysign"}
+"""Functions with jumps."""
+
+
+def smoothness(tree: Node, scope: Scope) -> str:
+    """The theory class of an expression as a function of its point
+    (mcqcl.registry.SMOOTHNESS): ``discontinuous`` when a ?: condition or a jump function
+    (floor, step, ...) depends on the point, ``kink`` for fabs, fmin, ... of the point,
+    else ``smooth`` (a singularity such as pow(x, -0.75) is not classified)."""
+    point = {a for a, _ in scope.arrays} | set(scope.scalars)
+    order = ("smooth", "kink", "discontinuous")
+
+    def walk(node: Node) -> str:
+        if not _uses(node, point):
+            return "smooth"
+        own = "smooth"
+        if node.kind == "cond" and _uses(node.args[0], point):
+            own = "discontinuous"
+        elif node.kind == "call" and node.value in JUMPS:
+            own = "discontinuous"
+        elif node.kind == "call" and node.value in KINKS:
+            own = "kink"
+        return max([own] + [walk(a) for a in node.args], key=order.index)
+    return walk(tree)
 
 
 def _c_num(v: float) -> str:
@@ -685,7 +715,7 @@ def compile_expr(text, key: str, scope: Scope, prefix: str = "mcq_uexpr_") -> CE
     em = _Emitter(scope, prefix)
     c = em.emit(tree)
     # helpers are reserved outer-first; define inner ones (which outer ones call) first
-    return CExpr(c, " ".join(reversed(em.helpers)))
+    return CExpr(c, " ".join(reversed(em.helpers)), smoothness(tree, scope))
 
 
 # ---- host evaluation ---------------------------------------------------------------------

@@ -439,7 +439,7 @@ def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
         exact = spec.get("exact")
         exact = float("nan") if exact is None else expr_lang.exact_value(
             exact, d, f"{where}.exact")
-        helpers = None
+        helpers, smooth = None, "smooth"
         if key == "opencl":  # trusted raw OpenCL C (docs/expressions.md)
             code = spec["opencl"]
             if not isinstance(code, str) or not code.strip():
@@ -452,9 +452,9 @@ def _resolve_base(spec: dict, d: int, where: str, domain: str) -> Integrand:
                 xd = domain_of(domain, f"{where}.domain").coords or d
             c = expr_lang.compile_expr(spec["expr"], f"{where}.expr",
                                        expr_lang.point_scope(xd), "mcq_uexpr_f")
-            code, helpers = c.expr, c.helpers or None
+            code, helpers, smooth = c.expr, c.helpers or None, c.smoothness
         return Integrand(spec.get("name") or "expr", "integrand_expr.h", None,
-                         np.zeros(1), exact, code, helpers=helpers)
+                         np.zeros(1), exact, code, helpers=helpers, smoothness=smooth)
     name = spec.get("name")
     if name not in INTEGRAND_FAMILIES:
         raise McqclError(f"{where}.name: unknown integrand {name!r}; choose one of "

@@ -207,6 +207,23 @@ def test_an_index_valid_at_one_d_only_is_refused_at_the_other():
     assert len(parse_study(study).cells) == 2
 
 
+@pytest.mark.parametrize("text,cls", [
+    ("1.0 + cos(2*M_PI*x[0]) * x[1]", "smooth"), ("pow(x[0], -0.75)", "smooth"),
+    ("d > 2 ? x[0] : floor(d) * x[1]", "smooth"),      # jumps in d only, not in x
+    ("fabs(x[0] - 0.5)", "kink"), ("max(x[0], x[1])", "kink"),
+    ("sum(j, fmin(x[j], 0.5))", "kink"),
+    ("x[0] < 0.5 ? 1 : 0", "discontinuous"), ("floor(2 * x[0]) + fabs(x[1])", "discontinuous"),
+    ("prod(j, step(0.5, x[j]))", "discontinuous"),
+])
+def test_smoothness_class_from_the_tree(text, cls):
+    assert compile_expr(text, "k", point_scope(2)).smoothness == cls
+    f = resolve_integrand({"expr": text}, 2)
+    assert f.smoothness == cls
+    cv = {"type": "control_variate", "g": {"expr": text, "exact": 0.0}}
+    g = resolve_integrand({"expr": "x[0]", "estimator": cv}, 2)
+    assert g.smoothness == cls
+
+
 def test_scopes():
     rej = Scope(scalars=("x",), d=2)
     assert evaluate("6 * x * (1 - x)", "k", rej, {"x": np.array([0.5])}) == 1.5
