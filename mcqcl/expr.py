@@ -600,18 +600,19 @@ def smoothness(tree: Node, scope: Scope) -> str:
     point = {a for a, _ in scope.arrays} | set(scope.scalars)
     order = ("smooth", "kink", "discontinuous")
 
-    def walk(node: Node) -> str:
-        if not _uses(node, point):
-            return "smooth"
+    def walk(node: Node) -> tuple[bool, str]:
+        """(whether node depends on the point, its class)"""
+        sub = [walk(a) for a in node.args]
+        uses = (node.kind in ("var", "idx") and node.value in point) or any(u for u, _ in sub)
         own = "smooth"
-        if node.kind == "cond" and _uses(node.args[0], point):
+        if node.kind == "cond" and sub[0][0]:
             own = "discontinuous"
-        elif node.kind == "call" and node.value in JUMPS:
+        elif node.kind == "call" and uses and node.value in JUMPS:
             own = "discontinuous"
-        elif node.kind == "call" and node.value in KINKS:
+        elif node.kind == "call" and uses and node.value in KINKS:
             own = "kink"
-        return max([own] + [walk(a) for a in node.args], key=order.index)
-    return walk(tree)
+        return uses, max([own] + [c for _, c in sub], key=order.index)
+    return walk(tree)[1]
 
 
 def _c_num(v: float) -> str:
