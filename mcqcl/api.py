@@ -13,7 +13,8 @@ import pandas as pd
 from . import engine
 from .device import get_device
 from .errors import McqclError
-from .registry import SAMPLERS, Design, resolve_integrand
+from .integrands import resolve_integrand
+from .registry import SAMPLERS, Design
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                  "estimate", "exact", "error", "seconds", "estimator", "exact_kind",

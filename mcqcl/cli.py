@@ -227,7 +227,7 @@ def _cmd_list_cells(args) -> int:
 def _cmd_source(args) -> int:
     from . import codegen
     from .config import load_study
-    from .registry import resolve_integrand
+    from .integrands import resolve_integrand
 
     study = load_study(args.study, trusted_code=args.trusted_code)
     cells = study.cells_in_yaml_order()

@@ -20,7 +20,8 @@ from .estimators import DOMAINS
 from .estimators import normalize as normalize_estimator
 from .errors import McqclError, StudyError
 from .expr import check_exact
-from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, resolve_integrand
+from .integrands import resolve_integrand
+from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS
 
 
 TOP_KEYS = {

@@ -139,7 +139,7 @@ def run_unit(unit: Unit, seed: int, device=None):
     """
     from . import engine, runner
     from .device import get_device
-    from .registry import resolve_integrand
+    from .integrands import resolve_integrand
 
     dev = get_device(device)
     cell = unit.cell
@@ -160,7 +160,7 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
     """A cell's trials.csv rows from the BlockSlices of all its units, exactly as
     :func:`mcqcl.runner.run_cell` computes them in one piece."""
     from . import api, engine, runner
-    from .registry import resolve_integrand
+    from .integrands import resolve_integrand
 
     passes = cell_passes(cell)
     by_pass: dict[int, dict[int, list]] = {}

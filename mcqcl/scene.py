@@ -952,7 +952,7 @@ def scene_integrand(spec, strategy: str, *, name: str | None = None, reference: 
                           reference_note=note, scene=scene, strategy=strategy)
 
 
-# ---- study entries (registry.resolve_integrand, config) --------------------------------
+# ---- study entries (integrands.resolve_integrand, config) --------------------------------
 def check_entry(spec, where: str = "integrand") -> dict:
     """Validate a study or API entry {name, scene, strategy, reference, trials, n}."""
     entry = _mapping(spec, where, "{name, scene, strategy}")

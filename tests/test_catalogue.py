@@ -13,8 +13,8 @@ import pytest
 
 from mcqcl.analysis.theory import FAMILIES, KINDS, theory_rate
 from mcqcl.estimators import ESTIMATORS, WARPS
-from mcqcl.registry import (INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, SMOOTHNESS,
-                            resolve_integrand)
+from mcqcl.integrands import resolve_integrand
+from mcqcl.registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, SMOOTHNESS
 
 ROOT = Path(__file__).resolve().parents[1]
 

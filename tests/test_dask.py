@@ -14,7 +14,7 @@ import yaml
 
 from mcqcl import cli, engine, executor, runner
 from mcqcl.config import StudyError, parse_study
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 KEYS = ["sampler", "randomize", "integrand", "d", "n", "trial"]
 EXACT = ["n_requested", "estimate", "exact", "error"]

@@ -12,7 +12,7 @@ import pytest
 import mcqcl
 from mcqcl import engine, estimators
 from mcqcl.errors import McqclError
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 SEED = 11
 HEMI_Z2 = {"name": "z2", "expr": "x[2] * x[2]", "domain": "hemisphere",

@@ -15,7 +15,7 @@ import pytest
 import mcqcl
 from mcqcl import estimators
 from mcqcl.errors import McqclError
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 # shared with tests/test_estimators.py: its seed, N, integrands, point and estimate helpers
 from test_estimators import (CV_G, EXP2, HEMI_Z2, N, SEED,  # noqa: E402

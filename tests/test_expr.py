@@ -15,7 +15,7 @@ from mcqcl.config import parse_study
 from mcqcl.errors import McqclError, StudyError
 from mcqcl.expr import (FUNCTIONS, CONSTANTS, ExpressionError, Scope, compile_expr, evaluate,
                         exact_value, point_scope)
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 
 def host(text, d=3, x=None):

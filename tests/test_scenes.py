@@ -13,7 +13,7 @@ import yaml
 from mcqcl import codegen, engine, scene
 from mcqcl.config import StudyError, parse_study
 from mcqcl.errors import McqclError
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 STRATEGIES = tuple(scene.STRATEGIES)
 LAMBERT = {"type": "lambert", "albedo": 0.8}
