@@ -1,6 +1,6 @@
 """mcqcl: an OpenCL batch engine for convergence studies of numerical integration.
 
-Public API: :func:`points`, :func:`estimate` (and, with the study runner,
+Public API: :func:`points`, :func:`estimate`, :func:`integrate` (and, with the study runner,
 :func:`run_study`). See README.md.
 """
 from __future__ import annotations
@@ -9,8 +9,9 @@ __version__ = "0.1.0"
 
 from .api import estimate, points  # noqa: E402
 from .errors import McqclError, McqclTypeError, McqclValueError  # noqa: E402
+from .integrate import IntegrationResult, integrate  # noqa: E402
 
-__all__ = ["estimate", "points", "run_study", "discrepancy", "power_spectrum", "McqclError",
+__all__ = ["estimate", "points", "integrate", "IntegrationResult", "run_study", "discrepancy", "power_spectrum", "McqclError",
            "McqclTypeError", "McqclValueError", "__version__"]
 
 
