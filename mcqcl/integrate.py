@@ -152,11 +152,14 @@ class PointStream:
                 self.prefix(BLOCK)
             return self._head.prefix[:, n.bit_length() - 1]
         if n not in self._powers:
-            half = n // 2
-            if half >= BLOCK and half in self._powers:
-                q = (half // BLOCK).bit_length() - 1
-                right = self._slice(n, half // BLOCK, q).root
-                self._powers[n] = _dd_sum(self._powers[half], right)
+            below = [m for m in self._powers if m < n]
+            if below:   # continue: double from the longest sum there is
+                m = max(below)
+                while m < n:
+                    q = (m // BLOCK).bit_length() - 1
+                    right = self._slice(2 * m, m // BLOCK, q).root
+                    self._powers[2 * m] = _dd_sum(self._powers[m], right)
+                    m *= 2
             else:   # nothing to continue from: one pass, whose tree gives the nodes below
                 whole = self._slice(n)
                 for p, node in enumerate(whole.edge):
