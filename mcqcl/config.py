@@ -48,6 +48,11 @@ TOP_KEYS = {
     "metrics": "point-set discrepancies written to quality.csv after the cells: a list of "
                "l2_star, centered, wrap_around, mixture (default none; see mcqcl.metrics)",
     "metrics_max_n": "largest N whose discrepancies 'metrics' computes (default 8192)",
+    "tolerances": "integrate to these tolerances after the cells: {absolute: [..], "
+                  "relative: [..], criteria, alpha, n_max, replications} (see "
+                  "docs/integrate.md); writes tolerance.csv and tolerance_summary.csv",
+    "replications_of_run": "independent runs of every criterion at every tolerance "
+                           "(default 20; with 'tolerances')",
     "metrics_trials": "most trial point sets 'metrics' measures per N (default 16)",
 }
 ENTRY_OVERRIDES = ("dims", "trials", "n")
@@ -197,13 +202,15 @@ class Study:
     cells: list[Cell] = field(default_factory=list)
     executor: dict = field(default_factory=lambda: {"type": "local"})
     metrics: dict = field(default_factory=dict)  # mcqcl.metrics.metrics_spec
+    tolerances: dict = field(default_factory=dict)  # config.tolerance_spec
 
     def resolved(self) -> dict:
         return {"name": self.name, "description": self.description, "seed": self.seed,
                 "trials": self.trials, "n": self.ns, "dims": self.dims,
                 "samplers": self.samplers, "integrands": self.integrands, "fit": self.fit,
                 "expect": self.expect, "targets": self.targets,
-                **({"metrics": self.metrics} if self.metrics else {})}
+                **({"metrics": self.metrics} if self.metrics else {}),
+                **({"tolerances": self.tolerances} if self.tolerances else {})}
 
     def cells_in_yaml_order(self) -> list[Cell]:
         """The cells in the study file's order (:attr:`Cell.index`)."""
@@ -532,6 +539,7 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
                   executor=executor)
     study.cells = plan_cells(study)
     study.metrics = metrics_spec(data, ns)
+    study.tolerances = tolerance_spec(data)
     return study
 
 # ---- metrics: point-set quality (computed by mcqcl.metrics) ----------------------------
@@ -654,3 +662,66 @@ def plan_cells(study: Study) -> list[Cell]:
     # Cells of one compiled variant (sampler, randomize, integrand code, d) are adjacent.
     return sorted(cells, key=lambda c: (c.sampler, c.randomize, c.integrand, c.d,
                                         c.estimator))
+
+
+# ---- tolerances: integrate to a tolerance (run by mcqcl.tolerance) ----------------------
+TOLERANCE_KEYS = ("absolute", "relative", "criteria", "alpha", "n_max", "replications")
+TOLERANCE_CRITERIA = ("clt", "mc_guaranteed", "rqmc_t")
+"""mcqcl.integrate.CRITERIA (a test keeps them equal; config does not import the engine)."""
+DEFAULT_REPLICATIONS_OF_RUN = 20
+DEFAULT_TOLERANCE_N_MAX = 1 << 26
+
+
+def _float_text(v):
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
+
+
+def tolerance_spec(data: dict) -> dict:
+    """Validate ``tolerances`` and ``replications_of_run`` of a study mapping.
+
+    Returns ``{}`` without ``tolerances``, else ``{"absolute": [...], "relative": [...],
+    "criteria": [...], "alpha", "n_max", "replications", "runs"}``.
+    """
+    raw = data.get("tolerances")
+    if raw is None:
+        if "replications_of_run" in data:
+            raise _err("replications_of_run", "only with 'tolerances'")
+        return {}
+    if not isinstance(raw, dict):
+        raise _err("tolerances", f"expected a mapping {{absolute: [..], relative: [..]}}, "
+                   f"got {raw!r}")
+    _check_keys(raw, TOLERANCE_KEYS, "tolerances")
+    out = {}
+    for kind in ("absolute", "relative"):
+        v = raw.get(kind, [])
+        v = [v] if _is_num(v) or isinstance(v, str) else v
+        # PyYAML (YAML 1.1) reads 1e-3 as a string (it wants 1.0e-3): take numeric text.
+        v = [_float_text(t) for t in v] if isinstance(v, list) else v
+        if not isinstance(v, list) or not all(
+                _is_num(t) and t == t and 0 < t < float("inf") for t in v):
+            raise _err(f"tolerances.{kind}", f"expected a list of finite numbers > 0, "
+                       f"got {raw.get(kind)!r}")
+        out[kind] = [float(t) for t in v]
+    if not (out["absolute"] or out["relative"]):
+        raise _err("tolerances", "give at least one tolerance in 'absolute' or 'relative'")
+    crit = raw.get("criteria", list(TOLERANCE_CRITERIA))
+    if not isinstance(crit, list) or not crit or any(c not in TOLERANCE_CRITERIA
+                                                     for c in crit):
+        raise _err("tolerances.criteria", f"expected a non-empty list of "
+                   f"{', '.join(TOLERANCE_CRITERIA)}, got {crit!r}")
+    out["criteria"] = list(dict.fromkeys(crit))
+    alpha = raw.get("alpha", 0.01)
+    if not _is_num(alpha) or not 0 < alpha < 1:
+        raise _err("tolerances.alpha", f"expected a number in (0, 1), got {alpha!r}")
+    out["alpha"] = float(alpha)
+    out["n_max"] = _pos_int(raw.get("n_max", DEFAULT_TOLERANCE_N_MAX), "tolerances.n_max",
+                            1024)
+    out["replications"] = _pos_int(raw.get("replications", 16), "tolerances.replications", 2)
+    out["runs"] = _pos_int(data.get("replications_of_run", DEFAULT_REPLICATIONS_OF_RUN),
+                           "replications_of_run")
+    return out

@@ -12,7 +12,8 @@ study's ``expect`` entries, PASS/FAIL); convergence per (integrand, d) (fitted s
 its 95% interval beside the theory, status and flags, the relative RMSE at the largest
 N, the plots); accuracy vs time (seconds per RMSE target, the fastest cell in bold);
 variance reduction (``variance.csv``); point-set quality (``quality_slopes.csv``); and
-the crossover N (``crossover.csv``). Numbers have 3 significant digits, slopes 2
+the crossover N (``crossover.csv``); integration to a tolerance
+(``tolerance_summary.csv``, :mod:`mcqcl.tolerance`). Numbers have 3 significant digits, slopes 2
 decimals.
 """
 from __future__ import annotations
@@ -28,6 +29,7 @@ from . import analysis
 from .analysis import as_flag
 from .store import atomic_write_text
 from .errors import McqclError
+from .tolerance import report_section as tolerance_report_section
 
 REPORT_NAME = "report.md"
 NOTE_CHARS = 90
@@ -692,6 +694,7 @@ def build_report(out) -> str:
     lines += _variance(study, r["variance"], slopes, with_estimator)
     lines += _quality(out, r["quality_slopes"])
     lines += _crossover(study, r["crossover"], with_estimator)
+    lines += tolerance_report_section(out)
     while lines and lines[-1] == "":
         lines.pop()
     return "\n".join(lines) + "\n"

@@ -22,6 +22,7 @@ from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_st
 from .executor import make_executor
 from .progress import StudyProgress
 from .store import atomic_csv, atomic_write_text
+from .tolerance import study_tolerance
 
 TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                  "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
@@ -268,6 +269,10 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         progress.phase("point-set quality")
         dev = getattr(executor, "dev", getattr(executor, "device", None))
         study_quality(study, out, device=dev, make_plots=make_plots)
+    if study.tolerances:  # tolerance.csv, tolerance_summary.csv (mcqcl.tolerance)
+        progress.phase("integration to a tolerance")
+        study_tolerance(study, out, device=getattr(executor, "dev",
+                                                   getattr(executor, "device", None)))
     progress.phase("report")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))

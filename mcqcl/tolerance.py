@@ -1,0 +1,184 @@
+"""Integrate to a tolerance in a study: the ``tolerances:`` key of a study file.
+
+When a study names ``tolerances: {absolute: [1e-3], relative: [1e-2]}`` the runner calls
+:func:`study_tolerance` after the cells: every cell (sampler, randomize, integrand, d,
+estimator) runs every criterion of :func:`mcqcl.integrate.criteria_for` its sampler
+admits (restricted to ``tolerances.criteria``), at each tolerance,
+``replications_of_run`` times with independent randomizations (run r takes the trials
+[r k, (r + 1) k) of the study's seed, k = 1 for clt and mc_guaranteed, ``replications``
+for rqmc_t; the tolerances of one run share its randomization), and writes
+
+* ``tolerance.csv``: one row per run: the cell keys, ``criterion, tolerance_kind``
+  (absolute or relative), ``tolerance``, ``run, estimate, exact, bound`` (the half-width
+  the criterion claims), ``target`` (the half-width the truth demands: the tolerance, or
+  tolerance x |exact| for a relative one), ``error`` (estimate - exact), ``covered``
+  (|error| <= target), ``n`` (samples, all replications), ``seconds``, ``stopped_by``
+  (tolerance, n_max, or non_finite) and ``alpha``;
+* ``tolerance_summary.csv``: per cell, criterion and tolerance: ``runs``, ``covered``,
+  ``coverage`` with its Clopper-Pearson 95% interval ``coverage_low, coverage_high``,
+  ``nominal`` (1 - alpha), ``below_nominal`` (the interval lies below it), the medians
+  of ``n``, ``seconds`` and ``bound``, and ``stopped_by_n_max`` (runs that hit the
+  budget);
+* ``tolerance_skipped.csv``: the cell x criterion pairs that do not apply, with why.
+
+report.md gets a section from these files (:func:`report_section`).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .config import Study
+from .errors import McqclValueError
+from .integrate import criteria_for, integrate
+from .registry import resolve_integrand
+from .store import atomic_csv
+
+KEYS = ["sampler", "randomize", "integrand", "d", "estimator"]
+GROUP = KEYS + ["criterion", "tolerance_kind", "tolerance"]
+COLUMNS = GROUP[:-1] + ["tolerance", "run", "estimate", "exact", "bound", "target", "error",
+                        "covered", "n", "seconds", "stopped_by", "alpha"]
+SUMMARY_COLUMNS = GROUP + ["runs", "covered", "coverage", "coverage_low", "coverage_high",
+                           "nominal", "below_nominal", "median_n", "median_seconds",
+                           "median_bound", "stopped_by_n_max"]
+SKIP_COLUMNS = KEYS + ["criterion", "tolerance_kind", "reason"]
+
+
+def _tolerances(spec: dict) -> list[tuple[str, float]]:
+    return ([("absolute", t) for t in spec["absolute"]]
+            + [("relative", t) for t in spec["relative"]])
+
+
+def _skip_reason(cell, criterion: str, kind: str) -> str | None:
+    if criterion not in criteria_for(cell.sampler, cell.randomize):
+        return (f"{criterion} does not apply to {cell.sampler} with randomize "
+                f"{cell.randomize}" + (" (deterministic)" if cell.deterministic else ""))
+    if criterion == "mc_guaranteed" and kind == "relative":
+        return "mc_guaranteed is implemented for absolute tolerances only"
+    if criterion in ("clt", "mc_guaranteed"):
+        f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)
+        if f.channels != 1:
+            return (f"{criterion} needs a one-channel integrand; estimator {f.estimator} "
+                    f"sums {f.channels} channels")
+    return None
+
+
+def run_tolerances(study: Study, device=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The rows of tolerance.csv and tolerance_skipped.csv for a study's cells."""
+    spec = study.tolerances
+    rows, skipped = [], []
+    for cell in study.cells:
+        keys = [cell.sampler, cell.randomize, cell.integrand, cell.d, cell.estimator]
+        for criterion in spec["criteria"]:
+            k = spec["replications"] if criterion == "rqmc_t" else 1
+            for kind, tol in _tolerances(spec):
+                reason = _skip_reason(cell, criterion, kind)
+                if reason:
+                    if (keys + [criterion, kind, reason]) not in skipped:
+                        skipped.append(keys + [criterion, kind, reason])
+                    continue
+                tols = {"abs_tol": tol} if kind == "absolute" else {"rel_tol": tol}
+                for run in range(spec["runs"]):
+                    try:
+                        r = integrate(cell.integrand_spec, cell.sampler, d=cell.d,
+                                      criterion=criterion, randomize=cell.randomize,
+                                      seed=study.seed, trial_first=run * k,
+                                      alpha=spec["alpha"], n_max=spec["n_max"],
+                                      replications=spec["replications"], device=device,
+                                      **tols)
+                    except McqclValueError as exc:
+                        if "non-finite" not in str(exc):
+                            raise
+                        rows.append(keys + [criterion, kind, tol, run] + [math.nan] * 6
+                                    + [False, 0, math.nan, "non_finite", spec["alpha"]])
+                        continue
+                    target = tol if kind == "absolute" else tol * abs(r.exact)
+                    err = r.error
+                    rows.append(keys + [criterion, kind, tol, run, r.estimate, r.exact,
+                                        r.bound, target, err,
+                                        bool(abs(err) <= target) if err == err else False,
+                                        r.n, r.seconds, r.stopped_by, r.alpha])
+    return (pd.DataFrame(rows, columns=COLUMNS), pd.DataFrame(skipped, columns=SKIP_COLUMNS))
+
+
+def coverage_interval(covered: int, runs: int, level: float = 0.95) -> tuple[float, float]:
+    """Clopper-Pearson interval of a binomial proportion."""
+    a = (1 - level) / 2
+    lo = 0.0 if covered == 0 else float(stats.beta.ppf(a, covered, runs - covered + 1))
+    hi = 1.0 if covered == runs else float(stats.beta.ppf(1 - a, covered + 1, runs - covered))
+    return lo, hi
+
+
+def summarize(df: pd.DataFrame) -> pd.DataFrame:
+    """tolerance_summary.csv from tolerance.csv's rows."""
+    out = []
+    for key, g in df.groupby(GROUP, sort=False):
+        runs, cov = len(g), int(g["covered"].sum())
+        lo, hi = coverage_interval(cov, runs)
+        nominal = 1 - float(g["alpha"].iloc[0])
+        out.append(list(key) + [runs, cov, cov / runs, lo, hi, nominal, hi < nominal,
+                                float(np.median(g["n"])), float(np.median(g["seconds"])),
+                                float(np.median(g["bound"])),
+                                int((g["stopped_by"] == "n_max").sum())])
+    return pd.DataFrame(out, columns=SUMMARY_COLUMNS)
+
+
+def study_tolerance(study: Study, out: Path, device=None) -> pd.DataFrame:
+    """Run a study's ``tolerances`` and write tolerance.csv, tolerance_summary.csv and
+    tolerance_skipped.csv; returns the summary."""
+    rows, skipped = run_tolerances(study, device)
+    atomic_csv(Path(out) / "tolerance.csv", rows)
+    atomic_csv(Path(out) / "tolerance_skipped.csv", skipped)
+    summary = summarize(rows)
+    atomic_csv(Path(out) / "tolerance_summary.csv", summary)
+    return summary
+
+
+def _g(v, digits: int = 3) -> str:
+    return "—" if v != v else f"{v:.{digits}g}"
+
+
+def report_section(out: Path) -> list[str]:
+    """report.md's 'Integration to a tolerance' section ([] without the files)."""
+    path = Path(out) / "tolerance_summary.csv"
+    if not path.exists():
+        return []
+    s = pd.read_csv(path)
+    lines = ["## Integration to a tolerance", "",
+             "Each criterion run `runs` times with independent randomizations "
+             "(tolerance.csv). *coverage*: the share of runs whose true error is within "
+             "the tolerance, with its 95% Clopper-Pearson interval; **below** marks an "
+             "interval entirely below the nominal level 1 - alpha. n and seconds are "
+             "medians, measured (not extrapolated); *n_max*: runs that hit the budget "
+             "(their bound is what was reached). See docs/integrate.md for what each "
+             "criterion assumes.", ""]
+    if s.empty:
+        return lines + ["No criterion applies to any cell.", ""]
+    for (integrand, d), g in s.groupby(["integrand", "d"], sort=False):
+        lines += [f"### {integrand}, d = {d}", "",
+                  "| cell | criterion | tolerance | coverage [95% CI] | nominal | median n "
+                  "| median s | median bound | n_max |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for _, r in g.iterrows():
+            cell = f"{r['sampler']}/{r['randomize']}" + (
+                "" if r["estimator"] == "mc" else f" [{r['estimator']}]")
+            tol = f"{r['tolerance']:g} ({'abs' if r['tolerance_kind'] == 'absolute' else 'rel'})"
+            cov = (f"{r['coverage']:.3f} [{r['coverage_low']:.3f}, {r['coverage_high']:.3f}]"
+                   + (" **below**" if r["below_nominal"] else ""))
+            lines.append(f"| {cell} | {r['criterion']} | {tol} | {cov} | "
+                         f"{r['nominal']:g} | {_g(r['median_n'])} | "
+                         f"{_g(r['median_seconds'])} | {_g(r['median_bound'])} | "
+                         f"{int(r['stopped_by_n_max'])}/{int(r['runs'])} |")
+        lines.append("")
+    skip = Path(out) / "tolerance_skipped.csv"
+    if skip.exists():
+        k = pd.read_csv(skip)
+        if not k.empty:
+            reasons = sorted(set(k["reason"]))
+            lines += [f"Not run ({len(k)} cell x criterion pairs): "
+                      + "; ".join(reasons) + ".", ""]
+    return lines
