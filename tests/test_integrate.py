@@ -212,3 +212,83 @@ def test_rqmc_t_needs_power_of_two_n_init_and_two_replications():
     with pytest.raises(McqclValueError, match="replications: expected an integer >= 2"):
         mcqcl.integrate(GAUSS, "sobol", d=2, abs_tol=1e-3, randomize="owen",
                         replications=1)
+
+
+# ---- studies: the tolerances key -------------------------------------------------------
+from mcqcl.config import TOLERANCE_CRITERIA, parse_study  # noqa: E402
+from mcqcl.errors import StudyError  # noqa: E402
+from mcqcl.integrate import CRITERIA  # noqa: E402
+
+BASE = {"name": "tol", "seed": 3, "trials": 2, "n": [1024], "dims": [2],
+        "samplers": ["random", {"name": "sobol", "randomize": "owen"}, "sobol"],
+        "integrands": [GAUSS]}
+
+
+def test_config_criteria_are_integrate_criteria():
+    assert TOLERANCE_CRITERIA == CRITERIA
+
+
+@pytest.mark.parametrize("extra,match", [
+    ({"tolerances": {"absolute": [-1.0]}}, r"tolerances.absolute: expected a list of "
+                                           r"finite numbers > 0"),
+    ({"tolerances": {"relative": [float("nan")]}}, "tolerances.relative"),
+    ({"tolerances": {}}, "tolerances: give at least one tolerance"),
+    ({"tolerances": {"absolute": [1e-2], "oops": 1}}, "tolerances.oops: unknown key"),
+    ({"tolerances": {"absolute": [1e-2], "criteria": ["fft"]}},
+     "tolerances.criteria: expected a non-empty list of clt, mc_guaranteed, rqmc_t"),
+    ({"tolerances": [1e-2]}, "tolerances: expected a mapping"),
+    ({"replications_of_run": 5}, "replications_of_run: only with 'tolerances'"),
+    ({"tolerances": {"absolute": [1e-2]}, "replications_of_run": 0}, "replications_of_run"),
+])
+def test_bad_tolerance_keys(extra, match):
+    with pytest.raises(StudyError, match=match):
+        parse_study(dict(BASE, **extra))
+
+
+def test_yaml_text_tolerances_are_numbers():
+    s = parse_study(dict(BASE, tolerances={"absolute": "1e-3", "relative": ["1e-2"]}))
+    assert s.tolerances["absolute"] == [1e-3] and s.tolerances["relative"] == [1e-2]
+
+
+def test_study_writes_tolerance_tables(dev, tmp_path):
+    import pandas as pd
+
+    study = dict(BASE, tolerances={"absolute": [1e-2], "relative": [2e-2],
+                                   "replications": 4}, replications_of_run=3)
+    out = mcqcl.run_study(study, tmp_path / "out", device=dev, quiet=True,
+                          make_plots=False)
+    t = pd.read_csv(out / "tolerance.csv")
+    got = set(zip(t["sampler"], t["criterion"], t["tolerance_kind"]))
+    assert got == {("random", "clt", "absolute"), ("random", "clt", "relative"),
+                   ("random", "mc_guaranteed", "absolute"), ("random", "rqmc_t", "absolute"),
+                   ("random", "rqmc_t", "relative"), ("sobol", "rqmc_t", "absolute"),
+                   ("sobol", "rqmc_t", "relative")}
+    assert set(t[t["sampler"] == "sobol"]["randomize"]) == {"owen"}   # not the deterministic
+    np.testing.assert_allclose(t["error"], t["estimate"] - t["exact"])
+    rel = t["tolerance_kind"] == "relative"
+    np.testing.assert_allclose(t.loc[rel, "target"], t.loc[rel, "tolerance"]
+                               * t.loc[rel, "exact"].abs())
+    assert (t["covered"] == (t["error"].abs() <= t["target"])).all()
+    # runs are independent randomizations: distinct estimates
+    for _, g in t.groupby(["sampler", "criterion", "tolerance_kind"]):
+        assert g["run"].tolist() == [0, 1, 2] and g["estimate"].nunique() == 3
+    s = pd.read_csv(out / "tolerance_summary.csv")
+    assert len(s) == 7 and (s["runs"] == 3).all()
+    m = t.groupby(["sampler", "criterion", "tolerance_kind"])["covered"].mean()
+    for _, r in s.iterrows():
+        assert r["coverage"] == m[(r["sampler"], r["criterion"], r["tolerance_kind"])]
+        assert r["coverage_low"] <= r["coverage"] <= r["coverage_high"]
+    skipped = pd.read_csv(out / "tolerance_skipped.csv")
+    assert "mc_guaranteed is implemented for absolute tolerances only" in set(
+        skipped["reason"])
+    assert "## Integration to a tolerance" in (out / "report.md").read_text()
+
+
+def test_coverage_interval_is_clopper_pearson():
+    from mcqcl.tolerance import coverage_interval
+
+    lo, hi = coverage_interval(190, 200)
+    # the defining tail probabilities of the exact interval
+    assert stats.binom.sf(189, 200, lo) == pytest.approx(0.025, rel=1e-6)
+    assert stats.binom.cdf(190, 200, hi) == pytest.approx(0.025, rel=1e-6)
+    assert coverage_interval(200, 200)[1] == 1.0 and coverage_interval(0, 200)[0] == 0.0
