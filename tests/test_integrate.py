@@ -292,3 +292,25 @@ def test_coverage_interval_is_clopper_pearson():
     assert stats.binom.sf(189, 200, lo) == pytest.approx(0.025, rel=1e-6)
     assert stats.binom.cdf(190, 200, hi) == pytest.approx(0.025, rel=1e-6)
     assert coverage_interval(200, 200)[1] == 1.0 and coverage_interval(0, 200)[0] == 0.0
+
+
+# ---- composed integrands ---------------------------------------------------------------
+def test_clt_on_a_composed_estimator_integrand(dev):
+    """The f^2 channel wraps generated estimator code too (antithetic on the cube)."""
+    spec = dict(GAUSS, estimator="antithetic")
+    r = mcqcl.integrate(spec, "random", d=2, abs_tol=5e-3, criterion="clt", seed=4,
+                        device=dev)
+    assert r.stopped_by == "tolerance" and abs(r.error) < 5e-3
+    # the pilot's estimate is the estimator's own mean over the same points
+    df = mcqcl.estimate(spec, "random", d=2, n=1024, seed=4, device=dev)
+    assert r.history[0].estimate == pytest.approx(df["estimate"].iloc[0], rel=1e-14)
+
+
+def test_multi_channel_estimator_takes_rqmc_t_not_clt(dev):
+    cv = dict(GAUSS, estimator={"type": "control_variate",
+                                "g": {"expr": "x[0]", "exact": 0.5}})
+    with pytest.raises(McqclValueError, match="one-channel integrand.*use criterion rqmc_t"):
+        mcqcl.integrate(cv, "random", d=2, abs_tol=1e-3, criterion="clt", device=dev)
+    r = mcqcl.integrate(cv, "sobol", d=2, abs_tol=1e-4, criterion="rqmc_t",
+                        randomize="owen", device=dev)
+    assert r.stopped_by == "tolerance" and abs(r.error) < 1e-4
