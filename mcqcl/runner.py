@@ -272,7 +272,8 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     if study.tolerances:  # tolerance.csv, tolerance_summary.csv (mcqcl.tolerance)
         progress.phase("integration to a tolerance")
         study_tolerance(study, out, device=getattr(executor, "dev",
-                                                   getattr(executor, "device", None)))
+                                                   getattr(executor, "device", None)),
+                        make_plots=make_plots)
     progress.phase("report")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))

@@ -19,7 +19,9 @@ for rqmc_t; the tolerances of one run share its randomization), and writes
   ``nominal`` (1 - alpha), ``below_nominal`` (the interval lies below it), the medians
   of ``n``, ``seconds`` and ``bound``, and ``stopped_by_n_max`` (runs that hit the
   budget);
-* ``tolerance_skipped.csv``: the cell x criterion pairs that do not apply, with why.
+* ``tolerance_skipped.csv``: the cell x criterion pairs that do not apply, with why;
+* ``plots/tolerance_coverage.png`` and ``plots/tolerance_seconds_<integrand>_d<d>.png``
+  (:func:`write_tolerance_plots`).
 
 report.md gets a section from these files (:func:`report_section`).
 """
@@ -127,15 +129,86 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out, columns=SUMMARY_COLUMNS)
 
 
-def study_tolerance(study: Study, out: Path, device=None) -> pd.DataFrame:
-    """Run a study's ``tolerances`` and write tolerance.csv, tolerance_summary.csv and
-    tolerance_skipped.csv; returns the summary."""
+def study_tolerance(study: Study, out: Path, device=None,
+                    make_plots: bool = True) -> pd.DataFrame:
+    """Run a study's ``tolerances`` and write tolerance.csv, tolerance_summary.csv,
+    tolerance_skipped.csv and (``make_plots``) the plots; returns the summary."""
     rows, skipped = run_tolerances(study, device)
     atomic_csv(Path(out) / "tolerance.csv", rows)
     atomic_csv(Path(out) / "tolerance_skipped.csv", skipped)
     summary = summarize(rows)
     atomic_csv(Path(out) / "tolerance_summary.csv", summary)
+    if make_plots and not summary.empty:
+        write_tolerance_plots(summary, Path(out) / "plots")
     return summary
+
+
+def _label(r) -> str:
+    return f"{r['tolerance']:g} {'abs' if r['tolerance_kind'] == 'absolute' else 'rel'}"
+
+
+def write_tolerance_plots(summary: pd.DataFrame, plots: Path) -> list[Path]:
+    """``tolerance_coverage.png`` (coverage and its 95% interval per cell and tolerance,
+    one panel per criterion, the nominal level dashed) and, per integrand and d,
+    ``tolerance_seconds_<integrand>_d<d>.png`` (measured median seconds per tolerance,
+    one line per sampler and criterion)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg   # deferred: heavy
+    from matplotlib.figure import Figure
+
+    from .plots import save_figure
+
+    written = []
+    crits = list(dict.fromkeys(summary["criterion"]))
+    fig = Figure(figsize=(max(7.0, 0.22 * len(summary) + 3), 3.2 * len(crits)))
+    FigureCanvasAgg(fig)
+    for k, crit in enumerate(crits):
+        ax = fig.add_subplot(len(crits), 1, k + 1)
+        g = summary[summary["criterion"] == crit].reset_index(drop=True)
+        x = np.arange(len(g))
+        cov = g["coverage"].to_numpy()
+        err = [cov - g["coverage_low"].to_numpy(), g["coverage_high"].to_numpy() - cov]
+        below = g["below_nominal"].astype(bool).to_numpy()
+        ax.errorbar(x[~below], cov[~below], yerr=[e[~below] for e in err], fmt="o",
+                    color="C0", capsize=2, label="coverage, 95% CI")
+        ax.errorbar(x[below], cov[below], yerr=[e[below] for e in err], fmt="s",
+                    color="C3", capsize=2, label="below nominal")
+        for nominal in sorted(set(g["nominal"])):
+            ax.axhline(nominal, color="k", ls="--", lw=0.8)
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"{r['integrand']} d={r['d']} {r['sampler']}/{r['randomize']} "
+                            f"{_label(r)}" for _, r in g.iterrows()], rotation=80,
+                           fontsize=6)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("coverage")
+        ax.set_title(f"{crit}: share of runs with |error| <= tolerance")
+        ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    path = plots / "tolerance_coverage.png"
+    save_figure(fig, path)
+    written.append(path)
+    for (integrand, d), g in summary.groupby(["integrand", "d"], sort=False):
+        fig = Figure(figsize=(7.0, 4.5))
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        labels = list(dict.fromkeys(_label(r) for _, r in g.iterrows()))
+        for i, (key, line) in enumerate(g.groupby(["sampler", "randomize", "criterion"],
+                                                  sort=False)):
+            xs = [labels.index(_label(r)) for _, r in line.iterrows()]
+            ax.plot(xs, line["median_seconds"], marker="osD^v<>pX*h"[i % 10],
+                    label="/".join(key))
+        ax.set_xticks(range(len(labels)))
+        ax.set_xticklabels(labels)
+        ax.set_yscale("log")
+        ax.set_xlabel("tolerance")
+        ax.set_ylabel("median seconds to stop (measured)")
+        ax.set_title(f"{integrand}, d = {d}")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(integrand))
+        path = plots / f"tolerance_seconds_{name}_d{d}.png"
+        save_figure(fig, path)
+        written.append(path)
+    return written
 
 
 def _g(v, digits: int = 3) -> str:
@@ -158,6 +231,8 @@ def report_section(out: Path) -> list[str]:
              "criterion assumes.", ""]
     if s.empty:
         return lines + ["No criterion applies to any cell.", ""]
+    if (Path(out) / "plots" / "tolerance_coverage.png").exists():
+        lines += ["![coverage per criterion](plots/tolerance_coverage.png)", ""]
     for (integrand, d), g in s.groupby(["integrand", "d"], sort=False):
         lines += [f"### {integrand}, d = {d}", "",
                   "| cell | criterion | tolerance | coverage [95% CI] | nominal | median n "
@@ -174,6 +249,10 @@ def report_section(out: Path) -> list[str]:
                          f"{_g(r['median_seconds'])} | {_g(r['median_bound'])} | "
                          f"{int(r['stopped_by_n_max'])}/{int(r['runs'])} |")
         lines.append("")
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in str(integrand))
+        if (Path(out) / "plots" / f"tolerance_seconds_{name}_d{d}.png").exists():
+            lines += [f"![seconds per tolerance](plots/tolerance_seconds_{name}_d{d}.png)",
+                      ""]
     skip = Path(out) / "tolerance_skipped.csv"
     if skip.exists():
         k = pd.read_csv(skip)

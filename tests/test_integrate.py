@@ -282,6 +282,12 @@ def test_study_writes_tolerance_tables(dev, tmp_path):
     assert "mc_guaranteed is implemented for absolute tolerances only" in set(
         skipped["reason"])
     assert "## Integration to a tolerance" in (out / "report.md").read_text()
+    from mcqcl.tolerance import write_tolerance_plots
+
+    paths = write_tolerance_plots(s, tmp_path / "plots")
+    assert [p.name for p in paths] == ["tolerance_coverage.png",
+                                       "tolerance_seconds_genz_gaussian_d2.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
 
 
 def test_coverage_interval_is_clopper_pearson():
