@@ -320,3 +320,15 @@ def test_multi_channel_estimator_takes_rqmc_t_not_clt(dev):
     r = mcqcl.integrate(cv, "sobol", d=2, abs_tol=1e-4, criterion="rqmc_t",
                         randomize="owen", device=dev)
     assert r.stopped_by == "tolerance" and abs(r.error) < 1e-4
+
+
+def test_guaranteed_n_matches_qmcpy_where_installed():
+    """QMCPy's CubMCG._nchebe (an optional cross-check: QMCPy is no dependency)."""
+    qp = pytest.importorskip("qmcpy")
+    sc = qp.CubMCG(qp.CustomFun(qp.Uniform(qp.IIDStdUniform(2, seed=1)),
+                                lambda x: x.sum(-1)), abs_tol=1e-2)
+    alpha_mu = 1 - (1 - 0.01) / (1 - 0.005)
+    for r in (0.3, 0.05, 0.01, 0.002):
+        n_q, _ = sc._nchebe(r, alpha_mu, sc.kurtmax, 2 ** 40, 1.0)
+        assert guaranteed_n(r, alpha_mu, sc.kurtmax) == int(n_q)
+    assert kurtosis_bound(1024, 0.005, 1.2) == pytest.approx(sc.kurtmax, rel=1e-15)
