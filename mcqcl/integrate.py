@@ -380,7 +380,7 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     criterion : str
         ``clt`` (iid MC, CLT with an inflated pilot variance; QMCPy CubMCCLT),
         ``mc_guaranteed`` (iid MC, guaranteed for integrands of kurtosis <= kurtosis_max,
-        Hickernell, Jiang, Liu & Owen 2013; QMCPy CubMCG; abs_tol only) or ``rqmc_t``
+        Hickernell, Jiang, Liu & Owen 2013; QMCPy CubMCG) or ``rqmc_t``
         (``replications`` independent randomizations, a Student-t interval over their
         means, N per replication doubled until it holds; QMCPy CubQMCRepStudentT).
         Default: ``clt`` for the ``random`` sampler, ``rqmc_t`` otherwise.
@@ -452,10 +452,6 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
         raise McqclValueError(f"n_max: must be at least n_init x replications = "
                               f"{n_init * R} samples, got {n_max}")
     if criterion == "mc_guaranteed":
-        if r_tol:
-            raise McqclValueError("rel_tol: mc_guaranteed is implemented for abs_tol only "
-                                  "(the two-stage guarantee of Hickernell et al. 2013); "
-                                  "use criterion clt for a relative tolerance")
         if kurtosis_max is not None and (isinstance(kurtosis_max, bool) or not isinstance(
                 kurtosis_max, numbers.Real) or not (math.isfinite(kurtosis_max)
                                                      and kurtosis_max > 1)):
@@ -522,10 +518,11 @@ def _clt(stream, f, a_tol, r_tol, n_init, n_max, alpha, inflate, _kurt):
     return mean, bound, n_init + n_mu, "n_max" if capped else "tolerance", history
 
 
-def _mc_guaranteed(stream, f, a_tol, _r_tol, n_init, n_max, alpha, inflate, kurtosis_max):
-    """CubMCG, absolute tolerance: a pilot of n_sigma samples bounds sigma by C s with
-    probability 1 - alpha/2 for kurtosis <= kappa_max; the second stage takes
-    N_CB(tol / (C s), alpha_mu, kappa_max^(3/4)) samples."""
+def _mc_guaranteed(stream, f, a_tol, r_tol, n_init, n_max, alpha, inflate, kurtosis_max):
+    """CubMCG: a pilot of n_sigma samples bounds sigma by C s with probability
+    1 - alpha/2 for kurtosis <= kappa_max. Absolute tolerance: the second stage takes
+    N_CB(tol / (C s), alpha_mu, kappa_max^(3/4)) samples. With a relative tolerance:
+    the iteration of :func:`_mc_guaranteed_relative`."""
     alpha_sigma = alpha / 2
     alpha_mu = 1 - (1 - alpha) / (1 - alpha_sigma)
     if kurtosis_max is None:
@@ -536,6 +533,9 @@ def _mc_guaranteed(stream, f, a_tol, _r_tol, n_init, n_max, alpha, inflate, kurt
     if n_sigma >= n_max:
         raise McqclValueError(f"n_max: the pilot for kurtosis_max {kurtosis_max:g} needs "
                               f"{n_sigma} samples, at least n_max = {n_max}")
+    if r_tol:
+        return _mc_guaranteed_relative(stream, f, a_tol, r_tol, n_init, n_sigma, n_max,
+                                       alpha, alpha_sigma, inflate, kurtosis_max)
 
     def n_mu_of(mean0, sig0):
         sigma_up = inflate * sig0
@@ -548,6 +548,47 @@ def _mc_guaranteed(stream, f, a_tol, _r_tol, n_init, n_max, alpha, inflate, kurt
     bound = sigma_up * guaranteed_halfwidth(n_mu, alpha_mu, kurtosis_max)
     history = [Stage(n_sigma, mean0, math.nan), Stage(n_sigma + n_mu, mean, bound)]
     return mean, bound, n_sigma + n_mu, "n_max" if capped else "tolerance", history
+
+
+def _mc_guaranteed_relative(stream, f, a_tol, r_tol, n_init, n_sigma, n_max, alpha,
+                            alpha_sigma, inflate, kurtosis_max):
+    """The relative (combined) tolerance of CubMCG / GAIL's meanMC_g: after the pilot,
+    batches of new samples with shrinking half-widths eps_i at uncertainties
+    alpha_i = (alpha - alpha_sigma) / (1 - alpha_sigma) 2^-i (so they sum to less than
+    it), until the interval mean +- eps_i satisfies (tol(lo) + tol(hi)) / 2 >= eps_i;
+    each batch's mean comes from its own samples, the estimate is shifted by
+    (tol(lo) - tol(hi)) / 2. QMCPy 2.4 writes 2^+i in this step (its alpha_i then grows
+    past 1 after a few iterations); mcqcl follows the union bound."""
+    s0 = stream.sums(stream.whole(n_sigma))[0]
+    _finite(s0, f, n_sigma)
+    mean0, var0 = _mean_var(s0, n_sigma)
+    sigma_up = inflate * math.sqrt(var0)
+    history = [Stage(n_sigma, mean0, math.nan)]
+    base = (alpha - alpha_sigma) / (1 - alpha_sigma)
+    tau = 1
+    hw = sigma_up * guaranteed_halfwidth(n_init, base / 2, kurtosis_max)
+    n, used = n_init, n_sigma
+    block = engine.pass_blocks(n_sigma)
+    while True:
+        n = min(n, n_max - used)
+        s1 = stream.sums(stream.span(block, block * BLOCK + n))[0]
+        block = engine.pass_blocks(block * BLOCK + n)
+        used += n
+        _finite(s1, f, used)
+        mean = float(s1[0]) / n
+        lb = combined_tolerance(a_tol, r_tol, mean - hw)
+        ub = combined_tolerance(a_tol, r_tol, mean + hw)
+        if (lb + ub) / 2 >= hw:
+            est = mean + (lb - ub) / 2
+            history.append(Stage(used, est, hw))
+            return est, hw, used, "tolerance", history
+        history.append(Stage(used, mean, hw))
+        if used >= n_max:
+            return mean, hw, used, "n_max", history
+        hw = min(hw / 2, max(a_tol, 0.95 * r_tol * abs(mean)))
+        tau += 1
+        n = (n_init if sigma_up == 0 else
+             guaranteed_n(hw / sigma_up, base * 2.0 ** -tau, kurtosis_max))
 
 
 def _rqmc_t(stream, f, a_tol, r_tol, n_init, n_max, R, alpha, inflate):

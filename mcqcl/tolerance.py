@@ -59,8 +59,6 @@ def _skip_reason(cell, criterion: str, kind: str) -> str | None:
     if criterion not in criteria_for(cell.sampler, cell.randomize):
         return (f"{criterion} does not apply to {cell.sampler} with randomize "
                 f"{cell.randomize}" + (" (deterministic)" if cell.deterministic else ""))
-    if criterion == "mc_guaranteed" and kind == "relative":
-        return "mc_guaranteed is implemented for absolute tolerances only"
     if criterion in ("clt", "mc_guaranteed"):
         f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)
         if f.channels != 1:

@@ -111,6 +111,16 @@ def test_coverage_at_least_nominal(dev, criterion, sampler, randomize, tol, kw):
     assert miss <= misses_allowed(RUNS, alpha), (criterion, miss)
 
 
+def test_mc_guaranteed_relative_coverage(dev):
+    alpha, miss = 0.05, 0
+    for i in range(RUNS):
+        r = mcqcl.integrate(GAUSS, "random", d=2, rel_tol=2e-2, criterion="mc_guaranteed",
+                            seed=5000 + i, alpha=alpha, device=dev)
+        assert r.stopped_by == "tolerance" and len(r.history) >= 2
+        miss += abs(r.error) > 2e-2 * abs(r.exact)
+    assert miss <= misses_allowed(RUNS, alpha), miss
+
+
 def test_clt_under_covers_an_infinite_variance_integrand(dev):
     """The CLT's interval needs a finite variance; (1 - x)^-0.8 has none, the pilot's
     sample variance is too small most of the time, and coverage falls far below 95 %.
@@ -182,8 +192,6 @@ def test_non_finite_value_names_the_integrand(dev):
                                               "choose one of clt, mc_guaranteed, rqmc_t"),
     ({"abs_tol": 1e-2, "alpha": 1.5}, "alpha: expected a number in"),
     ({"abs_tol": 1e-2, "inflate": 0.5}, "inflate: expected a finite number >= 1"),
-    ({"rel_tol": 1e-2, "criterion": "mc_guaranteed"}, "rel_tol: mc_guaranteed is "
-                                                      "implemented for abs_tol only"),
     ({"abs_tol": 1e-2, "kurtosis_max": 3.0}, "kurtosis_max: applies to criterion "
                                              "mc_guaranteed only"),
 ])
@@ -260,7 +268,8 @@ def test_study_writes_tolerance_tables(dev, tmp_path):
     t = pd.read_csv(out / "tolerance.csv")
     got = set(zip(t["sampler"], t["criterion"], t["tolerance_kind"]))
     assert got == {("random", "clt", "absolute"), ("random", "clt", "relative"),
-                   ("random", "mc_guaranteed", "absolute"), ("random", "rqmc_t", "absolute"),
+                   ("random", "mc_guaranteed", "absolute"),
+                   ("random", "mc_guaranteed", "relative"), ("random", "rqmc_t", "absolute"),
                    ("random", "rqmc_t", "relative"), ("sobol", "rqmc_t", "absolute"),
                    ("sobol", "rqmc_t", "relative")}
     assert set(t[t["sampler"] == "sobol"]["randomize"]) == {"owen"}   # not the deterministic
@@ -273,13 +282,13 @@ def test_study_writes_tolerance_tables(dev, tmp_path):
     for _, g in t.groupby(["sampler", "criterion", "tolerance_kind"]):
         assert g["run"].tolist() == [0, 1, 2] and g["estimate"].nunique() == 3
     s = pd.read_csv(out / "tolerance_summary.csv")
-    assert len(s) == 7 and (s["runs"] == 3).all()
+    assert len(s) == 8 and (s["runs"] == 3).all()
     m = t.groupby(["sampler", "criterion", "tolerance_kind"])["covered"].mean()
     for _, r in s.iterrows():
         assert r["coverage"] == m[(r["sampler"], r["criterion"], r["tolerance_kind"])]
         assert r["coverage_low"] <= r["coverage"] <= r["coverage_high"]
     skipped = pd.read_csv(out / "tolerance_skipped.csv")
-    assert "mc_guaranteed is implemented for absolute tolerances only" in set(
+    assert "rqmc_t does not apply to sobol with randomize none (deterministic)" in set(
         skipped["reason"])
     assert "## Integration to a tolerance" in (out / "report.md").read_text()
     from mcqcl.tolerance import write_tolerance_plots
