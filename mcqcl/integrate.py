@@ -451,6 +451,10 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     if n_max < n_init * R:
         raise McqclValueError(f"n_max: must be at least n_init x replications = "
                               f"{n_init * R} samples, got {n_max}")
+    if R == 1 and n_max < 2 * n_init:
+        raise McqclValueError(f"n_max: {criterion} takes a pilot of n_init samples and a "
+                              f"second stage of at least n_init more, so n_max must be at "
+                              f"least 2 n_init = {2 * n_init}, got {n_max}")
     if criterion == "mc_guaranteed":
         if kurtosis_max is not None and (isinstance(kurtosis_max, bool) or not isinstance(
                 kurtosis_max, numbers.Real) or not (math.isfinite(kurtosis_max)
@@ -530,9 +534,10 @@ def _mc_guaranteed(stream, f, a_tol, r_tol, n_init, n_max, alpha, inflate, kurto
         kurtosis_max = kurtosis_bound(n_sigma, alpha_sigma, inflate)
     else:
         n_sigma = max(n_init, pilot_for_kurtosis(kurtosis_max, alpha_sigma, inflate))
-    if n_sigma >= n_max:
+    if n_sigma + n_init > n_max:
         raise McqclValueError(f"n_max: the pilot for kurtosis_max {kurtosis_max:g} needs "
-                              f"{n_sigma} samples, at least n_max = {n_max}")
+                              f"{n_sigma} samples; n_max = {n_max} leaves less than n_init "
+                              f"= {n_init} for the second stage")
     if r_tol:
         return _mc_guaranteed_relative(stream, f, a_tol, r_tol, n_init, n_sigma, n_max,
                                        alpha, alpha_sigma, inflate, kurtosis_max)

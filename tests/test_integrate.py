@@ -188,6 +188,9 @@ def test_non_finite_value_names_the_integrand(dev):
     ({"abs_tol": float("nan")}, "abs_tol: expected a finite number > 0"),
     ({"rel_tol": float("inf")}, "rel_tol: expected a finite number > 0"),
     ({"abs_tol": 1e-2, "n_init": 4096, "n_max": 2048}, "n_max: must be at least"),
+    ({"abs_tol": 1e-2, "n_init": 1024, "n_max": 1500}, "n_max: clt takes a pilot"),
+    ({"abs_tol": 1e-2, "criterion": "mc_guaranteed", "kurtosis_max": 10.0,
+      "n_max": 20000}, "n_max: the pilot for kurtosis_max 10 needs"),
     ({"abs_tol": 1e-2, "criterion": "nope"}, "criterion: unknown criterion 'nope'; "
                                               "choose one of clt, mc_guaranteed, rqmc_t"),
     ({"abs_tol": 1e-2, "alpha": 1.5}, "alpha: expected a number in"),
