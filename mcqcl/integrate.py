@@ -295,8 +295,9 @@ def _be_excess(sqrt_n: float, r: float, alpha: float, m3: float) -> float:
     """P(|error| > r sigma) bound from the non-uniform Berry-Esseen inequality, minus
     alpha / 2 (one tail): negative when sqrt_n samples suffice."""
     x = sqrt_n * r
-    return (0.5 * math.erfc(x / math.sqrt(2.0)) + min(_BE_A1 * (m3 + _BE_A2), _BE_A * m3 / (1.0 + x ** 3))
-            / sqrt_n - alpha / 2.0)
+    tail = 0.5 * math.erfc(x / math.sqrt(2.0))               # Phi(-x)
+    return tail + min(_BE_A1 * (m3 + _BE_A2), _BE_A * m3 / (1.0 + x ** 3)) / sqrt_n \
+        - alpha / 2.0
 
 
 def guaranteed_n(r: float, alpha: float, kurtosis_max: float) -> int:
@@ -465,6 +466,8 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
         raise McqclValueError(f"kurtosis_max: applies to criterion mc_guaranteed only, "
                               f"not {criterion}")
     d = _pos_int(d, "d", 1)
+    seed = _pos_int(seed, "seed", 0)
+    trial_first = _pos_int(trial_first, "trial_first", 0)
     spec = {"name": integrand} if isinstance(integrand, str) else integrand
     dev = get_device(device)
     f = resolve_integrand(spec, d, device=dev)
