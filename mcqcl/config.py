@@ -48,12 +48,12 @@ TOP_KEYS = {
     "metrics": "point-set discrepancies written to quality.csv after the cells: a list of "
                "l2_star, centered, wrap_around, mixture (default none; see mcqcl.metrics)",
     "metrics_max_n": "largest N whose discrepancies 'metrics' computes (default 8192)",
+    "metrics_trials": "most trial point sets 'metrics' measures per N (default 16)",
     "tolerances": "integrate to these tolerances after the cells: {absolute: [..], "
                   "relative: [..], criteria, alpha, n_max, replications} (see "
                   "docs/integrate.md); writes tolerance.csv and tolerance_summary.csv",
     "replications_of_run": "independent runs of every criterion at every tolerance "
                            "(default 20; with 'tolerances')",
-    "metrics_trials": "most trial point sets 'metrics' measures per N (default 16)",
 }
 ENTRY_OVERRIDES = ("dims", "trials", "n")
 SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES
