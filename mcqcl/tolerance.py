@@ -19,7 +19,8 @@ for rqmc_t; the tolerances of one run share its randomization), and writes
   ``nominal`` (1 - alpha), ``below_nominal`` (the interval lies below it), the medians
   of ``n``, ``seconds`` and ``bound``, and ``stopped_by_n_max`` (runs that hit the
   budget);
-* ``tolerance_skipped.csv``: the cell x criterion pairs that do not apply, with why;
+* ``tolerance_skipped.csv``: cells that run no criterion (a deterministic point set), and
+  criteria refused for a cell's estimator, with why;
 * ``plots/tolerance_coverage.png`` and ``plots/tolerance_seconds_<integrand>_d<d>.png``
   (:func:`write_tolerance_plots`).
 
@@ -73,13 +74,18 @@ def run_tolerances(study: Study, device=None) -> tuple[pd.DataFrame, pd.DataFram
     rows, skipped = [], []
     for cell in study.cells:
         keys = [cell.sampler, cell.randomize, cell.integrand, cell.d, cell.estimator]
+        runnable = [c for c in spec["criteria"]
+                    if c in criteria_for(cell.sampler, cell.randomize)]
         for criterion in spec["criteria"]:
             k = spec["replications"] if criterion == "rqmc_t" else 1
             for kind, tol in _tolerances(spec):
                 reason = _skip_reason(cell, criterion, kind)
                 if reason:
-                    if (keys + [criterion, kind, reason]) not in skipped:
-                        skipped.append(keys + [criterion, kind, reason])
+                    # a criterion made for other samplers is no news; a cell that runs
+                    # nothing, or a criterion refused for its estimator, is
+                    if not runnable or criterion in runnable:
+                        if (keys + [criterion, kind, reason]) not in skipped:
+                            skipped.append(keys + [criterion, kind, reason])
                     continue
                 tols = {"abs_tol": tol} if kind == "absolute" else {"rel_tol": tol}
                 for run in range(spec["runs"]):

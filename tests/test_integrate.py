@@ -344,3 +344,19 @@ def test_guaranteed_n_matches_qmcpy_where_installed():
         n_q, _ = sc._nchebe(r, alpha_mu, sc.kurtmax, 2 ** 40, 1.0)
         assert guaranteed_n(r, alpha_mu, sc.kurtmax) == int(n_q)
     assert kurtosis_bound(1024, 0.005, 1.2) == pytest.approx(sc.kurtmax, rel=1e-15)
+
+
+def test_study_skips_criteria_a_multi_channel_estimator_cannot_take(dev, tmp_path):
+    import pandas as pd
+
+    cv = dict(GAUSS, name="cv", estimator={"type": "control_variate",
+                                           "g": {"expr": "x[0]", "exact": 0.5}})
+    study = dict(BASE, samplers=["random"], integrands=[cv],
+                 tolerances={"absolute": [2e-2], "replications": 4}, replications_of_run=2)
+    out = mcqcl.run_study(study, tmp_path / "out", device=dev, quiet=True,
+                          make_plots=False)
+    t = pd.read_csv(out / "tolerance.csv")
+    assert set(t["criterion"]) == {"rqmc_t"} and (t["stopped_by"] == "tolerance").all()
+    k = pd.read_csv(out / "tolerance_skipped.csv")
+    assert set(k["criterion"]) == {"clt", "mc_guaranteed"}
+    assert all("one-channel integrand" in r for r in k["reason"])
