@@ -349,8 +349,8 @@ def test_guaranteed_n_matches_qmcpy_where_installed():
 def test_study_skips_criteria_a_multi_channel_estimator_cannot_take(dev, tmp_path):
     import pandas as pd
 
-    cv = dict(GAUSS, name="cv", estimator={"type": "control_variate",
-                                           "g": {"expr": "x[0]", "exact": 0.5}})
+    cv = dict(GAUSS, estimator={"type": "control_variate",
+                                "g": {"expr": "x[0]", "exact": 0.5}})
     study = dict(BASE, samplers=["random"], integrands=[cv],
                  tolerances={"absolute": [2e-2], "replications": 4}, replications_of_run=2)
     out = mcqcl.run_study(study, tmp_path / "out", device=dev, quiet=True,
