@@ -114,8 +114,8 @@ class PointStream:
       final N bit for bit, and doubling N costs only the N new samples.
     - :meth:`whole` (any N): one pass over [0, N).
     - :meth:`span` (a block-aligned start, any end): the blocks in between as a few aligned
-      slices (a dyadic decomposition), added left to right; used for an independent
-      second stage of iid Monte Carlo that starts at the block after the pilot.
+      slices (a dyadic decomposition), added left to right; :meth:`fresh` starts it at
+      an aligned block so it is one slice: the independent second stage of iid MC.
 
     ``samples`` counts the points the device evaluated.
     """
@@ -171,6 +171,15 @@ class PointStream:
     def whole(self, n: int) -> np.ndarray:
         """The sums over [0, n), any n >= 1: one pass."""
         return self._slice(n).root
+
+    def fresh(self, block_after: int, n: int) -> tuple[np.ndarray, int]:
+        """The sums over n new points starting at the first block >= block_after that
+        is aligned to the n points' own block count rounded up to a power of two: one
+        aligned slice, so one launch set (iid points: the blocks skipped are never
+        evaluated). Returns (sums, the block after the last one used)."""
+        q = max(0, (engine.pass_blocks(n) - 1).bit_length())
+        lo = -(-block_after // (1 << q)) << q
+        return self.span(lo, lo * BLOCK + n), engine.pass_blocks(lo * BLOCK + n)
 
     def span(self, block_lo: int, n_end: int) -> np.ndarray:
         """The sums over [block_lo * 4096, n_end): aligned slices of one pass of n_end."""
@@ -414,7 +423,8 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     2N; below 4096 points, block 0 (4096 points, computed once) gives every power of two
     from its prefix record. clt and mc_guaranteed run the pilot over [0, n_sigma) and the
     second, independent stage over [b 4096, b 4096 + n_mu), b the first block after the
-    pilot (iid points: the rest of the pilot's last block is skipped, never evaluated).
+    pilot that is a multiple of 2^q, 2^q >= the stage's blocks: one aligned slice, one
+    launch set (iid points: the blocks skipped are never evaluated).
     ``n`` counts the samples in the estimates; the device evaluates whole 4096-blocks,
     so a run below 4096 points per replication costs one block.
 
@@ -502,8 +512,7 @@ def _two_stage(stream: PointStream, f: Integrand, n_sigma: int, n_mu_of, n_max: 
     capped = n_sigma + n_mu > n_max
     if capped:
         n_mu = n_max - n_sigma
-    lo = engine.pass_blocks(n_sigma)
-    s1 = stream.sums(stream.span(lo, lo * BLOCK + n_mu))[0]
+    s1 = stream.sums(stream.fresh(engine.pass_blocks(n_sigma), n_mu)[0])[0]
     _finite(s1, f, n_sigma + n_mu)
     mean, var = _mean_var(s1, n_mu)
     return mean0, math.sqrt(var0), mean, math.sqrt(var), n_mu, capped, extra
@@ -579,8 +588,8 @@ def _mc_guaranteed_relative(stream, f, a_tol, r_tol, n_init, n_sigma, n_max, alp
     block = engine.pass_blocks(n_sigma)
     while True:
         n = min(n, n_max - used)
-        s1 = stream.sums(stream.span(block, block * BLOCK + n))[0]
-        block = engine.pass_blocks(block * BLOCK + n)
+        pairs, block = stream.fresh(block, n)
+        s1 = stream.sums(pairs)[0]
         used += n
         _finite(s1, f, used)
         mean = float(s1[0]) / n
