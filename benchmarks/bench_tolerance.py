@@ -35,7 +35,7 @@ import numpy as np
 
 import mcqcl
 from mcqcl import genz
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 try:
     import qmcpy as qp

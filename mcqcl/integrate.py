@@ -22,7 +22,8 @@ from . import engine
 from .api import point_dim
 from .device import get_device
 from .errors import McqclValueError
-from .registry import RANDOMIZATIONS, SAMPLERS, Integrand, resolve_integrand
+from .integrands import resolve_integrand
+from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
 
 BLOCK = engine.BLOCK
 

@@ -38,7 +38,7 @@ from scipy import stats
 from .config import Study
 from .errors import McqclValueError
 from .integrate import criteria_for, integrate
-from .registry import resolve_integrand
+from .integrands import resolve_integrand
 from .store import atomic_csv
 
 KEYS = ["sampler", "randomize", "integrand", "d", "estimator"]

@@ -15,7 +15,7 @@ from mcqcl import engine
 from mcqcl.errors import McqclValueError
 from mcqcl.integrate import (PointStream, guaranteed_halfwidth, guaranteed_n,
                              kurtosis_bound, pilot_for_kurtosis)
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 GAUSS = {"name": "genz_gaussian", "a": 2.0, "u": 0.5}
 HEAVY = {"name": "heavy", "expr": "pow(1.0 - x[0], -0.8)", "exact": 5.0}
