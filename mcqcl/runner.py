@@ -273,7 +273,9 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
         progress.phase("integration to a tolerance")
         study_tolerance(study, out, device=getattr(executor, "dev",
                                                    getattr(executor, "device", None)),
-                        make_plots=make_plots)
+                        make_plots=make_plots,
+                        on_run=lambda k, n: progress.step("integration to a tolerance",
+                                                          k, n))
     progress.phase("report")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))

@@ -68,10 +68,16 @@ def _skip_reason(cell, criterion: str, kind: str) -> str | None:
     return None
 
 
-def run_tolerances(study: Study, device=None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The rows of tolerance.csv and tolerance_skipped.csv for a study's cells."""
+def run_tolerances(study: Study, device=None,
+                   on_run=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The rows of tolerance.csv and tolerance_skipped.csv for a study's cells;
+    ``on_run(done, total)`` is called after each run (progress)."""
     spec = study.tolerances
     rows, skipped = [], []
+    total = spec["runs"] * sum(
+        1 for cell in study.cells for criterion in spec["criteria"]
+        for kind, _ in _tolerances(spec) if _skip_reason(cell, criterion, kind) is None)
+    done = 0
     for cell in study.cells:
         keys = [cell.sampler, cell.randomize, cell.integrand, cell.d, cell.estimator]
         runnable = [c for c in spec["criteria"]
@@ -89,6 +95,9 @@ def run_tolerances(study: Study, device=None) -> tuple[pd.DataFrame, pd.DataFram
                     continue
                 tols = {"abs_tol": tol} if kind == "absolute" else {"rel_tol": tol}
                 for run in range(spec["runs"]):
+                    done += 1
+                    if on_run is not None:
+                        on_run(done, total)
                     try:
                         r = integrate(cell.integrand_spec, cell.sampler, d=cell.d,
                                       criterion=criterion, randomize=cell.randomize,
@@ -133,11 +142,11 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out, columns=SUMMARY_COLUMNS)
 
 
-def study_tolerance(study: Study, out: Path, device=None,
-                    make_plots: bool = True) -> pd.DataFrame:
+def study_tolerance(study: Study, out: Path, device=None, make_plots: bool = True,
+                    on_run=None) -> pd.DataFrame:
     """Run a study's ``tolerances`` and write tolerance.csv, tolerance_summary.csv,
     tolerance_skipped.csv and (``make_plots``) the plots; returns the summary."""
-    rows, skipped = run_tolerances(study, device)
+    rows, skipped = run_tolerances(study, device, on_run)
     atomic_csv(Path(out) / "tolerance.csv", rows)
     atomic_csv(Path(out) / "tolerance_skipped.csv", skipped)
     summary = summarize(rows)
