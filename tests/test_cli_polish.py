@@ -81,7 +81,10 @@ def test_closed_pipe_ends_without_a_traceback(dev, argv):
     proc.stdout.readline()
     proc.stdout.close()            # `| head -1`
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == 141
+    rc = proc.wait(timeout=120)
+    # `list` fits in the pipe's buffer: it may finish writing before the reader closes
+    # (exit 0) or meet the closed pipe at its final flush (141); 200000 points cannot fit
+    assert rc == 141 or (argv == ["list"] and rc == 0), rc
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
 
 
