@@ -8,10 +8,11 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from .api import estimate, points  # noqa: E402
-from .errors import McqclError, McqclTypeError, McqclValueError  # noqa: E402
+from .errors import (McqclError, McqclTypeError, McqclValueError,  # noqa: E402
+                     SingularWarning)
 
 __all__ = ["estimate", "points", "run_study", "discrepancy", "power_spectrum", "McqclError",
-           "McqclTypeError", "McqclValueError", "__version__"]
+           "McqclTypeError", "McqclValueError", "SingularWarning", "__version__"]
 
 
 def __getattr__(name):

@@ -5,20 +5,32 @@ allowed values), resolve the device, and call the engine.
 """
 from __future__ import annotations
 
+import math
 import numbers
+import warnings
 
 import numpy as np
 import pandas as pd
 
-from . import engine
+from . import engine, results_schema
 from .device import get_device
-from .errors import McqclError
+from .errors import McqclError, SingularWarning
 from .integrands import resolve_integrand
-from .registry import SAMPLERS, Design
+from .registry import SAMPLERS, Design, design_for
 
-TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
-                 "estimate", "exact", "error", "seconds", "estimator", "exact_kind",
-                 "exact_se", "acceptance_rate"]
+TRIAL_COLUMNS = results_schema.ESTIMATE_COLUMNS
+"""The columns of :func:`estimate`'s frame (:mod:`mcqcl.results_schema`)."""
+
+STANDALONE_ALL_N = 1 << 8
+"""Every N up to this of a one-pass ladder (below the pass's N) is timed by a stand-alone
+run of that N (median of 3): there a run's fixed cost (launch, read-back, the host's block
+tree, thread wake-ups) outweighs the per-sample cost that pro-rata charging (pass time x
+N / N_max) sees."""
+
+STANDALONE_MAX_N = 1 << 12
+"""Above :data:`STANDALONE_ALL_N`, the one N nearest this (one summation block: up to it a
+trial's whole run is one lane) is timed by one stand-alone run; the N between timed N are
+interpolated log-log, never below pro rata."""
 
 
 def _sampler(name: str):
@@ -86,7 +98,8 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
 def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: str = "none",
              seed: int = 0, device=None, estimator=None, lanes: int = engine.DEFAULT_LANES,
              max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1,
-             progress=None) -> pd.DataFrame:
+             progress=None, time_small_n: bool = True,
+             allow_larger_n: bool = False) -> pd.DataFrame:
     """Per-trial estimates of an integral at every N of a ladder.
 
     Parameters
@@ -111,7 +124,8 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         Sample sizes. Extensible samplers (random, halton, sobol, lattice) compute every N
         in one pass to max(N) when the N are powers of two (other N cost a pass each);
         fixed-size designs run one pass per N (jittered and the quadrature rules map each
-        N to the nearest k^d and report both, ``n`` and ``n_requested``).
+        N to the nearest k^d not above max(N), see ``allow_larger_n``, and report both,
+        ``n`` and ``n_requested``).
     trials : int
         Independent randomizations (trial t uses the randomization of (seed, t)).
     randomize, seed : str, int
@@ -127,6 +141,16 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     progress : callable, optional
         Called after each device launch with the number of samples (points x trials) it
         evaluated, e.g. ``tqdm.update``; the results do not depend on it.
+    allow_larger_n : bool
+        Let a fixed-size design take the nearest k^d even above max(n) (by default the
+        largest design not above it; a sampler whose smallest design is above max(n)
+        is refused).
+    time_small_n : bool
+        Time the small N of a one-pass ladder by stand-alone runs (every N up to 2^8 and
+        the one nearest 2^12, :data:`STANDALONE_ALL_N`, :data:`STANDALONE_MAX_N`; the
+        estimates still come from the one pass), so that ``seconds`` is what a run of
+        that N costs; False charges pro rata (cheaper, but small N then look almost
+        free).
 
     Returns
     -------
@@ -135,9 +159,17 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     exact_kind, exact_se, acceptance_rate``: ``exact_kind`` is ``exact`` (analytic) or
     ``estimated`` (a long reference run, e.g. a scene without a closed form; ``exact_se``
     its standard error, 0 for an analytic value); ``acceptance_rate`` the accepted /
-    drawn candidates of an ``is`` estimator with a rejection warp (NaN otherwise).
-    ``seconds`` is the fused pass time attributed to the estimate: pass time x N / N_pass
-    / trials.
+    drawn candidates of an ``is`` estimator with a rejection warp (NaN otherwise);
+    ``build_seconds`` what building and first-launching the program cost (once per
+    process and program; never part of ``seconds``).
+    ``seconds`` is the device time of one trial's estimate at N, builds excluded: the
+    pass's time / trials at the pass's own N; at a smaller N of a one-pass ladder, a
+    stand-alone run's where one was timed (see ``time_small_n``), else log-log
+    interpolation between the timed N around it, never below the pass's time x N /
+    N_pass / trials (pro rata, the cost above the largest timed N).
+
+    Warns :class:`mcqcl.SingularWarning` when an estimate is not finite (an integrand
+    singular at a node the points hit, e.g. the origin, point 0 of an unrandomized net).
     """
     s = _sampler(sampler)
     s.check_randomize(randomize)
@@ -159,8 +191,8 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
                          f"trials, got {trials}")
     D = point_dim(spec, f, d)
     s.check_d(D)
-
-    used, passes = plan_passes(s, ns, D)
+    used, passes = plan_passes(s, ns, D, None if allow_larger_n else max(ns))
+    build = engine.prepare(dev, sampler, randomize, f, D, lanes=lanes, local_size=local_size)
     wanted = {u.n for u in used.values()}
     results: dict[int, tuple[np.ndarray, float]] = {}
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
@@ -170,20 +202,109 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,
                               strata_k=design.k, design_table=design.table,
                               report_powers=s.extensible, progress=progress, **geometry)
-        for n_got, sums in res.sums.items():
-            if n_got in wanted and n_got not in results:
-                results[n_got] = (f.estimates(sums, n_got),
-                                  res.seconds * n_got / n_pass / trials,
-                                  f.extras(sums, n_got))
-    return trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
-                      results, trials)
+        mine = sorted(n for n in res.sums if n in wanted and n not in results)
+        per_trial = res.seconds / trials
+        timed = {n_pass: per_trial}
+        if time_small_n:
+            # Extra timing runs, not planned work: the progress bar does not count them.
+            for n_got in standalone_points([n for n in mine if n < n_pass]):
+                timed[n_got] = standalone_seconds(
+                    dev, sampler, randomize, f, D, n_got, trials, seed, geometry,
+                    repeats=3 if n_got <= STANDALONE_ALL_N else 1) / trials
+        for n_got in mine:
+            sec = timed.get(n_got)
+            if sec is None:
+                sec = max(per_trial * n_got / n_pass, loglog_between(timed, n_got))
+            results[n_got] = (f.estimates(sums := res.sums[n_got], n_got), sec,
+                              f.extras(sums, n_got))
+    rows = trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
+                      results, trials, build_seconds=build)
+    warn_singular(rows, f, sampler, randomize, D, dev, seed, geometry)
+    return rows
 
 
-def plan_passes(s, ns, D: int) -> tuple[dict[int, Design], list[tuple[int, Design]]]:
+def standalone_points(below: list[int]) -> list[int]:
+    """The N of a one-pass ladder (those ``below`` the pass's N) timed stand-alone: all up
+    to :data:`STANDALONE_ALL_N`, and the one nearest :data:`STANDALONE_MAX_N` (not above
+    it)."""
+    below = sorted(n for n in below if n <= STANDALONE_MAX_N)
+    picks = {n for n in below if n <= STANDALONE_ALL_N}
+    rest = [n for n in below if n > STANDALONE_ALL_N]
+    if rest:
+        picks.add(min(rest, key=lambda n: (abs(math.log2(n / STANDALONE_MAX_N)), n)))
+    return sorted(picks)
+
+
+def loglog_between(timed: dict[int, float], n: int) -> float:
+    """Seconds at N = n interpolated log-log between the timed N around it (0 when n is
+    outside them)."""
+    xs = sorted(x for x in timed if timed[x] > 0)
+    lo = [x for x in xs if x <= n]
+    hi = [x for x in xs if x >= n]
+    if not lo or not hi:
+        return 0.0
+    a, b = lo[-1], hi[0]
+    if a == b:
+        return timed[a]
+    w = (math.log(n) - math.log(a)) / (math.log(b) - math.log(a))
+    return math.exp((1 - w) * math.log(timed[a]) + w * math.log(timed[b]))
+
+
+def standalone_seconds(dev, sampler: str, randomize: str, f, D: int, n: int, trials: int,
+                       seed: int, geometry: dict, repeats: int = 3) -> float:
+    """Median seconds of ``repeats`` stand-alone passes of N = n (an extensible sampler;
+    the sums are discarded: the estimates come from the longer pass, bit-identical)."""
+    times = [engine.run_pass(dev, sampler, randomize, f, D, n, trials, seed,
+                             report_powers=False, **geometry).seconds
+             for _ in range(repeats)]
+    return float(np.median(times))
+
+
+def warn_singular(rows: pd.DataFrame, f, sampler: str, randomize: str, D: int, dev,
+                  seed: int, geometry: dict | None = None) -> None:
+    """Warn (:class:`~mcqcl.errors.SingularWarning`) when estimates are not finite,
+    naming the point: for a one-pass sampler, the sums at N = 1, 2, 4, ... of the first
+    bad trial locate the first point whose value is not finite (exactly when it is point
+    0, otherwise within a power-of-two range)."""
+    bad = rows[~np.isfinite(rows["estimate"].to_numpy(dtype=float))]
+    if bad.empty:
+        return
+    n_bad = int(bad["n"].min())
+    trial = int(bad[bad["n"] == n_bad]["trial"].iloc[0])
+    where = ""
+    if SAMPLERS[sampler].extensible and n_bad & (n_bad - 1) == 0:
+        res = engine.run_pass(dev, sampler, randomize, f, D, n_bad, 1, seed,
+                              trial_first=trial, **(geometry or {}))
+        first = next((n for n in sorted(res.sums)
+                      if not np.all(np.isfinite(res.sums[n]))), None)
+        if first is not None:
+            lo = first // 2          # the first bad point is in [lo, first)
+            if first - lo == 1:      # N = 1 or 2: exactly that point
+                x = points(sampler, first, D, randomize=randomize, seed=seed, trial=trial,
+                           device=dev)[lo]
+                shown = (f"{x[0]:.17g}" if D == 1 else
+                         "(" + ", ".join(f"{v:.17g}" for v in x[:6]) +
+                         (", ..." if D > 6 else "") + ")")
+                where = f"point i = {lo} is x = {shown}"
+            else:
+                where = f"the first such point is one of i = {lo} .. {first - 1}"
+    msg = (f"{f.name}: the estimate at N = {n_bad} (trial {trial}) with {sampler}/"
+           f"{randomize} is not finite: singular at a node"
+           + (f": {where}" if where else "") +
+           ". Remedies: randomize the points (e.g. randomize: owen, lms or shift), or use "
+           "an open rule that avoids the boundary (midpoint, gauss_legendre); mcqcl does "
+           "not drop point 0 of a net (that would cost scrambled Sobol its rate).")
+    warnings.warn(msg, SingularWarning, stacklevel=3)
+
+
+def plan_passes(s, ns, D: int, n_max: int | None = None
+                ) -> tuple[dict[int, Design], list[tuple[int, Design]]]:
     """Requested N -> the design used, and the fused passes that give them all, as
     (a requested N, its design), largest first: a pass of an extensible sampler also
-    reports every power of two below its N, so those need no pass of their own."""
-    used = {req: s.design(req, D) if s.grid else Design(0, req, req) for req in ns}
+    reports every power of two below its N, so those need no pass of their own.
+    ``n_max`` bounds a fixed-size design's N (:func:`design_for`)."""
+    used = {req: design_for(s, req, D, n_max) if s.grid else Design(0, req, req)
+            for req in ns}
     todo = sorted({u.n for u in used.values()})
     passes = []
     while todo:
@@ -206,7 +327,8 @@ def point_dim(spec, f, d: int) -> int:
 
 
 def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int],
-               results: dict[int, tuple[np.ndarray, float]], trials: int) -> pd.DataFrame:
+               results: dict[int, tuple[np.ndarray, float]], trials: int, *,
+               build_seconds: float = float("nan")) -> pd.DataFrame:
     """The rows of :func:`estimate` from per-N estimates: ``used`` maps each requested N
     to the N of its design, ``results`` each N used to (estimates per trial, seconds) or
     (estimates, seconds, diagnostic columns)."""
@@ -217,7 +339,10 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
         est, sec, *extra = results[n_used]
         acc = (extra[0] if extra else {}).get("acceptance_rate", nan)
         for t in range(trials):
-            rows.append((sampler, randomize, f.name, d, n_used, req, t, est[t], f.exact,
-                         est[t] - f.exact, sec, f.estimator, f.exact_kind,
-                         float(getattr(f, "exact_se", 0.0)), acc[t]))
-    return pd.DataFrame(rows, columns=TRIAL_COLUMNS)
+            rows.append(results_schema.trial_row(
+                sampler=sampler, randomize=randomize, integrand=f.name, d=d, n=n_used,
+                n_requested=req, trial=t, estimate=est[t], exact=f.exact,
+                error=est[t] - f.exact, seconds=sec, estimator=f.estimator,
+                exact_kind=f.exact_kind, exact_se=float(getattr(f, "exact_se", 0.0)),
+                acceptance_rate=acc[t], build_seconds=build_seconds))
+    return results_schema.trial_frame(rows, TRIAL_COLUMNS)

@@ -24,6 +24,11 @@ def _cmd_run(args) -> int:
         planning.abandon()
         raise
     planning.close()
+    if args.dry_run:
+        from .dryrun import dry_run_table
+
+        print(dry_run_table(study, probe=args.probe, device=args.device))
+        return 0
     out = run_study(study, args.out, device=args.device, resume=args.resume,
                     quiet=args.quiet, scheduler=args.scheduler)
     from .check import check_results, format_checks
@@ -291,6 +296,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--check", action="store_true",
                    help="exit 1 when an expectation fails (as 'mcqcl check' does); "
                         "without it a finished run exits 0")
+    r.add_argument("--dry-run", action="store_true",
+                   help="print the planned cells (YAML order, with the index 'mcqcl source "
+                        "--cell' takes), the N each will really use, samples, an estimated "
+                        "time and warnings; run nothing, write nothing")
+    r.add_argument("--probe", action="store_true",
+                   help="with --dry-run: build each program and time a short pass to "
+                        "estimate the time (else a nominal rate)")
     r.add_argument("--scheduler", metavar="ADDR",
                    help="run on Dask (pip install 'mcqcl[dask]', from a clone "
                         "'.[dask]'): a scheduler address such as tcp://host:8786, or "

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 import numbers
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -21,7 +22,7 @@ from .estimators import normalize as normalize_estimator
 from .errors import McqclError, StudyError
 from .expr import check_exact
 from .integrands import resolve_integrand
-from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS
+from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, design_for
 
 
 TOP_KEYS = {
@@ -42,7 +43,8 @@ TOP_KEYS = {
     "estimator": "one estimator for every integrand (instead of 'estimators')",
     "fit": "slope-fit window {n_min, n_max} (optional)",
     "expect": "list of slope expectations checked by 'mcqcl check'",
-    "targets": "RMSE targets of the accuracy-vs-time table (default [1e-2, 1e-3, 1e-4])",
+    "targets": "RMSE targets of the accuracy-vs-time table (default [1e-2, 1e-3, 1e-4]): a "
+               "list (absolute RMSE) or {absolute: [...], relative: [...]} (RMSE / |exact|)",
     "executor": "where the cells run: {type: local} (default, in-process) or {type: dask, "
                 "address: tcp://host:8786 | local:N, unit_samples}",
     "metrics": "point-set discrepancies written to quality.csv after the cells: a list of "
@@ -51,7 +53,7 @@ TOP_KEYS = {
     "metrics_trials": "most trial point sets 'metrics' measures per N (default 16)",
 }
 ENTRY_OVERRIDES = ("dims", "trials", "n")
-SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES
+SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES + ("allow_larger_n",)
 EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d", "estimator")
 EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
 DEFAULT_TRIALS = 16
@@ -76,6 +78,26 @@ def _is_int(v) -> bool:
 
 def _is_num(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _target_list(v, path: str, allow_empty: bool = False) -> list:
+    if not isinstance(v, list) or (not v and not allow_empty) or not all(
+            _is_num(t) and 0 < t < math.inf for t in v):
+        raise _err(path, f"expected a list of positive finite RMSE targets, got {v!r}")
+    return v
+
+
+def _targets(v) -> tuple[list, list]:
+    """``targets``: a list of absolute RMSE targets, or a mapping {absolute: [...],
+    relative: [...]} (relative: RMSE / |exact|, e.g. 1e-3 for three digits)."""
+    if isinstance(v, dict):
+        _check_keys(v, ("absolute", "relative"), "targets")
+        absolute = _target_list(v.get("absolute", []), "targets.absolute", True)
+        relative = _target_list(v.get("relative", []), "targets.relative", True)
+        if not absolute and not relative:
+            raise _err("targets", "expected at least one target in absolute or relative")
+        return absolute, relative
+    return _target_list(v, "targets"), []
 
 
 def _pos_int(v, path: str, minimum: int = 1) -> int:
@@ -149,8 +171,16 @@ class Cell:
     """The theory class of the function of the uniforms (the resolved integrand's)."""
     index: int = field(default=-1, compare=False, hash=False)
     """The cell's place in YAML order (samplers x integrands x dims x estimators), the
-    index ``mcqcl list-cells`` prints and ``mcqcl source --cell`` takes. The plan order
-    (of trials.csv) groups cells by compiled variant instead."""
+    index ``mcqcl list-cells`` prints, ``mcqcl run --dry-run`` lists and ``mcqcl source
+    --cell`` takes. The plan order (of trials.csv) groups cells by compiled variant
+    instead."""
+    allow_larger_n: bool = False
+    """A fixed-size design may exceed the cell's largest N (the sampler entry's key)."""
+
+    @property
+    def n_max(self) -> int | None:
+        """The bound on a fixed-size design's N: the cell's largest requested N."""
+        return None if self.allow_larger_n else max(self.ns)
 
     @property
     def key(self) -> tuple:
@@ -197,12 +227,16 @@ class Study:
     cells: list[Cell] = field(default_factory=list)
     executor: dict = field(default_factory=lambda: {"type": "local"})
     metrics: dict = field(default_factory=dict)  # mcqcl.metrics.metrics_spec
+    relative_targets: list[float] = field(default_factory=list)
+    """Relative RMSE targets (RMSE / |exact|) of the accuracy-vs-time table."""
 
     def resolved(self) -> dict:
+        targets = ({"absolute": self.targets, "relative": self.relative_targets}
+                   if self.relative_targets else self.targets)
         return {"name": self.name, "description": self.description, "seed": self.seed,
                 "trials": self.trials, "n": self.ns, "dims": self.dims,
                 "samplers": self.samplers, "integrands": self.integrands, "fit": self.fit,
-                "expect": self.expect, "targets": self.targets,
+                "expect": self.expect, "targets": targets,
                 **({"metrics": self.metrics} if self.metrics else {})}
 
     def cells_in_yaml_order(self) -> list[Cell]:
@@ -249,6 +283,9 @@ def _sampler_entry(raw, i: int) -> dict:
         s.check_randomize(randomize, f"{path}.randomize")
     except McqclError as exc:
         raise StudyError(str(exc)) from None
+    if "allow_larger_n" in entry and not isinstance(entry["allow_larger_n"], bool):
+        raise _err(f"{path}.allow_larger_n", f"expected true or false, got "
+                   f"{entry['allow_larger_n']!r}")
     return entry
 
 
@@ -517,10 +554,7 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     if not isinstance(expect_raw, list):
         raise _err("expect", "expected a list of expectations")
     expect = [_expect_entry(e, i, samplers, integrands, dims) for i, e in enumerate(expect_raw)]
-    targets = data.get("targets", DEFAULT_TARGETS)
-    if not isinstance(targets, list) or not targets or not all(
-            _is_num(t) and t > 0 for t in targets):
-        raise _err("targets", f"expected a list of positive RMSE targets, got {targets!r}")
+    targets, relative_targets = _targets(data.get("targets", DEFAULT_TARGETS))
     description = data.get("description", "")
     if not isinstance(description, str):
         raise _err("description", "expected a string")
@@ -529,7 +563,7 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     study = Study(name=name, seed=int(seed), trials=trials, ns=ns, dims=dims,
                   samplers=samplers, integrands=integrands, fit=fit, expect=expect,
                   targets=[float(t) for t in targets], description=description,
-                  executor=executor)
+                  executor=executor, relative_targets=[float(t) for t in relative_targets])
     study.cells = plan_cells(study)
     study.metrics = metrics_spec(data, ns)
     return study
@@ -626,12 +660,13 @@ def plan_cells(study: Study) -> list[Cell]:
                                    if deterministic else ""))
                         D = f.dim or d
                         sampler.check_d(D, f"{spath} at d={D}")
-                        if sampler.grid:
+                        allow = bool(s.get("allow_larger_n", False))
+                        if sampler.grid and ns:
                             for n in ns:
                                 try:
-                                    sampler.design(n, D)
+                                    design_for(sampler, n, D, None if allow else max(ns))
                                 except McqclError as exc:
-                                    raise StudyError(f"{spath}.n: {exc}") from None
+                                    raise StudyError(f"{spath}.n at d = {D}: {exc}") from None
                     except StudyError:
                         raise
                     except McqclError as exc:
@@ -639,7 +674,9 @@ def plan_cells(study: Study) -> list[Cell]:
                     if ns:
                         cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials,
                                           ns, spec, deterministic, f.estimator,
-                                          D if D != d else 0, f.smoothness))
+                                          D if D != d else 0, f.smoothness,
+                                          allow_larger_n=bool(s.get("allow_larger_n",
+                                                                    False))))
     if not cells:
         raise StudyError("samplers x integrands x dims: no cell to run (the entries' "
                          "dims and n overrides leave nothing in common)")

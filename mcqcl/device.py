@@ -31,6 +31,11 @@ class Device:
     def __post_init__(self) -> None:
         self._programs: dict = {}
         self._lock = threading.Lock()
+        self.build_seconds: dict = {}
+        """Seconds each prepared program took to build and first-launch, by
+        :func:`mcqcl.engine.program_key` (filled by :func:`mcqcl.engine.prepare`)."""
+        self.build_lanes: dict = {}
+        """The lane count each prepared program was built with (1: a scalar fallback)."""
 
     @property
     def device(self) -> cl.Device:

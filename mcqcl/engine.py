@@ -144,6 +144,46 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
             f"(use x[0] .. x[{d - 1}], d, and OpenCL math functions):\n{exc}") from None
 
 
+def program_key(sampler: str, randomize: str, integrand: Integrand, d: int, *,
+                lanes: int = DEFAULT_LANES, local_size: int | None = 1) -> tuple:
+    """What identifies one built and first-launched estimation program: its structural
+    variant (numbers such as N, seeds and integrand parameters are kernel arguments, so
+    cells that differ only in them share it) and the work-group size of its launches."""
+    variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes_for(d, lanes))
+    return variant.key() + (local_size,)
+
+
+def prepare(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int, *,
+            lanes: int = DEFAULT_LANES, local_size: int | None = 1) -> float:
+    """Build the estimation program of a variant and launch it once on one point, so
+    that no timed pass pays for compilation (PoCL compiles the work-group function at a
+    kernel's first enqueue, for each work-group size, which can cost more than the build
+    itself). Returns the seconds the build and first launch took when they were done in
+    this process (the same value on every later call: a cell is charged its program's
+    build even when another cell built it first). Build errors raise
+    :class:`~mcqcl.errors.McqclBuildError` here, before anything runs."""
+    key = program_key(sampler, randomize, integrand, d, lanes=lanes, local_size=local_size)
+    done = dev.build_seconds.get(key)
+    if done is not None:
+        return done
+    require_fp64(dev)
+    t0 = time.perf_counter()
+    prg, used_lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    s = SAMPLERS[sampler]
+    # A valid design for the launch (a stratified or tensor sampler reads its table and
+    # strata count), of which only point 0 is evaluated.
+    k, table = 0, None
+    if s.grid:
+        design = s.design(1, d)
+        k, table = design.k, design.table
+    _sum_blocks(dev, prg, used_lanes, sampler, integrand, d, 1, 1, 0, 0, 0, k, table, 0,
+                1, local_size)
+    seconds = time.perf_counter() - t0
+    dev.build_seconds[key] = seconds
+    dev.build_lanes[key] = used_lanes
+    return seconds
+
+
 @dataclass
 class BlockSlice:
     """Per-trial partial sums of one aligned slice of a pass's blocks.
@@ -207,8 +247,23 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
             0 <= block_first < nb_total):
         raise ValueError(f"blocks [{block_first}, +2^{q}) are not an aligned slice of the "
                          f"{nb_total} blocks' tree")
-    size = 1 << q
+    prepare(dev, sampler, randomize, integrand, d, lanes=lanes, local_size=local_size)
+    # The lanes the prepared program has (a user expression that does not compile over
+    # vector lanes falls back to a scalar build once, not at every pass).
+    lanes = dev.build_lanes[program_key(sampler, randomize, integrand, d, lanes=lanes,
+                                        local_size=local_size)]
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    return _sum_blocks(dev, prg, lanes, sampler, integrand, d, n_total, trials, seed,
+                       block_first, q, strata_k, design_table, trial_first,
+                       max_blocks_per_launch, local_size, progress)
+
+
+def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand, d: int,
+                n_total: int, trials: int, seed: int, block_first: int, q: int,
+                strata_k: int, design_table, trial_first: int, max_blocks_per_launch: int,
+                local_size: int | None, progress=None) -> BlockSlice:
+    nb_total = pass_blocks(n_total)
+    size = 1 << q
     K = integrand.channels
     kernel = cl.Kernel(prg, "mcq_estimate")
     group = local_size

@@ -61,3 +61,9 @@ class McqclDeviceError(McqclError):
     """No usable OpenCL device (none found, no fp64, a selector that matches nothing)."""
 
     exit_code = EXIT_DEVICE
+
+
+class SingularWarning(UserWarning):
+    """An estimate is not finite: the integrand is singular at a point the sampler hits
+    (e.g. x = 0, point 0 of an unrandomized net). :func:`mcqcl.estimate` warns with the
+    point and the remedies; a study flags the cell ``non_finite``."""

@@ -30,7 +30,7 @@ import pandas as pd
 
 from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
 from .errors import McqclError
-from .registry import SAMPLERS, Design
+from .registry import SAMPLERS, Design, design_for
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
              "'.[dask]'; dask[distributed] >= 2024.1), "
@@ -51,7 +51,7 @@ def cell_passes(cell: Cell) -> list[Pass]:
     (:func:`mcqcl.api.plan_passes`)."""
     from .api import plan_passes
 
-    _, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d)
+    _, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d, cell.n_max)
     return [Pass(design.n, request) for request, design in passes]
 
 
@@ -147,7 +147,8 @@ def run_unit(unit: Unit, seed: int, device=None):
         return runner.run_cell(cell, seed, dev), _environment(dev)
     s = SAMPLERS[cell.sampler]
     n = unit.n_pass
-    design = s.design(unit.request, cell.sampler_d) if s.grid else Design(0, n, n)
+    design = (design_for(s, unit.request, cell.sampler_d, cell.n_max) if s.grid
+              else Design(0, n, n))
     f = resolve_integrand(cell.integrand_spec, cell.d, device=dev)
     piece = engine.run_blocks(dev, cell.sampler, cell.randomize, f, cell.sampler_d, n,
                               unit.trials, seed, block_first=unit.block_first,
@@ -189,7 +190,8 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
                                   seconds * n_got / p.n / cell.trials,
                                   f.extras(sums, n_got))
     # The rows of api.estimate, then run_cell's post-processing.
-    used = {req: u.n for req, u in api.plan_passes(s, cell.ns, cell.sampler_d)[0].items()}
+    used = {req: u.n for req, u in
+            api.plan_passes(s, cell.ns, cell.sampler_d, cell.n_max)[0].items()}
     df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,
                         cell.trials)
     return runner.cell_frame(cell, df)
@@ -211,6 +213,10 @@ class LocalExecutor:
 
     def describe(self) -> dict:
         return {"type": "local"}
+
+    def build_device(self):
+        """The device the runner builds every program on before the run."""
+        return self.dev
 
     def devices(self) -> list[dict]:
         return [self.dev.describe()]
@@ -303,6 +309,15 @@ class DaskExecutor:
 
     def devices(self) -> list[dict]:
         return list(self._devices.values())
+
+    def build_device(self):
+        """The device the runner builds every program on before the run: this host's
+        (the same selector the workers open), so a kernel that does not compile fails
+        before any unit is sent; workers then find PoCL's cache warm where they share
+        this disk."""
+        from .device import get_device
+
+        return get_device(self.device)
 
     def run(self, cells: list[Cell], seed: int, progress: Progress) -> Iterator[tuple]:
         distributed = import_distributed()

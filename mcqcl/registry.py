@@ -159,6 +159,30 @@ def _rule_design(name: str) -> Callable[[int, int], Design]:
     return design
 
 
+def design_for(s, req: int, D: int, n_max: int | None = None) -> Design:
+    """The design of a fixed-size sampler for a requested N: the nearest k^d (in log
+    scale), but never above ``n_max`` (the largest N asked for; None: no bound), in which
+    case the largest design not above it. A sampler whose smallest design exceeds
+    ``n_max`` is refused (pass ``allow_larger_n``)."""
+    design = s.design(req, D)
+    if n_max is None or design.n <= n_max:
+        return design
+    smallest = s.design(1, D)
+    if smallest.n > n_max:
+        raise McqclError(
+            f"n: {s.name}'s smallest design in d = {D} has N = {smallest.n}, above the "
+            f"largest N asked for ({n_max}); add larger N, or allow_larger_n: true (the "
+            f"sampler entry's key; allow_larger_n=True in mcqcl.estimate) to run it")
+    lo, hi = 1, req          # design(lo).n <= n_max < design(hi).n; design.n grows with N
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if s.design(mid, D).n <= n_max:
+            lo = mid
+        else:
+            hi = mid
+    return s.design(lo, D)
+
+
 @dataclass(frozen=True)
 class Sampler:
     """A point family (i, j, trial) -> u in [0, 1).

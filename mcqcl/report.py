@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import analysis
+from . import analysis, results_schema
 from .analysis import as_flag
 from .store import atomic_write_text
 from .errors import McqclError
@@ -149,10 +149,10 @@ def _read_csv(out: Path, name: str) -> pd.DataFrame | None:
     for col in ("sampler", "randomize", "integrand", "estimator"):
         if col in frame.columns:
             frame[col] = frame[col].map(_text)
-    if "randomize" in frame.columns:
-        frame["randomize"] = frame["randomize"].replace("", "none")
-    if "estimator" in frame.columns:
-        frame["estimator"] = frame["estimator"].replace("", "mc")
+    # An empty cell of a string column reads as the schema's default (none, mc).
+    for col in ("randomize", "estimator"):
+        if col in frame.columns:
+            frame[col] = frame[col].replace("", results_schema.BY_NAME[col].default)
     return frame
 
 
@@ -284,6 +284,12 @@ def _header(out: Path, run: dict, study: _Study, slopes) -> list[str]:
     cells = run.get("cells", len(slopes) if slopes is not None else None)
     if cells is not None:
         facts.append(f"cells: {cells}")
+    build = run.get("build")
+    if isinstance(build, dict) and build.get("programs") is not None:
+        facts.append(f"kernel builds: {build['programs']} programs, "
+                     f"{_g(build.get('seconds', float('nan')))} s before the cells ran "
+                     "(not in any cell's seconds; per cell: build_seconds in trials.csv "
+                     "and summary.csv)")
     status = _text(run.get("status")) or "unknown (no run.json)"
     facts.append(f"status: **{status}**" + (" (resumed)" if run.get("resumed") else ""))
     lines += [f"- {f}" for f in facts]
@@ -453,10 +459,46 @@ def _convergence(out: Path, study: _Study, slopes, summary, verdicts,
                 lines.append(f"![{_md(integrand)}, d = {d}: {alt}]({rel_path})")
         if lines[-1] != "":
             lines.append("")
+    lines += _below_theory(slopes, study, with_estimator)
     if any_estimated:
         lines += ["† error against an *estimated* reference (a long reference run; its "
                   "standard error is `exact_se` in summary.csv), not a closed form.", ""]
     return lines
+
+
+def _below_theory(slopes, study: _Study, with_estimator: bool) -> list[str]:
+    """One line per cell whose measured slope is slower than theory (status
+    below_theory, or pre_asymptotic with a gap on the slow side)."""
+    if slopes is None or "theory_gap" not in slopes.columns:
+        return []
+    rows = []
+    for _, r in _ordered(slopes, study).iterrows():
+        gap, lo = _num(r.get("theory_gap")), _num(r.get("ci_low"))
+        ref = _num(r.get("slope")) - gap
+        status = _text(r.get("status"))
+        if status == "below_theory" or (
+                status == "pre_asymptotic" and math.isfinite(lo) and math.isfinite(ref)
+                and lo > ref and gap >= analysis.THEORY_TOL):
+            why = ("the window still curves: a larger fit.n_min may reach it"
+                   if status == "pre_asymptotic" else "a straight line, slower than theory")
+            rows.append(f"- {_label(r, with_estimator)}, {_md(_text(r.get('integrand')))} "
+                        f"d = {fmt_d(r.get('d'))}: slope {_slope(r.get('slope'))} "
+                        f"[{_slope(r.get('ci_low'))}, {_slope(r.get('ci_high'))}] against "
+                        f"theory {ref:+.2f} (gap {gap:+.2f}; {why})")
+    if not rows:
+        return []
+    return [f"**Below theory**: the measured slope's 95% interval excludes the theory "
+            f"rate on the slow side, by at least {analysis.THEORY_TOL:g} in the slope.",
+            ""] + rows + [""]
+
+
+def _target_of(r) -> tuple[str, float]:
+    """(kind, value) of an accuracy_time row: older files have only target_rmse."""
+    kind = _text(r.get("target_kind")) or "absolute"
+    value = _num(r.get("target")) if kind == "relative" else _num(r["target_rmse"])
+    if kind != "relative" and not math.isfinite(value):
+        value = _num(r["target_rmse"])
+    return kind, value
 
 
 def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
@@ -464,10 +506,12 @@ def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
     if acc is None or acc.empty or not need <= set(acc.columns):
         return []
     lines = ["## Accuracy vs time", "",
-             "Seconds per estimate that each cell needs for an RMSE target, with the N; "
-             "`*` extrapolated with the fitted slope beyond the measured N, `≤` reached "
-             "at the smallest N already (`exact`: zero error at every N). In bold the "
-             "fastest cell per target (among the measured values when there are any).", ""]
+             "Seconds per estimate that each cell needs for an RMSE target (`rel.`: "
+             "RMSE / |exact|), with the N; `*` extrapolated with the fitted slope beyond "
+             "the measured N, `≤` met at the smallest N already (`exact`: zero error at "
+             "every N). Seconds exclude kernel builds; small N are timed by stand-alone "
+             "runs. In bold the fastest cell per target (among the measured values when "
+             "there are any).", ""]
     first: dict = {}   # per cell: the summary row of its smallest N
     exact: dict = {}   # per cell: zero RMSE at every N
     if summary is not None and {"n", "seconds_per_trial"} <= set(summary.columns):
@@ -476,28 +520,33 @@ def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
             if k not in first or _num(r["n"]) < _num(first[k]["n"]):
                 first[k] = r
             exact[k] = exact.get(k, True) and _num(r.get("rmse")) == 0.0
-    targets = sorted({_num(t) for t in acc["target_rmse"] if math.isfinite(_num(t))},
-                     reverse=True)
+    targets = sorted({_target_of(r) for _, r in acc.iterrows()
+                      if math.isfinite(_target_of(r)[1])},
+                     key=lambda kv: (kv[0] != "absolute", -kv[1]))
     for integrand, d in _groups([acc], study):
         grp = _ordered(_in_group(acc, integrand, d), study)
         cells: dict = {}
         for _, r in grp.iterrows():
-            cells.setdefault(_cell_key(r), {})[_num(r["target_rmse"])] = r
+            cells.setdefault(_cell_key(r), {})[_target_of(r)] = r
         shown: dict = {}   # (cell, target) -> (text, seconds, measured)
         for k, c in cells.items():
             for t, r in c.items():
                 sec, n = _num(r["seconds_needed"]), _num(r.get("n_needed"))
                 lo = first.get(k)
-                if not math.isfinite(sec):
-                    if exact.get(k) and math.isfinite(_num(lo["seconds_per_trial"])):
-                        sec = _num(lo["seconds_per_trial"])
-                        shown[k, t] = (f"≤ {_seconds(sec)} (exact)", sec, True)
-                    continue
-                if (as_flag(r.get("extrapolated")) and lo is not None and math.isfinite(n)
-                        and n < _num(lo["n"])
-                        and math.isfinite(_num(lo["seconds_per_trial"]))):
+                if exact.get(k) and lo is not None and math.isfinite(
+                        _num(lo["seconds_per_trial"])):
                     sec = _num(lo["seconds_per_trial"])
-                    shown[k, t] = (f"≤ {_seconds(sec)} (N ≤ {_n(lo['n'])})", sec, True)
+                    shown[k, t] = (f"≤ {_seconds(sec)} (exact)", sec, True)
+                    continue
+                if not math.isfinite(sec):
+                    continue
+                if as_flag(r.get("upper_bound")) or (
+                        as_flag(r.get("extrapolated")) and lo is not None
+                        and math.isfinite(n) and n < _num(lo["n"])
+                        and math.isfinite(_num(lo["seconds_per_trial"]))):
+                    if lo is not None and math.isfinite(_num(lo["seconds_per_trial"])):
+                        sec, n = _num(lo["seconds_per_trial"]), _num(lo["n"])
+                    shown[k, t] = (f"≤ {_seconds(sec)} (N ≤ {_n(n)})", sec, True)
                     continue
                 text = _seconds(sec)
                 if math.isfinite(n):
@@ -520,7 +569,8 @@ def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
             rows.append(row)
         if rows:
             lines += [f"### {_md(integrand)}, d = {d}", "",
-                      _table(["cell"] + [f"RMSE {_g(t)}" for t in targets], rows,
+                      _table(["cell"] + [("RMSE " if kind == "absolute" else "rel. RMSE ")
+                                         + _g(t) for kind, t in targets], rows,
                              ["l"] + ["r"] * len(targets)), ""]
     return lines
 

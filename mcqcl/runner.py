@@ -11,21 +11,23 @@ import json
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from . import __version__, analysis, api, codegen, estimators, plots
+from . import __version__, analysis, api, codegen, engine, estimators, plots, results_schema
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
+from .errors import McqclBuildError, SingularWarning
 from .executor import make_executor
 from .progress import StudyProgress
+from .integrands import resolve_integrand
 from .store import atomic_csv, atomic_write_text
 
-TRIAL_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
-                 "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
-                 "exact_se", "acceptance_rate"]
+TRIAL_COLUMNS = results_schema.TRIALS_CSV_COLUMNS
+"""The columns of trials.csv and cells/*.csv (:mod:`mcqcl.results_schema`)."""
 KEYS = analysis.CELL_KEYS + ["estimator"]
 """The cell keys of every table: an estimator is one more axis of a study."""
 
@@ -37,9 +39,12 @@ def _now() -> str:
 def run_cell(cell: Cell, seed: int, dev, progress=None) -> pd.DataFrame:
     """The trials of one cell, as the trials.csv rows (``progress``: as in
     :func:`mcqcl.api.estimate`)."""
-    df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
-                      trials=cell.trials, randomize=cell.randomize, seed=seed, device=dev,
-                      progress=progress)
+    with warnings.catch_warnings():
+        # A study flags such a cell non_finite in slopes.csv (with a note) instead.
+        warnings.simplefilter("ignore", SingularWarning)
+        df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
+                          trials=cell.trials, randomize=cell.randomize, seed=seed,
+                          device=dev, progress=progress, allow_larger_n=cell.allow_larger_n)
     return cell_frame(cell, df)
 
 
@@ -49,7 +54,40 @@ def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
     df["estimator"] = cell.estimator
     # Fixed-size designs map several requested N to one design: keep one row per N used.
     df = df.drop_duplicates(subset=["n", "trial"], keep="first")
-    return df[TRIAL_COLUMNS].reset_index(drop=True)
+    return results_schema.conform(df, TRIAL_COLUMNS).reset_index(drop=True)
+
+
+def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:
+    """Build and first-launch every distinct program the cells need, before anything
+    runs (or is written): a kernel that does not compile fails here. Reports "building
+    kernels i/n" on stderr unless ``quiet``. Returns (cell_id -> the build seconds of its
+    program, {"programs": n, "seconds": total over distinct programs})."""
+    by_key: dict[tuple, list] = {}
+    for cell in cells:
+        f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)  # structure only
+        key = engine.program_key(cell.sampler, cell.randomize, f, cell.sampler_d)
+        by_key.setdefault(key, []).append((cell, f))
+    per_cell: dict[str, float] = {}
+    total, n = 0.0, len(by_key)
+    progress = StudyProgress(quiet)
+    for i, users in enumerate(by_key.values(), 1):
+        progress.step("building kernels", i, n)
+        cell, f = users[0]
+        try:
+            sec = engine.prepare(dev, cell.sampler, cell.randomize, f, cell.sampler_d)
+        except McqclBuildError as exc:
+            progress.abandon()
+            raise McqclBuildError(
+                f"cell {cell.sampler}/{cell.randomize}, integrand {cell.integrand!r}, "
+                f"d = {cell.d}, estimator {cell.estimator!r}: {exc}") from None
+        except BaseException:
+            progress.abandon()
+            raise
+        total += sec
+        for c, _ in users:
+            per_cell[c.cell_id] = sec
+    progress.close()
+    return per_cell, {"programs": n, "seconds": round(total, 6)}
 
 
 def _rule_window_slope(cell, summary: pd.DataFrame) -> float:
@@ -105,8 +143,6 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
                                  cell_keys=KEYS,
                                  on_cell=lambda k, n: progress.step("fitting slopes", k, n))
     progress.phase("accuracy and crossover tables")
-    checks = (analysis.check_expectations(slopes, study.expect) if study.expect
-              else pd.DataFrame())
     # The rate theory gives depends on the points' dimension, which an estimator may make
     # larger than the integrand's d (two-strategy MIS: 2 d), and on the smoothness class
     # of the resolved integrand (its family's, made rougher by the estimator's warps).
@@ -125,6 +161,11 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
             slopes.loc[slopes.index[i], "note"] = "; ".join(
                 x for x in [str(r.note) if isinstance(r.note, str) else "",
                             _local_slopes(r, summary)] if x)
+    # Where theory and measurement part (status below_theory, theory_gap); expectations
+    # are checked on the final status, as mcqcl check reads it from slopes.csv.
+    slopes = analysis.flag_below_theory(slopes)
+    checks = (analysis.check_expectations(slopes, study.expect) if study.expect
+              else pd.DataFrame())
     slopes["expectation"] = ""
     slopes["passed"] = pd.Series([pd.NA] * len(slopes), dtype="boolean")
     if not checks.empty:
@@ -138,7 +179,13 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
     ref = trials.groupby(KEYS, dropna=False)[["exact_kind", "exact_se"]].first().reset_index()
     summary = summary.merge(ref, on=KEYS, how="left")
     slopes = slopes.merge(ref, on=KEYS, how="left")
-    acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS)
+    # The cell's build (and first launch) seconds, apart from every seconds column.
+    if "build_seconds" not in trials.columns:
+        trials = trials.assign(build_seconds=np.nan)
+    build = trials.groupby(KEYS, dropna=False)[["build_seconds"]].first().reset_index()
+    summary = summary.merge(build, on=KEYS, how="left")
+    acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS,
+                                   relative_targets=study.relative_targets)
     cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
     variance = estimators.variance_table(
         trials, seed=study.seed,
@@ -187,13 +234,21 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
     # unreachable scheduler leaves no trace.
     executor = make_executor(executor_spec(study, scheduler), device)
     try:
-        return _run(study, out, executor, resume, quiet, make_plots)
+        # Every program is built (and first launched) before the output directory is
+        # touched: a kernel that does not compile leaves no trace, and no cell's
+        # seconds pay for a build.
+        cells_dir = out / "cells"
+        pending = [c for c in study.cells
+                   if not (resume and (cells_dir / f"{c.cell_id}.csv").exists())]
+        builds = build_programs(pending, executor.build_device(), quiet)
+        return _run(study, out, executor, resume, quiet, make_plots, builds)
     finally:
         executor.close()
 
 
 def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
-         make_plots: bool) -> Path:
+         make_plots: bool, builds: tuple[dict, dict] = ({}, {})) -> Path:
+    build_of, build_total = builds
     cells_dir = out / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     wanted = {c.cell_id for c in study.cells}
@@ -208,7 +263,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
            "platform": platform.platform(), "seed": study.seed, "start": _now(),
            "end": None, "status": "running", "resumed": resume,
            "executor": executor.describe(),
-           "cells": len(study.cells), "study": study.resolved()}
+           "cells": len(study.cells), "build": build_total, "study": study.resolved()}
     atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
 
     frames: dict[str, pd.DataFrame] = {}
@@ -216,7 +271,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     for cell in study.cells:
         path = cells_dir / f"{cell.cell_id}.csv"
         if resume and path.exists():
-            frames[cell.cell_id] = pd.read_csv(path)
+            frames[cell.cell_id] = results_schema.conform(pd.read_csv(path), TRIAL_COLUMNS)
         else:
             todo.append(cell)
 
@@ -240,6 +295,8 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
     try:
         for cell, df in executor.run(todo, study.seed,
                                      bar.update if bar is not None else lambda n: None):
+            if cell.cell_id in build_of:   # measured on this host before the run
+                df["build_seconds"] = build_of[cell.cell_id]
             atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
             frames[cell.cell_id] = df
             with open(trials_path, "a") as fh:

@@ -322,6 +322,13 @@ def test_accuracy_vs_time_power_law():
     assert len(acc) == len(targets)
     for _, r in acc.iterrows():
         n_exp = 2.0 / r["target_rmse"]
+        if n_exp < ns[0]:
+            # Met at the smallest N already (issue 16): that N, marked an upper bound,
+            # not a backward extrapolation to N = 2 that nobody measured.
+            assert r["n_needed"] == ns[0] and r["upper_bound"] and not r["extrapolated"]
+            assert r["seconds_needed"] == pytest.approx(1e-6 * ns[0] ** 0.8, rel=1e-10)
+            continue
+        assert not r["upper_bound"]
         assert r["n_needed"] == pytest.approx(n_exp, rel=1e-10)
         if n_exp > ns[-1]:   # beyond the timings: at least proportional to N
             want = 1e-6 * ns[-1] ** 0.8 * (n_exp / ns[-1])

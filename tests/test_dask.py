@@ -15,6 +15,7 @@ import yaml
 from mcqcl import cli, engine, executor, runner
 from mcqcl.config import StudyError, parse_study
 from mcqcl.integrands import resolve_integrand
+from mcqcl.results_schema import TIMING_COLUMNS
 
 KEYS = ["sampler", "randomize", "integrand", "d", "n", "trial"]
 EXACT = ["n_requested", "estimate", "exact", "error"]
@@ -143,7 +144,7 @@ def test_split_cells_equal_run_cell(dev, sampler):
             assert len(units) > 1
             pieces = [(u.pass_index, executor.run_unit(u, 11, None)[0]) for u in units]
             got = executor.assemble_cell(cell, pieces[::-1])
-            cols = [c for c in ref.columns if c != "seconds"]
+            cols = [c for c in ref.columns if c not in TIMING_COLUMNS]
             pd.testing.assert_frame_equal(ref[cols], got[cols], check_exact=True)
         assert executor.plan_units(cell, 1 << 30) == [executor.Unit(cell)]
 
@@ -167,7 +168,7 @@ def test_split_estimator_cells_equal_run_cell(dev, estimator):
         assert len(units) > 1
         pieces = [(u.pass_index, executor.run_unit(u, 5, None)[0]) for u in units]
         got = executor.assemble_cell(cell, pieces[::-1])
-        cols = [c for c in ref.columns if c != "seconds"]
+        cols = [c for c in ref.columns if c not in TIMING_COLUMNS]
         pd.testing.assert_frame_equal(ref[cols], got[cols], check_exact=True)
 
 
@@ -182,8 +183,8 @@ def test_scheduler_local2_equals_local_run(reference, tmp_path, capsys):
     assert not _alive(_children() - before)  # the LocalCluster is gone
     pd.testing.assert_frame_equal(trials_text(out), trials_text(reference))
     # Plan order too, and the same cells/ files.
-    a = pd.read_csv(out / "trials.csv", dtype=str).drop(columns="seconds")
-    b = pd.read_csv(reference / "trials.csv", dtype=str).drop(columns="seconds")
+    a = pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
+    b = pd.read_csv(reference / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
     pd.testing.assert_frame_equal(a, b)
     assert sorted(p.name for p in (out / "cells").glob("*.csv")) == sorted(
         p.name for p in (reference / "cells").glob("*.csv"))
@@ -268,8 +269,8 @@ def test_resume_across_executors(reference, cluster, tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "run_cell", real)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet", "--resume",
                      "--scheduler", lc.scheduler_address]) == 0
-    a = pd.read_csv(out / "trials.csv", dtype=str).drop(columns="seconds")
-    b = pd.read_csv(reference / "trials.csv", dtype=str).drop(columns="seconds")
+    a = pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
+    b = pd.read_csv(reference / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
     pd.testing.assert_frame_equal(a, b)
 
 

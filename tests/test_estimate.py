@@ -118,6 +118,11 @@ def test_jittered_maps_n_to_k_power_d(dev):
     df = mcqcl.estimate({"name": "genz_gaussian"}, "jittered", d=2, n=[10, 16, 1000],
                         trials=2, device=dev)
     assert list(df.n_requested.unique()) == [10, 16, 1000]
+    # 1000: the nearest square is 32^2 = 1024, above the largest N asked for, so the
+    # largest square below it (issue 16); allow_larger_n takes the nearest.
+    assert list(df.n.unique()) == [9, 16, 961]
+    df = mcqcl.estimate({"name": "genz_gaussian"}, "jittered", d=2, n=[10, 16, 1000],
+                        trials=2, device=dev, allow_larger_n=True)
     assert list(df.n.unique()) == [9, 16, 1024]
 
 

@@ -72,7 +72,9 @@ PLATEAU_SLOPE = -0.1
 #: ``status`` values of :func:`fit_slopes`; only ``ok``, ``pre_asymptotic`` and
 #: ``heavy_tail`` come with a slope.
 FIT_STATUSES = ("ok", "heavy_tail", "pre_asymptotic", "plateau", "zero_error",
-                "rounding_floor", "non_finite", "nan_error", "insufficient")
+                "rounding_floor", "non_finite", "nan_error", "insufficient", "below_theory")
+"""``below_theory`` (set by :func:`flag_below_theory` once the theory rate is known, also
+with a slope): a straight-line fit whose whole interval is slower than theory."""
 
 _SUMMARY_COLUMNS = [
     "n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se",
@@ -89,6 +91,8 @@ _SLOPE_COLUMNS = [
 ]
 _ACCURACY_COLUMNS = [
     "target_rmse", "n_needed", "seconds_needed", "extrapolated", "note",
+    # added; earlier columns unchanged
+    "target_kind", "target", "upper_bound",
 ]
 
 
@@ -658,6 +662,31 @@ def fit_slopes(
 
 
 # ----------------------------------------------------------------------------
+# where theory and measurement part
+# ----------------------------------------------------------------------------
+THEORY_TOL = 0.1
+"""The least gap between a measured slope and its theory rate that counts as
+``below_theory`` (besides the interval excluding the rate): the rates are asymptotic, and
+their log factors ((log N)^d of QMC, (log N)^((d-1)/2) of scrambled nets) make a
+measured slope a few hundredths shallower over any finite window."""
+
+
+def flag_below_theory(slopes: pd.DataFrame, tol: float = THEORY_TOL) -> pd.DataFrame:
+    """Where theory and measurement part: add ``theory_gap`` (measured slope minus the
+    rate it is compared with; > 0 is slower than theory) and set ``status`` to
+    ``below_theory`` for an ``ok`` or ``heavy_tail`` fit whose 95% interval lies entirely
+    on the slow side of that rate (``ci_low`` above it) by at least ``tol`` in the slope
+    (:data:`THEORY_TOL`). The rate is ``window_slope``
+    where a tensor rule's model gives one for the fit window, else ``theory_slope``. A
+    ``pre_asymptotic`` fit keeps its status (the data show the curvature; a larger
+    ``fit.n_min`` may reach the rate) and gets the gap too. The note says the gap."""
+    out = slopes.copy()
+    if out.empty or "theory_slope" not in out.columns:
+        out["theory_gap"] = pd.Series(dtype=float)
+        return out
+
+
+# ----------------------------------------------------------------------------
 # efficiency and accuracy vs time
 # ----------------------------------------------------------------------------
 def efficiency(summary: pd.DataFrame) -> pd.DataFrame:
@@ -723,6 +752,7 @@ def accuracy_vs_time(
     slopes: pd.DataFrame,
     targets: Iterable[float] = (1e-2, 1e-3, 1e-4),
     cell_keys: Sequence[str] | None = None,
+    relative_targets: Iterable[float] = (),
 ) -> pd.DataFrame:
     """Samples and seconds per trial needed to reach target RMSEs.
 
@@ -733,30 +763,37 @@ def accuracy_vs_time(
     slopes : pandas.DataFrame
         Output of :func:`fit_slopes`; its ``slope`` is used to extrapolate.
     targets : iterable of float
-        Target RMSE values.
+        Target RMSE values (absolute).
     cell_keys : sequence of str, optional
         Cell key columns (default :data:`CELL_KEYS`).
+    relative_targets : iterable of float
+        Targets of the relative RMSE, RMSE / |exact| (a cell whose exact value is 0 or
+        not finite gets a note instead).
 
     Returns
     -------
     pandas.DataFrame
         One row per cell x target: key columns, ``target_rmse, n_needed,
-        seconds_needed, extrapolated, note``.
+        seconds_needed, extrapolated, note, target_kind, target, upper_bound``:
+        ``target_kind`` is ``absolute`` or ``relative``, ``target`` the value as given,
+        ``target_rmse`` the RMSE it means for the cell (target x |exact| when relative).
 
     Notes
     -----
     ``n_needed`` is the first (smallest-N) crossing of the target by the
-    measured RMSE curve, interpolated linearly in log N - log RMSE.  When
-    the target lies outside the measured curve (below the RMSE at the
-    largest N, or above the RMSE at the smallest N) it is extrapolated from
-    that end point with the fitted slope, and ``extrapolated`` is True
-    (NaN when the slope is missing or not negative).  ``seconds_needed``
-    interpolates ``seconds_per_trial`` in log-log at ``n_needed`` (see
-    :func:`_seconds_at` for the extrapolation rule).
+    measured RMSE curve, interpolated linearly in log N - log RMSE.  A target
+    the smallest measured N already meets reads ``n_needed`` = that N and
+    ``seconds_needed`` its seconds, with ``upper_bound`` True (what is known is
+    "at most this"; fewer samples may do). A target below the RMSE at the
+    largest N is extrapolated from that end point with the fitted slope, and
+    ``extrapolated`` is True (NaN when the slope is missing or not negative).
+    ``seconds_needed`` interpolates ``seconds_per_trial`` in log-log at
+    ``n_needed`` (see :func:`_seconds_at` for the extrapolation rule).
     """
     keys = [k for k in _keys(summary, cell_keys)]
     out_cols = keys + _ACCURACY_COLUMNS
-    targets = [float(t) for t in targets]
+    wanted = [("absolute", float(t)) for t in targets] + \
+        [("relative", float(t)) for t in relative_targets]
     if len(summary) == 0:
         return pd.DataFrame(columns=out_cols)
     skeys = [k for k in keys if k in slopes.columns]
@@ -775,35 +812,46 @@ def accuracy_vs_time(
         s_all = sub["seconds_per_trial"].to_numpy(dtype=float)
         r_all = sub["rmse"].to_numpy(dtype=float)
         slope = float(sub["slope"].iloc[0]) if "slope" in sub else math.nan
+        exact = float(sub["exact"].iloc[0]) if "exact" in sub else math.nan
         ok = np.isfinite(r_all) & (r_all > 0)
         n, r = n_all[ok], r_all[ok]
-        for t in targets:
+        for kind, target in wanted:
+            t = target if kind == "absolute" else target * abs(exact)
             row = dict(zip(keys, key))
             row.update(target_rmse=t, n_needed=np.nan, seconds_needed=np.nan,
-                       extrapolated=False, note="")
-            if n.size == 0:
-                row["note"] = "no positive finite RMSE"
+                       extrapolated=False, note="", target_kind=kind, target=target,
+                       upper_bound=False)
+            if kind == "relative" and not (math.isfinite(t) and t > 0):
+                row["target_rmse"] = np.nan
+                row["note"] = "relative target needs a finite nonzero exact value"
+                rows.append(row)
+                continue
+            zero = np.isfinite(r_all) & (r_all == 0)
+            if n.size == 0 or (zero.any() and n_all[zero][0] <= (n[0] if n.size else np.inf)):
+                if zero.any():   # zero error at the smallest N that has an RMSE
+                    row.update(n_needed=n_all[zero][0], upper_bound=True,
+                               note="zero error at the smallest N")
+                    row["seconds_needed"] = _seconds_at(n_all, s_all, row["n_needed"])
+                else:
+                    row["note"] = "no positive finite RMSE"
                 rows.append(row)
                 continue
             hit = np.nonzero(r <= t)[0]
-            anchor = None
-            if hit.size == 0:
-                anchor = n.size - 1          # more accurate than measured
-            elif hit[0] == 0:
-                if r[0] == t:
-                    row["n_needed"] = n[0]
+            if hit.size == 0:                # more accurate than measured
+                row["extrapolated"] = True
+                if np.isfinite(slope) and slope < 0:
+                    row["n_needed"] = float(n[-1] * (t / r[-1]) ** (1.0 / slope))
                 else:
-                    anchor = 0               # less accurate than smallest N
+                    row["note"] = "cannot extrapolate: slope missing or not negative"
+            elif hit[0] == 0:                # met at the smallest N already
+                row["n_needed"] = n[0]
+                row["upper_bound"] = bool(r[0] < t)
+                if row["upper_bound"]:
+                    row["note"] = "met at the smallest measured N: at most this"
             else:
                 i = hit[0]
                 row["n_needed"] = _loglog_at(r[i - 1], r[i], n[i - 1], n[i], t) \
                     if r[i - 1] != r[i] else n[i]
-            if anchor is not None:
-                row["extrapolated"] = True
-                if np.isfinite(slope) and slope < 0:
-                    row["n_needed"] = float(n[anchor] * (t / r[anchor]) ** (1.0 / slope))
-                else:
-                    row["note"] = "cannot extrapolate: slope missing or not negative"
             if np.isfinite(row["n_needed"]):
                 row["seconds_needed"] = _seconds_at(n_all, s_all, row["n_needed"])
                 nt = n_all[np.isfinite(s_all) & (s_all > 0)]
@@ -812,6 +860,7 @@ def accuracy_vs_time(
             rows.append(row)
     out = pd.DataFrame(rows, columns=out_cols)
     out["extrapolated"] = out["extrapolated"].astype(bool)
+    out["upper_bound"] = out["upper_bound"].astype(bool)
     return out
 
 
@@ -1019,8 +1068,9 @@ def crossover(summary: pd.DataFrame, slopes: pd.DataFrame, *, baseline: str = "r
     """The N at which the baseline sampler's RMSE crosses each other sampler's.
 
     For every (integrand, d) holding the baseline and another cell, the two error curves
-    are interpolated in log-log on their common N range and the first crossing is
-    reported (``extrapolated`` False); without a crossing inside the measured range the
+    are interpolated in log-log on their common N range and the last crossing is
+    reported (``extrapolated`` False: above it the winner stays the same up to the
+    largest measured N); without a crossing inside the measured range the
     fitted power laws are intersected instead (``extrapolated`` True), when their slopes
     differ. ``baseline_wins_above`` says which side of the crossing the baseline is the
     more accurate: True for a flatter sampler (a tensor rule in high dimension), which
@@ -1064,12 +1114,17 @@ def crossover(summary: pd.DataFrame, slopes: pd.DataFrame, *, baseline: str = "r
                 sign = np.sign(diff)
                 change = np.nonzero(sign[1:] * sign[:-1] < 0)[0]
                 if len(change):
-                    i = change[0]
+                    # The last crossing: above it one curve stays below the other up to
+                    # the largest measured N (noisy small-N curves may cross first).
+                    i = change[-1]
                     t = diff[i] / (diff[i] - diff[i + 1])
                     row["n_crossover"] = float(np.exp(grid[i] + t * (grid[i + 1] - grid[i])))
                     row["baseline_wins_above"] = bool(diff[i + 1] < 0)
                     winner = baseline if diff[i + 1] < 0 else smp
                     row["note"] = f"{winner} more accurate above the crossover"
+                    if len(change) > 1:
+                        row["note"] += (f" (the curves cross {len(change)} times; the "
+                                        "last crossing is reported)")
                     found = True
                 else:
                     better_everywhere = baseline if diff[0] < 0 else smp
