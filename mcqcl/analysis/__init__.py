@@ -684,6 +684,28 @@ def flag_below_theory(slopes: pd.DataFrame, tol: float = THEORY_TOL) -> pd.DataF
     if out.empty or "theory_slope" not in out.columns:
         out["theory_gap"] = pd.Series(dtype=float)
         return out
+    ref = out["theory_slope"].to_numpy(dtype=float)
+    if "window_slope" in out.columns:
+        ws = out["window_slope"].to_numpy(dtype=float)
+        ref = np.where(np.isfinite(ws), ws, ref)
+    slope = out["slope"].to_numpy(dtype=float)
+    lo = out["ci_low"].to_numpy(dtype=float)
+    with np.errstate(invalid="ignore"):
+        gap = slope - ref
+        slow = np.isfinite(lo) & np.isfinite(ref) & (lo > ref) & (gap >= tol)
+    out["theory_gap"] = np.where(np.isfinite(gap), gap, np.nan)
+    for i in np.nonzero(slow)[0]:
+        idx = out.index[i]
+        status = out.at[idx, "status"]
+        if status in ("ok", "heavy_tail", "pre_asymptotic"):
+            note = out.at[idx, "note"]
+            note = note if isinstance(note, str) else ""
+            text = (f"below theory: slope {slope[i]:+.2f} (95% CI from {lo[i]:+.2f}) "
+                    f"against {ref[i]:+.2f}, gap {gap[i]:+.2f}")
+            out.at[idx, "note"] = "; ".join(x for x in (note, text) if x)
+            if status != "pre_asymptotic":
+                out.at[idx, "status"] = "below_theory"
+    return out
 
 
 # ----------------------------------------------------------------------------
