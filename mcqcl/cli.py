@@ -29,6 +29,14 @@ def _cmd_run(args) -> int:
 
         print(dry_run_table(study, probe=args.probe, device=args.device))
         return 0
+    if not args.quiet:
+        from .dryrun import remapped_cells
+
+        moved = remapped_cells(study)
+        if moved:
+            print(f"mcqcl: note: {moved} cell(s) use an N other than the one requested "
+                  f"(fixed-size designs); 'mcqcl run {args.study} --dry-run' lists them",
+                  file=sys.stderr)
     out = run_study(study, args.out, device=args.device, resume=args.resume,
                     quiet=args.quiet, scheduler=args.scheduler)
     from .check import check_results, format_checks

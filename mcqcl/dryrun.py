@@ -69,6 +69,12 @@ def cell_warnings(cell: Cell) -> list[str]:
     return out
 
 
+def remapped_cells(study: Study) -> int:
+    """How many cells use an N other than one they requested (a fixed-size design)."""
+    return sum(any(r != u for r, u in planned_n(c).items()) for c in study.cells
+               if SAMPLERS[c.sampler].grid)
+
+
 def _probe_rate(cell: Cell, dev) -> float:
     """Seconds per sample from one short pass (N = min(2^16, largest N used), up to 8 of
     the cell's trials: enough work-items to fill the device as the cell will), after

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from mcqcl import dryrun
-from mcqcl.config import Cell, parse_study
+from mcqcl.config import Cell, load_study, parse_study
 from mcqcl.errors import McqclError, StudyError
 from mcqcl.quadrature import RULES
 from mcqcl.registry import SAMPLERS, design_for
@@ -113,3 +113,16 @@ def test_dry_run_lists_yaml_order_and_source_takes_its_index(tmp_path):
         assert src.returncode == 0, src.stderr
         head = src.stdout.splitlines()[0]
         assert f"sampler='{r[1].split('/')[0]}'" in head and f"d={r[3]}," in head, head
+
+
+def test_a_run_says_when_n_are_remapped(tmp_path):
+    study = tmp_path / "s.yaml"
+    study.write_text("name: s\ntrials: 2\nn: [16, 64]\ndims: [3]\n"
+                     "samplers: [random, trapezoid]\nintegrands: [{name: genz_gaussian}]\n")
+    st = load_study(study)
+    assert dryrun.remapped_cells(st) == 1 == sum(c.sampler == "trapezoid" for c in st.cells)
+    res = _cli("run", str(study), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "1 cell(s) use an N other than the one requested" in res.stderr
+    quiet = _cli("run", str(study), "--out", str(tmp_path / "out2"), "--quiet", cwd=tmp_path)
+    assert "other than the one requested" not in quiet.stderr
