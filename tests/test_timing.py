@@ -41,17 +41,24 @@ def _one_cell(cache: Path) -> dict:
 def test_cold_and_warm_cache_report_the_same_seconds(tmp_path):
     """One cell on an empty PoCL cache, then on the cache it filled (two processes): the
     estimates are the same bits and the seconds agree within 3x (builds used to be timed
-    inside the first pass: 60-270x), while build_seconds differ (cold compiles, warm
-    reads PoCL's disk cache)."""
-    cache = tmp_path / "pocl"
-    cache.mkdir()
-    cold = _one_cell(cache)
-    warm = _one_cell(cache)
-    assert cold["estimate"] == warm["estimate"]
-    ratio = np.array(cold["seconds"]) / np.array(warm["seconds"])
-    assert 1 / 3 < ratio[-1] < 3, ratio
-    assert 1 / 3 < np.median(ratio) < 3, ratio
-    assert cold["build"] > 3 * warm["build"] > 0, (cold["build"], warm["build"])
+    inside the first pass: 16-66x, benchmarks/bench_timing.py), while build_seconds differ
+    (cold compiles, warm reads PoCL's disk cache). The machine is shared and a single
+    run's seconds swing by several x under load, so three independent cold/warm pairs are
+    run and their median ratios compared."""
+    sums, per_n, builds = [], [], []
+    for k in range(3):
+        cache = tmp_path / f"pocl{k}"
+        cache.mkdir()
+        cold = _one_cell(cache)
+        warm = _one_cell(cache)
+        assert cold["estimate"] == warm["estimate"]
+        sums.append(sum(cold["seconds"]) / sum(warm["seconds"]))
+        per_n.append(np.median(np.array(cold["seconds"]) / np.array(warm["seconds"])))
+        builds.append((cold["build"], warm["build"]))
+    assert 1 / 3 < np.median(sums) < 3, sums
+    assert 1 / 3 < np.median(per_n) < 3, per_n
+    cold_b, warm_b = np.median(builds, axis=0)
+    assert cold_b > 3 * warm_b > 0, builds
 
 
 def test_prepare_is_once_per_program_and_charged_to_every_cell_using_it():
@@ -150,11 +157,13 @@ def _cli(*args, cwd):
 
 def test_a_kernel_that_does_not_build_fails_before_anything_is_written(tmp_path):
     study = tmp_path / "s.yaml"
-    # The good cells come first in the plan; the last integrand does not compile.
+    # The good cells come first in the plan; the last integrand is trusted raw OpenCL
+    # that parses nowhere but in the compiler, and does not compile.
     study.write_text("name: s\ntrials: 2\nn: [16, 64]\ndims: [2]\nsamplers: [random]\n"
                      "integrands:\n  - {name: genz_gaussian}\n"
-                     "  - {name: zz_bad, expr: 'x[0] +* (', exact: 1.0}\n")
-    res = _cli("run", str(study), "--out", str(tmp_path / "out"), cwd=tmp_path)
+                     "  - {name: zz_bad, opencl: 'x[0] + no_such_function(x[1])', exact: 1.0}\n")
+    res = _cli("run", str(study), "--trusted-code", "--out", str(tmp_path / "out"),
+               cwd=tmp_path)
     assert res.returncode == 3, res.stderr
     assert "zz_bad" in res.stderr and "Traceback" not in res.stderr
     assert "building kernels" in res.stderr and "2/2" in res.stderr
