@@ -22,14 +22,16 @@ from __future__ import annotations
 import os
 import sys
 import uuid
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import pandas as pd
 
+from . import api, results_schema
 from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
-from .errors import McqclError
+from .errors import McqclError, SingularWarning
 from .registry import SAMPLERS, Design, design_for
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
@@ -131,20 +133,42 @@ def _environment(dev) -> dict:
             "device": dev.describe()}
 
 
+def run_cell(cell: Cell, seed: int, dev, progress=None) -> pd.DataFrame:
+    """The trials of one cell, as the trials.csv rows (``progress``: as in
+    :func:`mcqcl.api.estimate`)."""
+    with warnings.catch_warnings():
+        # A study flags such a cell non_finite in slopes.csv (with a note) instead.
+        warnings.simplefilter("ignore", SingularWarning)
+        df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
+                          trials=cell.trials, randomize=cell.randomize, seed=seed,
+                          device=dev, progress=progress, allow_larger_n=cell.allow_larger_n)
+    return cell_frame(cell, df)
+
+
+def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
+    """:func:`mcqcl.api.estimate`'s rows of a cell as its trials.csv rows."""
+    df["integrand"] = cell.integrand
+    df["estimator"] = cell.estimator
+    # Fixed-size designs map several requested N to one design: keep one row per N used.
+    df = df.drop_duplicates(subset=["n", "trial"], keep="first")
+    return results_schema.conform(df, results_schema.TRIALS_CSV_COLUMNS).reset_index(drop=True)
+
+
+
 def run_unit(unit: Unit, seed: int, device=None):
     """Compute one unit: a whole cell's trials.csv rows, or an engine.BlockSlice.
 
     Returns (result, environment). Runs wherever it is called: in a Dask worker it uses
     that process's own Device (context, queue, program cache), built on first use.
     """
-    from . import engine, runner
+    from . import engine
     from .device import get_device
     from .integrands import resolve_integrand
 
     dev = get_device(device)
     cell = unit.cell
     if unit.pass_index is None:
-        return runner.run_cell(cell, seed, dev), _environment(dev)
+        return run_cell(cell, seed, dev), _environment(dev)
     s = SAMPLERS[cell.sampler]
     n = unit.n_pass
     design = (design_for(s, unit.request, cell.sampler_d, cell.n_max) if s.grid
@@ -159,8 +183,8 @@ def run_unit(unit: Unit, seed: int, device=None):
 
 def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
     """A cell's trials.csv rows from the BlockSlices of all its units, exactly as
-    :func:`mcqcl.runner.run_cell` computes them in one piece."""
-    from . import api, engine, runner
+    :func:`run_cell` computes them in one piece."""
+    from . import api, engine
     from .integrands import resolve_integrand
 
     passes = cell_passes(cell)
@@ -194,7 +218,7 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
             api.plan_passes(s, cell.ns, cell.sampler_d, cell.n_max)[0].items()}
     df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,
                         cell.trials)
-    return runner.cell_frame(cell, df)
+    return cell_frame(cell, df)
 
 
 # ---- executors -----------------------------------------------------------------------
@@ -222,8 +246,6 @@ class LocalExecutor:
         return [self.dev.describe()]
 
     def run(self, cells: list[Cell], seed: int, progress: Progress) -> Iterator[tuple]:
-        from . import runner
-
         for cell in cells:
             # The bar counts a cell's samples as planned (requested N): the launches
             # count theirs up to that total, the rest when the cell is done.
@@ -236,7 +258,7 @@ class LocalExecutor:
                     counted += step
                     progress(step)
 
-            df = runner.run_cell(cell, seed, self.dev, progress=launched)
+            df = run_cell(cell, seed, self.dev, progress=launched)
             progress(cell.samples - counted)
             yield cell, df
 

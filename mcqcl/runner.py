@@ -11,16 +11,15 @@ import json
 import platform
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from . import __version__, analysis, api, codegen, engine, estimators, plots, results_schema
+from . import __version__, analysis, codegen, engine, estimators, plots, results_schema
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
-from .errors import McqclBuildError, SingularWarning
+from .errors import McqclBuildError
 from .executor import make_executor
 from .progress import StudyProgress
 from .integrands import resolve_integrand
@@ -35,27 +34,6 @@ KEYS = analysis.CELL_KEYS + ["estimator"]
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def run_cell(cell: Cell, seed: int, dev, progress=None) -> pd.DataFrame:
-    """The trials of one cell, as the trials.csv rows (``progress``: as in
-    :func:`mcqcl.api.estimate`)."""
-    with warnings.catch_warnings():
-        # A study flags such a cell non_finite in slopes.csv (with a note) instead.
-        warnings.simplefilter("ignore", SingularWarning)
-        df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
-                          trials=cell.trials, randomize=cell.randomize, seed=seed,
-                          device=dev, progress=progress, allow_larger_n=cell.allow_larger_n)
-    return cell_frame(cell, df)
-
-
-def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
-    """:func:`mcqcl.api.estimate`'s rows of a cell as its trials.csv rows."""
-    df["integrand"] = cell.integrand
-    df["estimator"] = cell.estimator
-    # Fixed-size designs map several requested N to one design: keep one row per N used.
-    df = df.drop_duplicates(subset=["n", "trial"], keep="first")
-    return results_schema.conform(df, TRIAL_COLUMNS).reset_index(drop=True)
 
 
 def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from mcqcl import cli, runner
+from mcqcl import cli, executor
 
 SMALL = {
     "name": "small", "seed": 3, "trials": 8, "n": {"powers_of_two": [4, 10]},
@@ -86,7 +86,7 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
     study = write(tmp_path, SMALL)
     out = tmp_path / "out"
     calls = {"n": 0}
-    real = runner.run_cell
+    real = executor.run_cell
 
     def flaky(cell, seed, dev, **kw):
         calls["n"] += 1
@@ -94,7 +94,7 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(cell, seed, dev, **kw)
 
-    monkeypatch.setattr(runner, "run_cell", flaky)
+    monkeypatch.setattr(executor, "run_cell", flaky)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet"]) == 130
     done = sorted(p.name for p in (out / "cells").glob("*.csv"))
     assert len(done) == 2
@@ -103,7 +103,7 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
     assert json.loads((out / "run.json").read_text())["status"] == "running"
 
     ran = []
-    monkeypatch.setattr(runner, "run_cell", lambda c, s, d, **kw: ran.append(c) or real(c, s, d, **kw))
+    monkeypatch.setattr(executor, "run_cell", lambda c, s, d, **kw: ran.append(c) or real(c, s, d, **kw))
     assert cli.main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 0
     assert len(ran) == 6 - 2
     full = pd.read_csv(out / "trials.csv")

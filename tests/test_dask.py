@@ -138,7 +138,7 @@ def test_split_cells_equal_run_cell(dev, sampler):
     if sampler == "sobol":
         data["samplers"].append("sobol")  # deterministic: one trial, block slices only
     for cell in parse_study(data).cells:
-        ref = runner.run_cell(cell, 11, dev)
+        ref = executor.run_cell(cell, 11, dev)
         for unit_samples in (4096, 3 * 4096):
             units = executor.plan_units(cell, unit_samples)
             assert len(units) > 1
@@ -163,7 +163,7 @@ def test_split_estimator_cells_equal_run_cell(dev, estimator):
             "integrands": [{"name": "w", "expr": "exp(x[0] * x[1])", "exact": 1.3179021514544038,
                             "estimator": estimator}]}
     for cell in parse_study(data).cells:
-        ref = runner.run_cell(cell, 5, dev)
+        ref = executor.run_cell(cell, 5, dev)
         units = executor.plan_units(cell, 4096)
         assert len(units) > 1
         pieces = [(u.pass_index, executor.run_unit(u, 5, None)[0]) for u in units]
@@ -254,7 +254,7 @@ def test_resume_across_executors(reference, cluster, tmp_path, monkeypatch):
     study = write(tmp_path, STUDY)
     out = tmp_path / "out"
     calls = {"n": 0}
-    real = runner.run_cell
+    real = executor.run_cell
 
     def flaky(cell, seed, dev, **kw):
         calls["n"] += 1
@@ -262,11 +262,11 @@ def test_resume_across_executors(reference, cluster, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(cell, seed, dev, **kw)
 
-    monkeypatch.setattr(runner, "run_cell", flaky)
+    monkeypatch.setattr(executor, "run_cell", flaky)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet",
                      "--scheduler", "local"]) == 130
     assert len(list((out / "cells").glob("*.csv"))) == 3
-    monkeypatch.setattr(runner, "run_cell", real)
+    monkeypatch.setattr(executor, "run_cell", real)
     assert cli.main(["run", str(study), "--out", str(out), "--quiet", "--resume",
                      "--scheduler", lc.scheduler_address]) == 0
     a = pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
