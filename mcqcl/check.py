@@ -39,10 +39,38 @@ def check_results(out: str | Path) -> pd.DataFrame:
     expect = run.get("study", {}).get("expect") or []
     if not expect:
         return pd.DataFrame(columns=["expectation", "condition", "passed"])
+    stored = read_checks(out)
+    if stored is not None:
+        return stored
+    # A directory written before checks.csv existed: evaluate its expectations here.
     slopes["randomize"] = slopes["randomize"].astype(str)
     # The verdict columns the runner added are recomputed here, not read back.
     slopes = slopes.drop(columns=["expectation", "passed"], errors="ignore")
     return analysis.check_expectations(slopes, expect)
+
+
+CHECKS_FILE = "checks.csv"
+"""The expectations' verdict, one row per (expectation, matched cell), written once by
+the runner; ``mcqcl check`` and the reports read it instead of evaluating again."""
+
+_CHECK_TEXT = ("selector", "sampler", "randomize", "integrand", "estimator", "theory",
+               "exact_kind", "condition", "note")
+
+
+def read_checks(out: str | Path) -> pd.DataFrame | None:
+    """``checks.csv`` of a results directory as written (names as text, never guessed
+    as numbers or NA; an expectation that matched no cell has NaN selectors), or None
+    when the directory has none."""
+    path = Path(out) / CHECKS_FILE
+    if not path.exists():
+        return None
+    frame = pd.read_csv(path, keep_default_na=False, na_values=["", "NaN", "nan"],
+                        dtype={c: str for c in _CHECK_TEXT})
+    for c in _CHECK_TEXT:
+        if c in frame:
+            frame[c] = frame[c].where(frame[c] != "", None)
+    frame["passed"] = frame["passed"].map(lambda v: str(v) == "True")
+    return frame
 
 
 def format_checks(checks: pd.DataFrame) -> str:

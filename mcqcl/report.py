@@ -27,6 +27,7 @@ import pandas as pd
 
 from . import analysis, results_schema
 from .analysis import as_flag
+from .check import read_checks
 from .store import atomic_write_text
 from .errors import McqclError
 from .tolerance import report_section as tolerance_report_section
@@ -302,9 +303,13 @@ def _header(out: Path, run: dict, study: _Study, slopes) -> list[str]:
 
 
 def _checks(out: Path, study: _Study, slopes) -> pd.DataFrame | None:
-    """The expectations checked as ``mcqcl check`` does, else slopes.csv's verdict."""
+    """The expectations' verdict: checks.csv as the runner wrote it; for a directory
+    written before that file, evaluated as ``mcqcl check`` does, else slopes.csv's."""
     if not study.expect or slopes is None or slopes.empty:
         return None
+    stored = read_checks(out)
+    if stored is not None:
+        return stored
     try:
         view = slopes.drop(columns=["expectation", "passed"], errors="ignore")
         return analysis.check_expectations(view, study.expect)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__, analysis, codegen, engine, estimators, plots, results_schema
+from .check import CHECKS_FILE
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
 from .errors import McqclBuildError
@@ -176,6 +177,8 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
     atomic_csv(out / "summary.csv", summary)
     atomic_csv(out / "slopes.csv", slopes)
     atomic_csv(out / "accuracy_time.csv", acc)
+    if study.expect:   # evaluated once: mcqcl check and the reports read this file
+        atomic_csv(out / CHECKS_FILE, checks)
     return {"summary": summary, "slopes": slopes, "accuracy": acc, "checks": checks}
 
 

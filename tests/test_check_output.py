@@ -133,3 +133,50 @@ def test_check_on_an_incomplete_run_exits_4(finished, tmp_path, capsys):
     assert cli.main(["check", str(copy), "--junit", str(tmp_path / "j.xml")]) == 4
     assert "the run did not complete (run.json status: running)" in capsys.readouterr().err
     assert not (tmp_path / "j.xml").exists()
+
+
+def test_expectations_are_evaluated_once_into_checks_csv(finished, tmp_path):
+    """The runner writes checks.csv; check and the report read it (not evaluate again):
+    the stored verdict equals a fresh evaluation, and a verdict edited in the file is
+    what check reports."""
+    import shutil
+
+    from mcqcl import analysis
+    from mcqcl.check import CHECKS_FILE, check_results, read_checks
+
+    _, out = finished
+    stored = read_checks(out)
+    assert stored is not None and len(stored) > 0
+    slopes = pd.read_csv(out / "slopes.csv", keep_default_na=False,
+                         na_values=["", "NaN", "nan"])
+    fresh = analysis.check_expectations(slopes.drop(columns=["expectation", "passed"]),
+                                        TINY["expect"])
+    assert list(stored["passed"]) == list(fresh["passed"])
+    assert list(stored["condition"]) == list(fresh["condition"])
+    assert stored["slope"].to_numpy() == pytest.approx(fresh["slope"].to_numpy(), rel=0, abs=0)
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    edited = pd.read_csv(copy / CHECKS_FILE)
+    edited["passed"] = True
+    edited.to_csv(copy / CHECKS_FILE, index=False)
+    assert bool(check_results(copy)["passed"].all())
+    assert cli.main(["check", str(copy)]) == 0 and cli.main(["check", str(out)]) == 1
+    # without checks.csv (a directory of an older version) check evaluates the slopes
+    (copy / CHECKS_FILE).unlink()
+    assert cli.main(["check", str(copy)]) == 1
+
+
+def test_checks_csv_keeps_names_as_written(dev, tmp_path):
+    """Integrand names that pandas would read as NA or a number come back as text."""
+    from mcqcl.check import read_checks
+
+    study = dict(TINY, samplers=["random"], integrands=[
+        {"name": "NA", "expr": "x[0]", "exact": 0.5},
+        {"name": "007", "expr": "x[1]", "exact": 0.5}],
+        expect=[{"integrand": "NA", "slope_below": 0.0},
+                {"integrand": "007", "slope_below": 0.0}])
+    path = tmp_path / "names.yaml"
+    path.write_text(yaml.safe_dump(study))
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    assert list(read_checks(out)["integrand"]) == ["NA", "007"]
