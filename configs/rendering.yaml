@@ -80,9 +80,11 @@ targets: [1.0e-2, 1.0e-3, 1.0e-4]
 expect:
   # Plain MC: N^-1/2 for every strategy and scene.
   - {sampler: random, slope: [-0.6, -0.4]}
-  # Scrambled Sobol. Light sampling of an unoccluded light is smooth in the uniforms
-  # (N^-3/2 in theory); the half-occluded disk too, because the shadow edge through the
-  # axis is the line u0 = 1/2 of the concentric disk map.
+  # Scrambled Sobol. Light sampling of an unoccluded sphere or quad light is smooth in
+  # the uniforms (N^-3/2 in theory); the disk's concentric map has kinks along its
+  # diagonals (theory N^-1, measured ~N^-1.25); the half-occluded disk converges like
+  # the disk although theory treats a shadow edge as a jump, because this edge through
+  # the axis is the line u0 = 1/2 of the concentric disk map.
   - {sampler: sobol, integrand: sphere/light, slope_below: -1.1}
   - {sampler: sobol, integrand: disk/light, slope_below: -1.1}
   - {sampler: sobol, integrand: quad/light, slope_below: -1.1}

@@ -50,7 +50,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .errors import McqclError
-from .registry import Integrand
+from .registry import Integrand, rougher
 
 STRATEGIES = {
     "bsdf": "BSDF sampling: the direction from the BSDF's warp",
@@ -69,6 +69,11 @@ LIGHT_KEYS = {"sphere": ("center", "radius", "radiance"),
               "disk": ("center", "normal", "radius", "radiance"),
               "quad": ("corner", "edge1", "edge2", "radiance"),
               "environment": ("radiance",)}
+#: What light sampling's map does to the uniforms (theory): the disk's concentric map is
+#: continuous with kinks along its diagonals; the cone of a sphere and the quad's
+#: parallelogram are smooth maps.
+LIGHT_SAMPLING_SMOOTHNESS = {"sphere": "smooth", "disk": "kink", "quad": "smooth",
+                             "environment": "smooth"}
 OCCLUDER_KEYS = {"sphere": ("center", "radius"), "disk": ("center", "normal", "radius"),
                  "quad": ("corner", "edge1", "edge2")}
 MEDIUM_KEYS = ("sigma_t", "transmittance")
@@ -949,7 +954,26 @@ def scene_integrand(spec, strategy: str, *, name: str | None = None, reference: 
                 f"{cfg['n']} samples, standard error {se:.3g}")
     return SceneIntegrand(name or f"scene_{strategy}", f"scene:{strategy}", None, prm, exact,
                           code=code, dim=lay.dim, exact_kind=kind, exact_se=se,
-                          reference_note=note, scene=scene, strategy=strategy)
+                          reference_note=note, scene=scene, strategy=strategy,
+                          smoothness=smoothness(scene, strategy))
+
+
+def smoothness(scene: Scene, strategy: str) -> str:
+    """The theory class of a scene's estimator as a function of its uniforms
+    (:data:`mcqcl.registry.SMOOTHNESS`): a direction sampled from the BSDF (``bsdf``, and
+    the BSDF half of MIS) hits or misses a light with an outline, a jump at the outline;
+    an occluder's shadow edge and a track-length transmittance (an indicator) are jumps
+    for any strategy. Light sampling of unoccluded lights is as smooth as its map
+    (:data:`LIGHT_SAMPLING_SMOOTHNESS`). An environment light has no outline."""
+    outlined = any(light.type != "environment" for light in scene.lights)
+    if scene.occluders or (scene.medium and scene.medium.transmittance == "track_length"):
+        return "discontinuous"
+    if strategy != "light" and outlined:
+        return "discontinuous"
+    out = "smooth"
+    for light in scene.lights:
+        out = rougher(out, LIGHT_SAMPLING_SMOOTHNESS[light.type])
+    return out
 
 
 # ---- study entries (integrands.resolve_integrand, config) --------------------------------

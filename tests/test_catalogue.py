@@ -88,3 +88,23 @@ def test_theory_follows_the_estimator_not_its_label():
     kinked = resolve_integrand({"name": "genz_continuous",
                                 "estimator": {"type": "is", "warp": "power", "exponent": 1.0}}, 3)
     assert kinked.smoothness == "kink"
+
+
+def test_scene_integrands_declare_their_smoothness():
+    """BSDF sampling (and MIS's BSDF half) sees a light's outline as a jump in the
+    uniforms; light sampling of an unoccluded light is as smooth as its map; an
+    occluder's shadow edge
+    is a jump for every strategy (configs/rendering.yaml's cells)."""
+    from mcqcl.config import load_study
+
+    study = load_study(ROOT / "configs" / "rendering.yaml")
+    by_name = {c.integrand: c.smoothness for c in study.cells}
+    assert by_name["sphere/light"] == by_name["quad/light"] == "smooth"
+    assert by_name["disk/light"] == "kink"        # the concentric map's diagonals
+    for light in ("sphere", "disk", "quad"):
+        for strategy in ("bsdf", "mis_balance", "mis_power"):
+            assert by_name[f"{light}/{strategy}"] == "discontinuous"
+    assert by_name["half_occluded/light"] == "discontinuous"
+    c = next(c for c in study.cells if c.integrand == "quad/bsdf" and c.sampler == "sobol")
+    assert theory_rate(c.sampler, c.randomize, c.integrand, c.sampler_d,
+                       smoothness=c.smoothness)[0] == pytest.approx(-0.75)
