@@ -1,5 +1,5 @@
 """The ``mcqcl`` command line: run, check, report, list, list-cells, devices, points,
-quality, plot-points, plot-spectrum, source."""
+quality, plot-points, plot-spectrum, gallery, source."""
 from __future__ import annotations
 
 import argparse
@@ -406,7 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .cli_plots import add_commands as add_plot_commands
 
-    add_plot_commands(sub)  # plot-points, plot-spectrum
+    add_plot_commands(sub)  # plot-points, plot-spectrum, gallery
 
     s = sub.add_parser("source", help="print the generated kernel source of a cell",
                        description="The OpenCL C program the engine builds for one cell.")

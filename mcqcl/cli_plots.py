@@ -1,4 +1,4 @@
-"""The ``mcqcl plot-points`` and ``mcqcl plot-spectrum`` subcommands (figures of
+"""The ``mcqcl plot-points``, ``mcqcl plot-spectrum`` and ``mcqcl gallery`` subcommands (figures of
 :mod:`mcqcl.qualityplots`). Kept apart from :mod:`mcqcl.cli` so that building the parser
 imports no plotting code."""
 from __future__ import annotations
@@ -67,12 +67,20 @@ def _cmd_plot_spectrum(args) -> int:
     return 0
 
 
+def _cmd_gallery(args) -> int:
+    from .gallery import write_gallery
+
+    for path in write_gallery(args.outdir, device=args.device, only=args.only):
+        print(path)
+    return 0
+
+
 DEVICE_HELP = ("OpenCL device: P or P:D indices or a name substring such as pocl "
                "(default: MCQCL_DEVICE, else PoCL's CPU device; see 'mcqcl devices')")
 
 
 def add_commands(sub) -> None:
-    """Add ``plot-points`` and ``plot-spectrum`` to the ``mcqcl`` subparsers."""
+    """Add ``plot-points``, ``plot-spectrum`` and ``gallery`` to the ``mcqcl`` subparsers."""
     pp = sub.add_parser("plot-points", help="PNG of 2-D projections of a point set",
                         description="Scatter plots of the projections of a point set on "
                         "pairs of dimensions; one row per randomization.")
@@ -117,3 +125,15 @@ def add_commands(sub) -> None:
     ps.add_argument("--device", metavar="SEL", help=DEVICE_HELP)
     ps.add_argument("--out", required=True, metavar="FILE", help="FILE.png (required)")
     ps.set_defaults(func=_cmd_plot_spectrum)
+
+    g = sub.add_parser("gallery", help="the lecture's pictures as PNGs in OUTDIR",
+                       description="Writes the lecture's pictures (stratified point sets, "
+                       "samples per pixel, Halton projections with Faure's permutation, the "
+                       "radical inverse, an anchored box, power spectra, inversion of an "
+                       "exponential, hemisphere and disk warps, BSDF vs light vs MIS) into "
+                       "OUTDIR, created if missing; see docs/gallery.md.")
+    g.add_argument("outdir", metavar="OUTDIR", help="directory for the PNGs")
+    g.add_argument("--only", nargs="+", metavar="FILE",
+                   help="only these figures (file names, e.g. disk.png)")
+    g.add_argument("--device", metavar="SEL", help=DEVICE_HELP)
+    g.set_defaults(func=_cmd_gallery)

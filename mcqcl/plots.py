@@ -49,10 +49,10 @@ def _new_figure(figsize=(7.0, 5.0)) -> tuple[Figure, object]:
     return fig, fig.add_subplot()
 
 
-def save_figure(fig: Figure, path) -> None:
+def save_figure(fig: Figure, path, dpi: int = _DPI) -> None:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=_DPI, format="png")
+        fig.savefig(path, dpi=dpi, format="png")
 
 
 def _same(col: pd.Series, value) -> np.ndarray:
