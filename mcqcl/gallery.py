@@ -21,7 +21,7 @@ from matplotlib.patches import Circle, Rectangle
 
 from .errors import McqclError
 
-__all__ = ["FIGURES", "write_gallery", "warp", "radical_inverse", "radical_inverse_table",
+__all__ = ["FIGURES", "WARPS", "write_gallery", "warp", "radical_inverse", "radical_inverse_table",
            "anchored_box_discrepancy", "strata_figure", "pixel_figure", "faure_figure",
            "radical_inverse_figure", "discrepancy_box_figure", "spectrum_figure",
            "exponential_figure", "hemisphere_figure", "disk_figure", "mis_figure"]
@@ -61,8 +61,18 @@ def _grid(ax, k: int, *, color="0.55", lw=0.8, lim=1.0) -> None:
 
 
 # ---- the device's warps ------------------------------------------------------------------
-_WARP_IDS = {"exponential": 0, "disk_polar": 3, "concentric_disk": 4,
-             "uniform_hemisphere": 5, "cosine_hemisphere": 6}
+WARPS = ("exponential", "disk_polar", "concentric_disk", "uniform_hemisphere",
+         "cosine_hemisphere")
+"""The warps :func:`warp` applies (ids from warptest.cl's ``MCQ_WARP_*``)."""
+
+
+def _warp_ids() -> dict[str, int]:
+    import re
+
+    from . import codegen
+
+    text = (codegen.kernel_dir() / "warptest.cl").read_text()
+    return {m[1].lower(): int(m[2]) for m in re.finditer(r"#define MCQ_WARP_(\w+) (\d+)", text)}
 
 
 def warp(name: str, u, *, param: float = 0.0, device=None) -> np.ndarray:
@@ -74,8 +84,8 @@ def warp(name: str, u, *, param: float = 0.0, device=None) -> np.ndarray:
     from . import codegen
     from .device import get_device, require_fp64
 
-    if name not in _WARP_IDS:
-        raise McqclError(f"warp: unknown warp {name!r}; choose one of {', '.join(_WARP_IDS)}")
+    if name not in WARPS:
+        raise McqclError(f"warp: unknown warp {name!r}; choose one of {', '.join(WARPS)}")
     dev = get_device(device)
     require_fp64(dev)
     u = np.asarray(u, dtype=np.float64)
@@ -88,7 +98,7 @@ def warp(name: str, u, *, param: float = 0.0, device=None) -> np.ndarray:
     mf = cl.mem_flags
     ib = cl.Buffer(dev.context, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rows)
     ob = cl.Buffer(dev.context, mf.WRITE_ONLY, size=4 * n * 8)
-    cl.Kernel(prg, "mcq_warp_apply")(dev.queue, (n,), None, np.uint32(_WARP_IDS[name]),
+    cl.Kernel(prg, "mcq_warp_apply")(dev.queue, (n,), None, np.uint32(_warp_ids()[name]),
                                      np.float64(param), np.float64(0.0), np.uint64(n), ib, ob)
     out = np.empty((4, n))
     cl.enqueue_copy(dev.queue, out, ob)

@@ -192,3 +192,10 @@ def test_faure_breaks_the_lines(tmp_path, dev):
     r_faure = np.corrcoef(faure[:, 28], faure[:, 29])[0, 1]
     assert r_none > 0.7 and abs(r_faure) < 0.15
     assert not np.array_equal(faure[:, 1:], none[:, 1:])
+
+
+def test_warp_refuses_an_unknown_name(dev):
+    with pytest.raises(McqclError, match="unknown warp 'polar'; choose one of exponential"):
+        gallery.warp("polar", np.zeros((4, 2)), device=dev)
+    x = gallery.warp("concentric_disk", np.array([[0.5, 0.5], [1.0, 0.5]]), device=dev)
+    np.testing.assert_allclose(x[:, :2], [[0, 0], [1, 0]], atol=1e-15)
