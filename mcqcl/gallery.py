@@ -21,10 +21,26 @@ from matplotlib.patches import Circle, Rectangle
 
 from .errors import McqclError
 
-__all__ = ["FIGURES", "WARPS", "write_gallery", "warp", "radical_inverse", "radical_inverse_table",
-           "anchored_box_discrepancy", "strata_figure", "pixel_figure", "faure_figure",
-           "radical_inverse_figure", "discrepancy_box_figure", "spectrum_figure",
-           "exponential_figure", "hemisphere_figure", "disk_figure", "mis_figure"]
+__all__ = [
+    "FIGURES",
+    "WARPS",
+    "anchored_box_discrepancy",
+    "discrepancy_box_figure",
+    "disk_figure",
+    "exponential_figure",
+    "faure_figure",
+    "hemisphere_figure",
+    "koksma_hlawka_figure",
+    "mis_figure",
+    "pixel_figure",
+    "radical_inverse",
+    "radical_inverse_figure",
+    "radical_inverse_table",
+    "spectrum_figure",
+    "strata_figure",
+    "warp",
+    "write_gallery",
+]
 
 DPI = 100
 SEED = 2024
@@ -111,7 +127,7 @@ def strata_figure(path, *, n: int = 16, seed: int = SEED, device=None) -> dict:
     each with its strata: the k x k cells (thick) and the n rows and columns (thin)."""
     from .api import points
 
-    k = int(round(np.sqrt(n)))
+    k = round(np.sqrt(n))
     if k * k != n:
         raise McqclError(f"n: expected a square number of points, got {n}")
     names = ["random", "jittered", "latin_hypercube", "multi_jittered"]
@@ -446,6 +462,53 @@ def mis_figure(path, *, spp: int = 4, ref_spp: int = 256, device=None) -> dict:
                              device=device)
 
 
+# ---- 11. the Koksma–Hlawka bound -----------------------------------------------------------
+KH_CASES = (("genz_gaussian", {"a": 2.0, "u": 0.3}), ("genz_discontinuous", {"a": 1.0, "u": 0.6}))
+KH_LINES = (("sobol", "none", 1), ("sobol", "owen", 8), ("random", "none", 8))
+
+
+def koksma_hlawka_figure(path, *, d: int = 2, ns=tuple(2 ** k for k in range(4, 11)),
+                         device=None):
+    """V_HK(f) D*(P) (:func:`mcqcl.koksma_hlawka.koksma_hlawka`, exact D*) beside the
+    measured error (|error| of unscrambled Sobol', the RMSE over 8 trials of scrambled
+    Sobol' and of random points; the bound of a randomized set is its mean over 4
+    trials), per N, for two Genz product integrands in d = 2."""
+    import pandas as pd
+
+    from .koksma_hlawka import koksma_hlawka
+    from .plots import MARKERS
+
+    frames = []
+    fig, axes = _figure(1, len(KH_CASES), (4.3, 3.8))
+    for ax, (name, prm) in zip(axes[0], KH_CASES):
+        for i, (sampler, randomize, trials) in enumerate(KH_LINES):
+            df = koksma_hlawka(name, d, sampler, ns, randomize=randomize, trials=trials,
+                               star_trials=min(trials, 4), seed=SEED, device=device, **prm)
+            frames.append(df)
+            label = f"{sampler}/{randomize}"
+            err = df["abs_error"] if trials == 1 else df["rmse"]
+            (line,) = ax.plot(df["n"], df["bound"], linestyle="--", linewidth=1.1,
+                              marker=MARKERS[i], markersize=3, label=f"{label}: V_HK D*")
+            ax.plot(df["n"], err, color=line.get_color(), linewidth=1.2, marker=MARKERS[i],
+                    markersize=4, label=f"{label}: " + ("|error|" if trials == 1 else
+                                                        f"RMSE, {trials} trials"))
+        var = frames[-1]["variation"].iloc[0]
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("N", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, which="major", color="0.9", linewidth=0.6)
+        params = ", ".join(f"{k} = {v:g}" for k, v in prm.items())
+        ax.set_title(f"{name} ({params}), d = {d}: V_HK = {var:.4g}", fontsize=8)
+        ax.legend(fontsize=6, loc="lower left", framealpha=0.85)
+    table = pd.concat(frames, ignore_index=True)
+    fig.suptitle("Koksma–Hlawka: V_HK D* (dashed) bounds the error and is loose: bound / "
+                 f"error {table['ratio'].min():.0f}x to {table['ratio'].max():.0f}x",
+                 fontsize=9)
+    _save(fig, path)
+    return table
+
+
 # ---- the gallery -----------------------------------------------------------------------------
 FIGURES = {
     "strata.png": strata_figure,
@@ -458,6 +521,7 @@ FIGURES = {
     "hemisphere.png": hemisphere_figure,
     "disk.png": disk_figure,
     "mis.png": mis_figure,
+    "koksma_hlawka.png": koksma_hlawka_figure,
 }
 """File name -> the function that draws it (``fn(path, device=...)``)."""
 
