@@ -31,6 +31,7 @@ __all__ = [
     "faure_figure",
     "hemisphere_figure",
     "koksma_hlawka_figure",
+    "latin_hypercube_steps_figure",
     "mis_figure",
     "pixel_figure",
     "radical_inverse",
@@ -149,6 +150,32 @@ def strata_figure(path, *, n: int = 16, seed: int = SEED, device=None) -> dict:
         _unit_square(ax, f"{s}, n = {n}\n{what}")
     _save(fig, path)
     return sets
+
+
+def latin_hypercube_steps_figure(path, *, n: int = 8, seed: int = SEED, device=None) -> dict:
+    """A Latin hypercube as steps, taken apart from mcqcl's own set: point i of
+    ``mcqcl.points("latin_hypercube", n, 2)`` lies in row pi_j(i) of dimension j at a
+    jitter e_ij; (i + e_i0, i + e_i1) / n is the jittered diagonal, shuffling the columns
+    gives (pi_0(i) + e_i0, i + e_i1) / n, then shuffling the rows mcqcl's points."""
+    from .api import points
+
+    x = points("latin_hypercube", n, 2, seed=seed, device=device)
+    rows = np.minimum(np.floor(x * n), n - 1)
+    jitter = x * n - rows
+    i = np.arange(n, dtype=float)
+    steps = {"1. jittered diagonal": np.column_stack([i + jitter[:, 0], i + jitter[:, 1]]) / n,
+             "2. columns shuffled": np.column_stack([x[:, 0], (i + jitter[:, 1]) / n]),
+             "3. rows shuffled": x}
+    fig, axes = _figure(1, 3, (2.7, 2.9))
+    for ax, (label, p) in zip(axes[0], steps.items()):
+        _grid(ax, n, color="0.8", lw=0.6)
+        ax.scatter(p[:, 0], p[:, 1], s=22, color=_DOT, linewidths=0, zorder=3)
+        for k, (px, py) in enumerate(p):
+            ax.annotate(str(k), (px, py), xytext=(3, 3), textcoords="offset points",
+                        fontsize=6, color="0.3")
+        _unit_square(ax, f"latin_hypercube, n = {n}\n{label}")
+    _save(fig, path)
+    return {"points": x, "rows": rows.astype(int), **steps}
 
 
 # ---- 2. samples per pixel ------------------------------------------------------------------
@@ -512,6 +539,7 @@ def koksma_hlawka_figure(path, *, d: int = 2, ns=tuple(2 ** k for k in range(4, 
 # ---- the gallery -----------------------------------------------------------------------------
 FIGURES = {
     "strata.png": strata_figure,
+    "latin_hypercube_steps.png": latin_hypercube_steps_figure,
     "pixels.png": pixel_figure,
     "halton_faure.png": faure_figure,
     "radical_inverse.png": radical_inverse_figure,

@@ -99,6 +99,23 @@ def test_strata_sets(tmp_path, dev):
         gallery.strata_figure(tmp_path / "t.png", n=15, device=dev)
 
 
+def test_latin_hypercube_steps(tmp_path, dev):
+    data = gallery.latin_hypercube_steps_figure(tmp_path / "l.png", device=dev)
+    x = data["points"]
+    n = len(x)
+    diag, cols, last = (data[k] for k in ("1. jittered diagonal", "2. columns shuffled",
+                                          "3. rows shuffled"))
+    np.testing.assert_array_equal(last, x)
+    np.testing.assert_array_equal(_cells(diag, n), np.column_stack([np.arange(n)] * 2))
+    np.testing.assert_array_equal(_cells(cols[:, 1], n), np.arange(n))
+    np.testing.assert_array_equal(cols[:, 0], x[:, 0])
+    for p in (diag, cols, last):  # every step is a Latin hypercube with the same jitters
+        for j in range(2):
+            assert sorted(_cells(p[:, j], n)) == list(range(n))
+        np.testing.assert_allclose(p * n - np.floor(p * n), x * n - np.floor(x * n),
+                                   atol=1e-12)
+
+
 def test_pixel_counts(tmp_path, dev):
     counts = gallery.pixel_figure(tmp_path / "p.png", device=dev)
     for (sampler, spp), count in counts.items():
