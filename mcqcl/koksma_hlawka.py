@@ -26,7 +26,8 @@ import pandas as pd
 
 from .errors import McqclError
 
-__all__ = ["PRODUCT_FAMILIES", "factors", "hardy_krause_variation", "koksma_hlawka"]
+__all__ = ["PRODUCT_FAMILIES", "factors", "hardy_krause_variation", "koksma_hlawka",
+           "koksma_hlawka_bound"]
 
 PRODUCT_FAMILIES = ("genz_gaussian", "genz_continuous", "genz_product_peak",
                     "genz_discontinuous")
@@ -79,6 +80,20 @@ def hardy_krause_variation(name: str, d: int, a=None, u=None) -> float:
     prod_j |g_j(1)| (module docstring)."""
     f = factors(name, d, a, u)
     return float(np.prod([v + e for v, e in f]) - np.prod([e for _, e in f]))
+
+
+def koksma_hlawka_bound(points, name: str, *, a=None, u=None,
+                        max_cells: int = 1 << 24) -> tuple[float, str]:
+    """(V_HK(f) D*(points), kind) for the Genz product family ``name`` on a point set
+    (n, d): ``kind`` is ``"exact"`` when D* is (then the value bounds |Q_N - I| of the
+    equal-weight rule), ``"lower_bound"`` when :func:`mcqcl.quality.star_discrepancy`
+    could only bound D* from below (then the product bounds nothing)."""
+    from .quality import star_discrepancy, unit_points
+
+    x = unit_points(points)
+    var = hardy_krause_variation(name, x.shape[1], a, u)
+    star, kind = star_discrepancy(x, max_cells=max_cells)
+    return var * star, kind
 
 
 def koksma_hlawka(name: str, d: int, sampler: str, ns, *, a=None, u=None,

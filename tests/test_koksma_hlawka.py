@@ -76,6 +76,21 @@ def test_bound_beside_the_error_of_sobol_points():
     assert (df["ratio"] > 5).all()  # loose
 
 
+def test_bound_of_a_point_set():
+    x = qmc.Halton(d=2, scramble=False).random(100)
+    bound, kind = kh.koksma_hlawka_bound(x, "genz_continuous", a=3.0, u=0.7)
+    assert kind == "exact"
+    assert bound == pytest.approx(kh.hardy_krause_variation("genz_continuous", 2, a=3.0, u=0.7)
+                                  * quality.star_discrepancy(x)[0])
+    pa, pu = genz.broadcast_params("genz_continuous", 2, 3.0, 0.7)
+    err = np.mean(genz.evaluate("genz_continuous", x, pa, pu)) - genz.exact(
+        "genz_continuous", pa, pu)
+    assert abs(err) <= bound
+    assert kh.koksma_hlawka_bound(x, "genz_continuous", max_cells=10)[1] == "lower_bound"
+    with pytest.raises(McqclError, match="coordinate must lie in"):
+        kh.koksma_hlawka_bound(x + 1, "genz_continuous")
+
+
 def test_bound_holds_for_every_randomized_trial():
     df = kh.koksma_hlawka("genz_discontinuous", 2, "sobol", [32, 128], a=1.0, u=0.6,
                           randomize="owen", trials=6)
