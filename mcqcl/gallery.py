@@ -5,8 +5,9 @@ warp from ``kernels/warps.h`` on the device (the ``mcq_warp_apply`` kernel of
 ``kernels/warptest.cl``, :func:`warp`); the figures use matplotlib's object-oriented API
 on an Agg canvas, as :mod:`mcqcl.plots` and :mod:`mcqcl.qualityplots` do. Each figure
 function draws one PNG and returns the numbers behind it (the tests check those against
-NumPy/SciPy oracles). The whole gallery takes ~10 s on 2 cores once PoCL's kernel cache
-is warm.
+NumPy/SciPy oracles). The whole gallery takes 12 s on 2 cores with PoCL's kernel cache
+warm, 18 s cold. The BSDF/light/MIS panels come from :func:`mcqcl.scene.comparison_figure`,
+which draws with pyplot (and selects the Agg backend).
 """
 from __future__ import annotations
 
