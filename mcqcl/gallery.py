@@ -353,7 +353,8 @@ SPECTRUM_SETS = ("random", "jittered", "sobol/owen", "halton")
 
 
 def spectrum_figure(path, *, n: int = 256, trials: int = 8, device=None) -> dict:
-    """``mcqcl plot-spectrum random jittered sobol/owen halton --n 256 --trials 8``."""
+    """``mcqcl plot-spectrum random jittered sobol/owen halton --n 256 --trials 8
+    --seed 2024``."""
     from .device import get_device
     from .qualityplots import sampler_sets, spectrum_plot
 
