@@ -216,3 +216,13 @@ def test_warp_refuses_an_unknown_name(dev):
         gallery.warp("polar", np.zeros((4, 2)), device=dev)
     x = gallery.warp("concentric_disk", np.array([[0.5, 0.5], [1.0, 0.5]]), device=dev)
     np.testing.assert_allclose(x[:, :2], [[0, 0], [1, 0]], atol=1e-15)
+
+
+def test_koksma_hlawka_picture_numbers(tmp_path, dev):
+    table = gallery.koksma_hlawka_figure(tmp_path / "k.png", ns=(16, 64, 256), device=dev)
+    assert len(table) == len(gallery.KH_CASES) * len(gallery.KH_LINES) * 3
+    assert (table["star_kind"] == "exact").all()
+    assert table["holds"].astype(bool).all()
+    assert (table["ratio"] > 1).all()
+    owen = table[(table["randomize"] == "owen") & (table["integrand"] == "genz_gaussian")]
+    assert owen["ratio"].iloc[-1] > 50  # the randomized error falls far below the bound
