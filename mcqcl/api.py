@@ -12,9 +12,9 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import engine, results_schema
+from . import engine, limits, results_schema
 from .device import get_device
-from .errors import McqclError, SingularWarning
+from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
 from .integrands import resolve_integrand
 from .registry import SAMPLERS, Design, design_for
 
@@ -33,16 +33,56 @@ trial's whole run is one lane) is timed by one stand-alone run; the N between ti
 interpolated log-log, never below pro rata."""
 
 
+INDEX_LIMIT = 1 << 64
+"""Point indices, seeds and starts are 64-bit unsigned in the kernels."""
+MAX_D = 21201
+"""The widest point set (mcqcl.config.MAX_D)."""
+
+
 def _sampler(name: str):
+    if not isinstance(name, str):
+        raise McqclTypeError(f"sampler: expected a sampler name (str), got "
+                             f"{type(name).__name__}")
     if name not in SAMPLERS:
-        raise McqclError(f"sampler: unknown sampler {name!r}; choose one of {', '.join(SAMPLERS)}")
+        raise McqclValueError(f"sampler: unknown sampler {short(name)}; choose one of "
+                              f"{', '.join(SAMPLERS)}")
     return SAMPLERS[name]
 
 
-def _int(value, what: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise McqclError(f"{what}: expected an integer >= {minimum}, got {value!r}")
+def _int(value, what: str, minimum: int = 0, below: int | None = None) -> int:
+    """``value`` as an int in [minimum, below): McqclTypeError for a bool, float, str or
+    None, McqclValueError out of range; both name the argument."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise McqclTypeError(f"{what}: expected an integer, got {type(value).__name__} "
+                             f"{short(value)}")
+    if value < minimum or (below is not None and value >= below):
+        upper = "" if below is None else f" and < {_power(below)}"
+        raise McqclValueError(f"{what}: expected an integer >= {minimum}{upper}, got "
+                              f"{short(value)}")
     return int(value)
+
+
+def _power(x: int) -> str:
+    return f"2^{x.bit_length() - 1}" if x > 1 << 20 and x & (x - 1) == 0 else str(x)
+
+
+def _randomize(randomize) -> str:
+    if not isinstance(randomize, str):
+        raise McqclTypeError(f"randomize: expected a randomization name (str), got "
+                             f"{type(randomize).__name__}")
+    return randomize
+
+
+def _geometry(lanes, max_blocks_per_launch, local_size) -> dict:
+    lanes = _int(lanes, "lanes", 1, 65)
+    if lanes & (lanes - 1):
+        raise McqclValueError(f"lanes: expected a power of two from 1 to 64, got {lanes}")
+    blocks = _int(max_blocks_per_launch, "max_blocks_per_launch", 1, (1 << 30) + 1)
+    if blocks & (blocks - 1):
+        raise McqclValueError(f"max_blocks_per_launch: expected a power of two, got {blocks}")
+    if local_size is not None:
+        local_size = _int(local_size, "local_size", 1, 1 << 16)
+    return dict(lanes=lanes, max_blocks_per_launch=blocks, local_size=local_size)
 
 
 def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int = 0,
@@ -74,10 +114,20 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
     numpy.ndarray of shape (n, d), float64, every value in [0, 1).
     """
     s = _sampler(sampler)
-    s.check_randomize(randomize)
+    s.check_randomize(_randomize(randomize))
     n = _int(n, "n")
-    d = _int(d, "d")
-    start = _int(start, "start")
+    d = _int(d, "d", 0)
+    start = _int(start, "start", 0, INDEX_LIMIT)
+    seed = _int(seed, "seed", 0, INDEX_LIMIT)
+    trial = _int(trial, "trial", 0, 1 << 32)
+    if start + n > INDEX_LIMIT:
+        raise McqclValueError(f"start: start + n = {start + n} passes 2^64, the last point "
+                              "index; lower start or n")
+    need = 2 * 8 * n * d
+    if need > limits.DEFAULT_MAX_MEMORY:
+        raise McqclValueError(f"n: {n} points x d = {d} need {limits.gib(need)} of memory, "
+                              f"above the limit of {limits.gib(limits.DEFAULT_MAX_MEMORY)}; "
+                              "ask for fewer points at a time (start= continues a sequence)")
     if d > 0:
         s.check_d(d)
     design = None
@@ -90,7 +140,7 @@ def points(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int =
             raise McqclError(f"start: {sampler} is a point set of fixed size n; "
                              f"its points are asked for from start 0, got {start}")
     return engine.generate_points(get_device(device), sampler, randomize, n, d, seed=seed,
-                                  trial=_int(trial, "trial"), start=start, set_n=n,
+                                  trial=trial, start=start, set_n=n,
                                   strata_k=design.k if design else 0,
                                   design_table=design.table if design else None)
 
@@ -99,7 +149,7 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
              seed: int = 0, device=None, estimator=None, lanes: int = engine.DEFAULT_LANES,
              max_blocks_per_launch: int = 1 << 14, local_size: int | None = 1,
              progress=None, time_small_n: bool = True,
-             allow_larger_n: bool = False) -> pd.DataFrame:
+             allow_larger_n: bool = False, max_memory: int | None = None) -> pd.DataFrame:
     """Per-trial estimates of an integral at every N of a ladder.
 
     Parameters
@@ -151,6 +201,14 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         estimates still come from the one pass), so that ``seconds`` is what a run of
         that N costs; False charges pro rata (cheaper, but small N then look almost
         free).
+    max_memory : int, optional
+        Host bytes a pass may need (default :data:`mcqcl.limits.DEFAULT_MAX_MEMORY`): a
+        larger n x trials is refused before anything is allocated.
+
+    Raises
+    ------
+    McqclTypeError, McqclValueError
+        An argument of the wrong type or out of range (the message names it).
 
     Returns
     -------
@@ -172,13 +230,23 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     singular at a node the points hit, e.g. the origin, point 0 of an unrandomized net).
     """
     s = _sampler(sampler)
-    s.check_randomize(randomize)
+    s.check_randomize(_randomize(randomize))
     d = _int(d, "d", 1)
-    trials = _int(trials, "trials", 1)
-    ns = [n] if isinstance(n, numbers.Integral) else list(n)
+    if d > MAX_D:  # before the integrand's per-dimension parameters are built
+        raise McqclValueError(f"d: mcqcl supports d <= {MAX_D}, got {d}")
+    trials = _int(trials, "trials", 1, 1 << 32)
+    seed = _int(seed, "seed", 0, INDEX_LIMIT)
+    geometry = _geometry(lanes, max_blocks_per_launch, local_size)
+    if isinstance(n, (numbers.Integral, bool)):
+        ns = [n]
+    elif isinstance(n, (list, tuple, range, np.ndarray)):
+        ns = list(n)
+    else:
+        raise McqclTypeError(f"n: expected an integer or a list of integers, got "
+                             f"{type(n).__name__}")
     if not ns:
-        raise McqclError("n: expected at least one sample size")
-    ns = [_int(v, "n", 1) for v in ns]
+        raise McqclValueError("n: expected at least one sample size")
+    ns = [_int(v, "n", 1, INDEX_LIMIT) for v in ns]
     spec = {"name": integrand} if isinstance(integrand, str) else integrand
     if estimator is not None:
         if not isinstance(spec, dict):
@@ -191,12 +259,15 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
                          f"trials, got {trials}")
     D = point_dim(spec, f, d)
     s.check_d(D)
+    if D > MAX_D:
+        raise McqclValueError(f"d: points of dimension {D}; mcqcl supports up to {MAX_D}")
     used, passes = plan_passes(s, ns, D, None if allow_larger_n else max(ns))
-    build = engine.prepare(dev, sampler, randomize, f, D, lanes=lanes, local_size=local_size)
     wanted = {u.n for u in used.values()}
+    for _, design in passes:  # before anything is allocated
+        limits.check_pass_memory(design.n, trials, f.channels, len(ns) * trials,
+                                 "n, trials", max_memory)
+    build = engine.prepare(dev, sampler, randomize, f, D, lanes=lanes, local_size=local_size)
     results: dict[int, tuple[np.ndarray, float]] = {}
-    geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch,
-                    local_size=local_size)
     for _, design in passes:
         n_pass = design.n
         res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,

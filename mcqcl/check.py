@@ -17,36 +17,78 @@ from pathlib import Path
 import pandas as pd
 
 from . import analysis
-from .errors import IncompleteRunError, McqclError
+from .errors import IncompleteRunError, McqclError, short
+
+NAME_COLUMNS = ("sampler", "randomize", "integrand", "estimator")
 
 
 def check_results(out: str | Path) -> pd.DataFrame:
-    """One row per (expectation, matched cell) with a ``passed`` column."""
+    """One row per (expectation, matched cell) with a ``passed`` column.
+
+    IncompleteRunError (exit code 4) when run.json does not say ``complete`` (a run that
+    failed, was interrupted or is still running leaves stale or partial tables);
+    McqclError (exit code 2) for a directory that is not a readable mcqcl run."""
+    from .store import OutputError, read_run
+
     out = Path(out)
     try:
-        run = json.loads((out / "run.json").read_text())
-        slopes = pd.read_csv(out / "slopes.csv", keep_default_na=False,
-                             na_values=["", "NaN", "nan"])
-    except FileNotFoundError as exc:
-        raise McqclError(f"{out}: not a finished mcqcl run ({Path(exc.filename).name} "
-                         "missing); run 'mcqcl run STUDY.yaml' first") from None
+        run = read_run(out)
+    except OutputError as exc:
+        raise McqclError(str(exc)) from None
+    if run is None:
+        raise McqclError(f"{out}: not a finished mcqcl run (run.json missing); run "
+                         "'mcqcl run STUDY.yaml' first")
     status = run.get("status")
-    if status is not None and status != "complete":
+    if status != "complete":
+        if isinstance(status, str):
+            status = short(status, 40).strip("'")
         raise IncompleteRunError(
-            f"{out}: the run did not complete (run.json status: {status}); its slopes "
-            "are missing or stale. Finish it with 'mcqcl run STUDY.yaml --out "
-            f"{out} --resume'")
-    expect = run.get("study", {}).get("expect") or []
+            f"{out}: the run did not complete (run.json status: "
+            f"{status if isinstance(status, str) else short(status)})"
+            + (f", {short(run['error'], 200)}" if run.get("error") else "")
+            + f"; its slopes are missing or stale. Finish it with 'mcqcl run STUDY.yaml "
+            f"--out {short(str(out))} --resume'")
+    study = run.get("study")
+    expect = (study.get("expect") if isinstance(study, dict) else None) or []
+    if not isinstance(expect, list):
+        raise McqclError(f"{out / 'run.json'}: study.expect is not a list; the results "
+                         "directory is damaged")
+    try:
+        slopes = pd.read_csv(out / "slopes.csv", keep_default_na=False,
+                             na_values=["", "NaN", "nan"],
+                             dtype={k: str for k in NAME_COLUMNS})
+    except FileNotFoundError:
+        raise McqclError(f"{out}: not a finished mcqcl run (slopes.csv missing); run "
+                         "'mcqcl run STUDY.yaml' first") from None
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError,
+            pd.errors.EmptyDataError) as exc:
+        raise McqclError(f"{out / 'slopes.csv'}: unreadable ({short(str(exc), 200)}); the "
+                         "results directory is damaged") from None
     if not expect:
         return pd.DataFrame(columns=["expectation", "condition", "passed"])
-    stored = read_checks(out)
+    missing = [c for c in analysis.CELL_KEYS + ["slope", "ci_low", "ci_high"]
+               if c not in slopes.columns]
+    if missing:
+        raise McqclError(f"{out / 'slopes.csv'}: no column {missing[0]!r}; the results "
+                         "directory is damaged")
+    try:
+        stored = read_checks(out)
+    except (OSError, ValueError, KeyError, UnicodeDecodeError, pd.errors.ParserError,
+            pd.errors.EmptyDataError) as exc:
+        raise McqclError(f"{out / CHECKS_FILE}: unreadable ({short(str(exc), 200)}); the "
+                         "results directory is damaged") from None
     if stored is not None:
         return stored
     # A directory written before checks.csv existed: evaluate its expectations here.
     slopes["randomize"] = slopes["randomize"].astype(str)
     # The verdict columns the runner added are recomputed here, not read back.
     slopes = slopes.drop(columns=["expectation", "passed"], errors="ignore")
-    return analysis.check_expectations(slopes, expect)
+    try:
+        return analysis.check_expectations(slopes, expect)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise McqclError(f"{out}: the expectations of run.json do not apply to its "
+                         f"slopes.csv ({short(str(exc), 200)}); the results directory is "
+                         "damaged") from None
 
 
 CHECKS_FILE = "checks.csv"
@@ -69,6 +111,9 @@ def read_checks(out: str | Path) -> pd.DataFrame | None:
     for c in _CHECK_TEXT:
         if c in frame:
             frame[c] = frame[c].where(frame[c] != "", None)
+    missing = [c for c in ("expectation", "condition", "passed") if c not in frame]
+    if missing:
+        raise KeyError(f"no column {missing[0]!r}")
     frame["passed"] = frame["passed"].map(lambda v: str(v) == "True")
     return frame
 

@@ -6,7 +6,24 @@ import argparse
 import os
 import sys
 
-from .errors import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_PIPE, McqclError
+from .errors import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_PIPE, EXIT_USAGE, McqclError
+
+
+def _positive(kind, what: str):
+    """An argparse type: a positive number (``1e12`` allowed for counts)."""
+    def parse(text: str):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not 0 < value < float("inf"):
+            raise argparse.ArgumentTypeError(f"expected a positive {what}, got {text!r}")
+        if kind is int:
+            if value != int(value):
+                raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+            return int(text) if text.strip().isdigit() else int(value)
+        return value
+    return parse
 
 
 def _cmd_run(args) -> int:
@@ -37,8 +54,10 @@ def _cmd_run(args) -> int:
             print(f"mcqcl: note: {moved} cell(s) use an N other than the one requested "
                   f"(fixed-size designs); 'mcqcl run {args.study} --dry-run' lists them",
                   file=sys.stderr)
+    memory = None if args.max_memory is None else int(args.max_memory * (1 << 30))
     out = run_study(study, args.out, device=args.device, resume=args.resume,
-                    quiet=args.quiet, scheduler=args.scheduler)
+                    quiet=args.quiet, scheduler=args.scheduler, force=args.force,
+                    max_samples=args.max_samples, max_memory=memory)
     from .check import check_results, format_checks
 
     checks = check_results(out)
@@ -299,7 +318,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", metavar="DIR", help="output directory (default results/<name>/)")
     r.add_argument("--device", metavar="SEL", help=device_help)
     r.add_argument("--resume", action="store_true",
-                   help="skip cells already complete in --out")
+                   help="continue a run of the same study in --out: keep its valid cells, "
+                        "run the rest")
+    r.add_argument("--force", action="store_true",
+                   help="replace the mcqcl results in --out (of any study); the old "
+                        "results stay until the new run is complete")
+    from .limits import DEFAULT_MAX_MEMORY, DEFAULT_MAX_SAMPLES
+
+    r.add_argument("--max-samples", type=_positive(int, "number of samples"),
+                   metavar="N", help=f"refuse a study of more samples in total (default "
+                                     f"{DEFAULT_MAX_SAMPLES:.0e})")
+    r.add_argument("--max-memory", type=_positive(float, "size in GiB"), metavar="GIB",
+                   help=f"refuse a pass needing more host memory (default "
+                        f"{DEFAULT_MAX_MEMORY >> 30} GiB)")
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     r.add_argument("--check", action="store_true",
                    help="exit 1 when an expectation fails (as 'mcqcl check' does); "
@@ -440,6 +471,10 @@ def main(argv=None) -> int:
         except (OSError, ValueError, AttributeError):
             pass
         return EXIT_PIPE
+    except OSError as exc:  # the file system refused (disk full, permissions)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"mcqcl: error:{where} {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

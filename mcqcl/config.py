@@ -15,11 +15,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from .estimators import DOMAINS
 from .estimators import normalize as normalize_estimator
-from .errors import McqclError, StudyError
+from .errors import McqclError, StudyError, short
 from .expr import check_exact
 from .integrands import resolve_integrand
 from .registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, design_for
@@ -69,6 +68,20 @@ DEFAULT_UNIT_SAMPLES = 1 << 26
 """A Dask work unit's size: a cell above it is split into trial ranges (and, when one
 trial's pass is above it, into aligned block ranges)."""
 MIN_UNIT_SAMPLES = 1 << 12
+MAX_NAME = 128
+"""The longest study name (a directory name) or integrand name."""
+MAX_SEED = 1 << 64
+"""Seeds are 64-bit unsigned in the kernels: 0 <= seed < 2^64."""
+MAX_TRIALS = 1 << 20
+"""The most trials of a cell (the kernels index trials in 32 bits; the tables hold a row
+per trial and N)."""
+MAX_N = 1 << 40
+"""The largest N of a study (as ``powers_of_two`` allows; --max-samples bounds the total)."""
+MAX_D = 21201
+"""The largest dimension of a study: the widest sampler (Sobol', Joe-Kuo's 21201
+dimensions), which the kernels' stack budget is sized for."""
+MAX_WORKERS = 256
+"""The most worker processes ``local:N`` starts on this machine."""
 SCHEDULER_FORMS = ("local (in-process), local:N (a LocalCluster of N worker processes) "
                    "or a Dask scheduler address such as tcp://host:8786")
 
@@ -81,6 +94,15 @@ def _is_int(v) -> bool:
     return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
+def _named(value, table) -> bool:
+    """``value`` is one of ``table``'s names (False for a list or mapping, which YAML
+    can give anywhere and which no table can hold)."""
+    try:
+        return value in table
+    except TypeError:
+        return False
+
+
 def _is_num(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
@@ -88,7 +110,7 @@ def _is_num(v) -> bool:
 def _target_list(v, path: str, allow_empty: bool = False) -> list:
     if not isinstance(v, list) or (not v and not allow_empty) or not all(
             _is_num(t) and 0 < t < math.inf for t in v):
-        raise _err(path, f"expected a list of positive finite RMSE targets, got {v!r}")
+        raise _err(path, f"expected a list of positive finite RMSE targets, got {short(v)}")
     return v
 
 
@@ -105,19 +127,45 @@ def _targets(v) -> tuple[list, list]:
     return _target_list(v, "targets"), []
 
 
-def _pos_int(v, path: str, minimum: int = 1) -> int:
+def _pos_int(v, path: str, minimum: int = 1, maximum: int | None = None,
+             raise_hint: str = "") -> int:
     if not _is_int(v) or v < minimum:
-        raise _err(path, f"expected an integer >= {minimum}, got {v!r}")
+        raise _err(path, f"expected an integer >= {minimum}, got {short(v)}")
+    if maximum is not None and v > maximum:
+        raise _err(path, f"{short(v)} is above the limit {maximum}" + raise_hint)
     return int(v)
 
 
-def _int_list(v, path: str, minimum: int = 1) -> list[int]:
+def _int_list(v, path: str, minimum: int = 1, maximum: int | None = None) -> list[int]:
     if not isinstance(v, list) or not v:
-        raise _err(path, f"expected a non-empty list of integers, got {v!r}")
-    out = [_pos_int(x, f"{path}[{i}]", minimum) for i, x in enumerate(v)]
+        raise _err(path, f"expected a non-empty list of integers, got {short(v)}")
+    out = [_pos_int(x, f"{path}[{i}]", minimum, maximum) for i, x in enumerate(v)]
     if len(set(out)) != len(out):
-        raise _err(path, f"duplicate values in {out}")
+        raise _err(path, f"duplicate values in {short(out)}")
     return out
+
+
+def check_name(name, path: str = "name", *, component: bool = True) -> str:
+    """A study name (``component``: it names the results directory, so it must be one
+    path component) or an integrand name: a non-empty string of at most MAX_NAME
+    printable characters."""
+    if not isinstance(name, str) or not name.strip():
+        raise _err(path, f"expected a non-empty string, got {short(name)}")
+    if len(name) > MAX_NAME:
+        raise _err(path, f"{len(name)} characters; a name may have at most {MAX_NAME}")
+    bad = next((ch for ch in name if ch == "\0" or not ch.isprintable()), None)
+    if bad is not None:
+        raise _err(path, f"{short(name)} contains the control character {bad!r}; "
+                   "use printable characters")
+    if component:
+        if name in (".", "..") or name != name.strip():
+            raise _err(path, f"{short(name)} is not a directory name; use letters, digits, "
+                       "'-', '_' or '.' (not '.' or '..', no leading or trailing spaces)")
+        sep = next((ch for ch in name if ch in "/\\"), None)
+        if sep is not None:
+            raise _err(path, f"{short(name)} contains {sep!r}; the name is one directory "
+                       "name (results/<name>/), without path separators")
+    return name
 
 
 def _n_values(v, path: str) -> list[int]:
@@ -128,12 +176,12 @@ def _n_values(v, path: str) -> list[int]:
         pw = v["powers_of_two"]
         p = f"{path}.powers_of_two"
         if not isinstance(pw, list) or len(pw) != 2 or not all(_is_int(x) for x in pw):
-            raise _err(p, f"expected [lo, hi] exponents, got {pw!r}")
+            raise _err(p, f"expected [lo, hi] exponents, got {short(pw)}")
         lo, hi = pw
         if not 0 <= lo <= hi <= 40:
-            raise _err(p, f"expected 0 <= lo <= hi <= 40, got {pw!r}")
+            raise _err(p, f"expected 0 <= lo <= hi <= 40, got {short(pw)}")
         return [1 << k for k in range(lo, hi + 1)]
-    return sorted(_int_list(v, path))
+    return sorted(_int_list(v, path, maximum=MAX_N))
 
 
 def _check_keys(d: dict, allowed, path: str) -> None:
@@ -151,7 +199,8 @@ def _narrow(entry: dict, path: str, key: str, axis: list[int]) -> list[int]:
         entry[key], f"{path}.{key}")
     missing = [x for x in vals if x not in axis]
     if missing:
-        raise _err(f"{path}.{key}", f"{missing} not in the study's {key} {axis}; "
+        raise _err(f"{path}.{key}", f"{short(missing)} not in the study's {key} "
+                   f"{short(axis)}; "
                    "an entry may only narrow an axis")
     return [x for x in axis if x in vals]
 
@@ -179,6 +228,8 @@ class Cell:
     index ``mcqcl list-cells`` prints, ``mcqcl run --dry-run`` lists and ``mcqcl source
     --cell`` takes. The plan order (of trials.csv) groups cells by compiled variant
     instead."""
+    channels: int = field(default=1, compare=False)
+    """Sums per trial the kernel writes (mcqcl.registry.Integrand.channels)."""
     allow_larger_n: bool = False
     """A fixed-size design may exceed the cell's largest N (the sampler entry's key)."""
 
@@ -202,7 +253,8 @@ class Cell:
         blob = json.dumps([self.key, self.trials, list(self.ns), self.integrand_spec],
                           sort_keys=True, default=str)
         h = hashlib.sha256(blob.encode()).hexdigest()[:10]
-        name = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in self.integrand)
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "_"
+                       for ch in self.integrand)[:80]
         if self.estimator != "mc":
             name += "-" + "".join(ch if ch.isalnum() or ch in "-_" else "_"
                                   for ch in self.estimator)[:40]
@@ -253,15 +305,14 @@ class Study:
 
 def load_study(path: str | Path, *, trusted_code: bool = False) -> Study:
     """Read and validate a study file (``trusted_code``: see :func:`parse_study`)."""
+    from .safeyaml import load_yaml, read_study_text
+
     path = Path(path)
+    text = read_study_text(path)  # a bounded regular file of UTF-8 text
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise StudyError(f"{path}: cannot read the study file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise StudyError(f"{path}: not valid YAML: {exc}") from None
+        data = load_yaml(text)     # no alias bombs, duplicate keys or deep nesting
+    except StudyError as exc:
+        raise StudyError(f"{path}: {exc}") from None
     try:
         study = parse_study(data, trusted_code=trusted_code)
     except StudyError as exc:
@@ -274,17 +325,17 @@ def _sampler_entry(raw, i: int) -> dict:
     path = f"samplers[{i}]"
     entry = {"name": raw} if isinstance(raw, str) else raw
     if not isinstance(entry, dict):
-        raise _err(path, f"expected a sampler name or a mapping, got {raw!r}")
+        raise _err(path, f"expected a sampler name or a mapping, got {short(raw)}")
     _check_keys(entry, SAMPLER_KEYS, path)
     name = entry.get("name")
-    if name not in SAMPLERS:
-        raise _err(f"{path}.name", f"unknown sampler {name!r}; choose one of "
+    if not _named(name, SAMPLERS):
+        raise _err(f"{path}.name", f"unknown sampler {short(name)}; choose one of "
                    f"{', '.join(SAMPLERS)}")
     s = SAMPLERS[name]
     entry = dict(entry)
     randomize = entry.setdefault("randomize", "none")
-    if randomize not in RANDOMIZATIONS:
-        raise _err(f"{path}.randomize", f"unknown randomization {randomize!r}; choose one "
+    if not _named(randomize, RANDOMIZATIONS):
+        raise _err(f"{path}.randomize", f"unknown randomization {short(randomize)}; choose one "
                    f"of {', '.join(s.randomizations)} for {name}")
     try:
         s.check_randomize(randomize, f"{path}.randomize")
@@ -329,7 +380,7 @@ def _integrand_entry(raw, i: int) -> dict:
     path = f"integrands[{i}]"
     entry = {"name": raw} if isinstance(raw, str) else raw
     if not isinstance(entry, dict):
-        raise _err(path, f"expected an integrand name or a mapping, got {raw!r}")
+        raise _err(path, f"expected an integrand name or a mapping, got {short(raw)}")
     entry = dict(entry)
     if "scene" in entry:
         return _scene_entry(entry, path, i)
@@ -338,7 +389,7 @@ def _integrand_entry(raw, i: int) -> dict:
         key = "expr" if "expr" in entry else "opencl"
         _check_keys(entry, ("name", key, "exact", "domain") + ESTIMATOR_KEYS
                     + ENTRY_OVERRIDES, path)
-        if "domain" in entry and entry["domain"] not in DOMAINS:
+        if "domain" in entry and not _named(entry["domain"], DOMAINS):
             raise _err(f"{path}.domain", f"unknown domain {entry['domain']!r}; choose one "
                        f"of {', '.join(DOMAINS)}")
         if entry.get("domain", "cube") != "cube" and "dims" in entry:
@@ -356,8 +407,8 @@ def _integrand_entry(raw, i: int) -> dict:
                 raise StudyError(str(exc)) from None
         return entry
     name = entry.get("name")
-    if name not in INTEGRAND_FAMILIES:
-        raise _err(f"{path}.name", f"unknown integrand {name!r}; choose one of "
+    if not _named(name, INTEGRAND_FAMILIES):
+        raise _err(f"{path}.name", f"unknown integrand {short(name)}; choose one of "
                    f"{', '.join(INTEGRAND_FAMILIES)}, or give an 'expr'")
     _check_keys(entry, ("name", *INTEGRAND_FAMILIES[name].params) + ESTIMATOR_KEYS
                 + ENTRY_OVERRIDES, path)
@@ -393,7 +444,7 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
                   dims: list[int]) -> dict:
     path = f"expect[{i}]"
     if not isinstance(raw, dict):
-        raise _err(path, f"expected a mapping, got {raw!r}")
+        raise _err(path, f"expected a mapping, got {short(raw)}")
     _check_keys(raw, EXPECT_SELECTORS + EXPECT_CONDITIONS + ("use",), path)
     conds = [k for k in EXPECT_CONDITIONS if k in raw]
     if len(conds) != 1:
@@ -403,20 +454,20 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
     if c == "slope":
         if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
                 and v[0] <= v[1]):
-            raise _err(f"{path}.slope", f"expected [low, high] with low <= high, got {v!r}")
+            raise _err(f"{path}.slope", f"expected [low, high] with low <= high, got {short(v)}")
     elif c == "heavy_tail":
         if not isinstance(v, bool):
-            raise _err(f"{path}.heavy_tail", f"expected true or false, got {v!r}")
+            raise _err(f"{path}.heavy_tail", f"expected true or false, got {short(v)}")
     elif c == "status":
         from .analysis import FIT_STATUSES
         vs = [v] if isinstance(v, str) else v
         if not (isinstance(vs, list) and vs and all(x in FIT_STATUSES for x in vs)):
             raise _err(f"{path}.status", f"expected a fit status or a list of them, got "
-                       f"{v!r}; choose from {', '.join(FIT_STATUSES)}")
+                       f"{short(v)}; choose from {', '.join(FIT_STATUSES)}")
     elif not _is_num(v):
-        raise _err(f"{path}.{c}", f"expected a number, got {v!r}")
+        raise _err(f"{path}.{c}", f"expected a number, got {short(v)}")
     if "use" in raw and raw["use"] not in ("ci", "point"):
-        raise _err(f"{path}.use", f"expected 'ci' or 'point', got {raw['use']!r}")
+        raise _err(f"{path}.use", f"expected 'ci' or 'point', got {short(raw['use'])}")
     names = {"sampler": {s["name"] for s in samplers},
              "randomize": {s["randomize"] for s in samplers},
              "integrand": {g["name"] for g in integrands},
@@ -426,8 +477,8 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
                      for d in (_scene_dims(g, f"integrands[{i}]") or [])}}
     # (estimator labels are known once the cells are planned: not checked here)
     for sel in EXPECT_SELECTORS:
-        if sel in raw and sel in names and raw[sel] not in names[sel]:
-            raise _err(f"{path}.{sel}", f"{raw[sel]!r} matches nothing in this study; "
+        if sel in raw and sel in names and not _named(raw[sel], names[sel]):
+            raise _err(f"{path}.{sel}", f"{short(raw[sel])} matches nothing in this study; "
                        f"choose one of {', '.join(map(str, sorted(names[sel], key=str)))}")
     return dict(raw)
 
@@ -436,14 +487,17 @@ def check_scheduler(value, path: str) -> str:
     """A scheduler: ``local``, ``local:N`` or a Dask address (``tcp://host:8786``,
     ``host:8786``); returns it normalized."""
     if not isinstance(value, str) or not value.strip():
-        raise _err(path, f"expected {SCHEDULER_FORMS}, got {value!r}")
+        raise _err(path, f"expected {SCHEDULER_FORMS}, got {short(value)}")
     value = value.strip()
     if value == "local":
         return value
     if value.startswith("local:"):
         n = value[len("local:"):]
         if not n.isdigit() or int(n) < 1:
-            raise _err(path, f"local:N needs a number of workers N >= 1, got {value!r}")
+            raise _err(path, f"local:N needs a number of workers N >= 1, got {short(value)}")
+        if int(n) > MAX_WORKERS:
+            raise _err(path, f"local:{int(n)}: at most {MAX_WORKERS} worker processes on "
+                       "this machine; for more, start a Dask cluster and give its address")
         return f"local:{int(n)}"
     if "://" in value:
         protocol, rest = value.split("://", 1)
@@ -453,7 +507,7 @@ def check_scheduler(value, path: str) -> str:
         host, _, port = value.rpartition(":")
         if host and port.isdigit():
             return value
-    raise _err(path, f"expected {SCHEDULER_FORMS}, got {value!r}")
+    raise _err(path, f"expected {SCHEDULER_FORMS}, got {short(value)}")
 
 
 def executor_spec(raw, path: str = "executor") -> dict:
@@ -461,11 +515,11 @@ def executor_spec(raw, path: str = "executor") -> dict:
     if raw is None:
         return {"type": "local"}
     if not isinstance(raw, dict):
-        raise _err(path, f"expected a mapping {{type, address, unit_samples}}, got {raw!r}")
+        raise _err(path, f"expected a mapping {{type, address, unit_samples}}, got {short(raw)}")
     _check_keys(raw, EXECUTOR_KEYS, path)
     kind = raw.get("type", "dask" if "address" in raw else "local")
     if kind not in EXECUTOR_TYPES:
-        raise _err(f"{path}.type", f"unknown executor {kind!r}; choose one of "
+        raise _err(f"{path}.type", f"unknown executor {short(kind)}; choose one of "
                    f"{', '.join(EXECUTOR_TYPES)}")
     out = {"type": kind}
     if kind == "local":
@@ -526,13 +580,11 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     for req in ("name", "samplers", "integrands", "n"):
         if req not in data:
             raise _err(req, f"missing; {TOP_KEYS[req]}")
-    name = data["name"]
-    if not isinstance(name, str) or not name.strip() or "/" in name:
-        raise _err("name", f"expected a non-empty string without '/', got {name!r}")
+    name = check_name(data["name"])
     seed = data.get("seed", 0)
-    if not _is_int(seed) or seed < 0:
-        raise _err("seed", f"expected an integer >= 0, got {seed!r}")
-    trials = _pos_int(data.get("trials", DEFAULT_TRIALS), "trials")
+    if not _is_int(seed) or not 0 <= seed < MAX_SEED:
+        raise _err("seed", f"expected an integer in 0 .. 2^64 - 1, got {short(seed)}")
+    trials = _pos_int(data.get("trials", DEFAULT_TRIALS), "trials", maximum=MAX_TRIALS)
     ns = _n_values(data["n"], "n")
     dims = _int_list(data.get("dims", [2]), "dims")
     if not isinstance(data["samplers"], list) or not data["samplers"]:
@@ -548,15 +600,19 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
             g.setdefault("estimators", top["estimators"])
     seen = set()
     for i, g in enumerate(integrands):
+        check_name(g["name"], f"integrands[{i}].name", component=False)
         if g["name"] in seen:
-            raise _err(f"integrands[{i}].name", f"duplicate integrand name {g['name']!r}")
+            raise _err(f"integrands[{i}].name", f"duplicate integrand name {short(g['name'])}")
         seen.add(g["name"])
     fit = data.get("fit") or {}
     if not isinstance(fit, dict):
-        raise _err("fit", f"expected a mapping {{n_min, n_max}}, got {fit!r}")
+        raise _err("fit", f"expected a mapping {{n_min, n_max}}, got {short(fit)}")
     _check_keys(fit, ("n_min", "n_max"), "fit")
     for k in fit:
         _pos_int(fit[k], f"fit.{k}")
+    if "n_min" in fit and "n_max" in fit and fit["n_min"] > fit["n_max"]:
+        raise _err("fit", f"n_min {fit['n_min']} is above n_max {fit['n_max']}; the fit "
+                   "window is n_min <= N <= n_max")
     expect_raw = data.get("expect") or []
     if not isinstance(expect_raw, list):
         raise _err("expect", "expected a list of expectations")
@@ -628,12 +684,14 @@ def plan_cells(study: Study) -> list[Cell]:
         sampler = SAMPLERS[s["name"]]
         s_dims = _narrow(s, spath, "dims", study.dims)
         s_ns = _narrow(s, spath, "n", study.ns)
-        s_trials = _pos_int(s["trials"], f"{spath}.trials") if "trials" in s else None
+        s_trials = (_pos_int(s["trials"], f"{spath}.trials", maximum=MAX_TRIALS)
+                    if "trials" in s else None)
         for gi, g in enumerate(study.integrands):
             gpath = f"integrands[{gi}]"
             g_dims = _narrow(g, gpath, "dims", study.dims)
             g_ns = _narrow(g, gpath, "n", study.ns)
-            g_trials = _pos_int(g["trials"], f"{gpath}.trials") if "trials" in g else None
+            g_trials = (_pos_int(g["trials"], f"{gpath}.trials", maximum=MAX_TRIALS)
+                        if "trials" in g else None)
             overrides = [t for t in (s_trials, g_trials) if t is not None]
             trials = min(overrides) if overrides else study.trials
             # none, and deterministic choices such as faure's permutations: every trial
@@ -668,6 +726,9 @@ def plan_cells(study: Study) -> list[Cell]:
                                    if deterministic else ""))
                         D = f.dim or d
                         sampler.check_d(D, f"{spath} at d={D}")
+                        if D > MAX_D:
+                            raise StudyError(f"{spath} at d={D}: mcqcl supports point "
+                                             f"dimensions up to {MAX_D}")
                         allow = bool(s.get("allow_larger_n", False))
                         if sampler.grid and ns:
                             for n in ns:
@@ -683,6 +744,7 @@ def plan_cells(study: Study) -> list[Cell]:
                         cells.append(Cell(s["name"], s["randomize"], g["name"], d, trials,
                                           ns, spec, deterministic, f.estimator,
                                           D if D != d else 0, f.smoothness,
+                                          channels=f.channels,
                                           allow_larger_n=bool(s.get("allow_larger_n",
                                                                     False))))
     if not cells:
@@ -692,8 +754,8 @@ def plan_cells(study: Study) -> list[Cell]:
     for c in cells:
         k = (c.sampler, c.randomize, c.integrand, c.d, c.estimator)
         if k in labels:
-            raise StudyError(f"integrands {c.integrand!r}: two estimators have the label "
-                             f"{c.estimator!r}; give one a 'name'")
+            raise StudyError(f"integrands {short(c.integrand)}: two estimators have the label "
+                             f"{short(c.estimator)}; give one a 'name'")
         labels[k] = c.estimator
     cells = [replace(c, index=i) for i, c in enumerate(cells)]
     # Cells of one compiled variant (sampler, randomize, integrand code, d) are adjacent.

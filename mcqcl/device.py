@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import pyopencl as cl
 
-from .errors import McqclBuildError, McqclError
+from .errors import McqclBuildError, McqclDeviceError, McqclTypeError
 
 _INSTALL_HINT = ("install an OpenCL platform; the embedded CPU one is "
                  "'pip install pocl-binary-distribution'")
@@ -72,7 +72,7 @@ def _platforms() -> list:
     except cl.Error:
         platforms = []
     if not platforms:
-        raise McqclError(f"no OpenCL platform found: {_INSTALL_HINT}")
+        raise McqclDeviceError(f"no OpenCL platform found: {_INSTALL_HINT}")
     return platforms
 
 
@@ -81,13 +81,13 @@ def _pick(items, token: str, what: str, label):
     if token.isdigit():
         idx = int(token)
         if idx >= len(items):
-            raise McqclError(f"device selector: {what} index {idx} out of range; "
+            raise McqclDeviceError(f"device selector: {what} index {idx} out of range; "
                              f"there are {len(items)}: " + "; ".join(
                                  f"{i}: {label(x)}" for i, x in enumerate(items)))
         return items[idx]
     matches = [x for x in items if token.lower() in label(x).lower()]
     if not matches:
-        raise McqclError(f"device selector: no {what} matches {token!r}; available: "
+        raise McqclDeviceError(f"device selector: no {what} matches {token!r}; available: "
                          + "; ".join(f"{i}: {label(x)}" for i, x in enumerate(items)))
     return matches[0]
 
@@ -104,12 +104,12 @@ def select_device(selector: str | None = None) -> cl.Device:
             devices = p.get_devices()
             if devices:
                 return devices[0]
-        raise McqclError(f"no OpenCL device found: {_INSTALL_HINT}")
+        raise McqclDeviceError(f"no OpenCL device found: {_INSTALL_HINT}")
     parts = selector.split(":", 1)
     platform = _pick(platforms, parts[0], "platform", lambda p: p.name)
     devices = platform.get_devices()
     if not devices:
-        raise McqclError(f"device selector {selector!r}: platform {platform.name!r} has no devices")
+        raise McqclDeviceError(f"device selector {selector!r}: platform {platform.name!r} has no devices")
     return _pick(devices, parts[1], "device", lambda d: d.name) if len(parts) > 1 else devices[0]
 
 
@@ -129,6 +129,10 @@ def get_device(device=None) -> Device:
         return Device(device, cl.CommandQueue(device))
     if isinstance(device, cl.CommandQueue):
         return Device(device.context, device)
+    if device is not None and not isinstance(device, (str, cl.Device)):
+        raise McqclTypeError(f"device: expected a selector string such as '0:0' or 'pocl', "
+                             f"a pyopencl Device, Context or CommandQueue, or an mcqcl "
+                             f"Device; got {type(device).__name__}")
     dev = device if isinstance(device, cl.Device) else select_device(device)
     with _DEVICES_LOCK:
         found = _DEVICES.get(dev.int_ptr)
@@ -141,7 +145,7 @@ def get_device(device=None) -> Device:
 
 def require_fp64(dev: Device) -> None:
     if not has_fp64(dev.device):
-        raise McqclError(f"device {dev.name!r} has no double precision (cl_khr_fp64); "
+        raise McqclDeviceError(f"device {dev.name!r} has no double precision (cl_khr_fp64); "
                          "mcqcl estimates in float64: choose another device with "
                          "--device / MCQCL_DEVICE")
 

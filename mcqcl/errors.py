@@ -67,3 +67,21 @@ class SingularWarning(UserWarning):
     """An estimate is not finite: the integrand is singular at a point the sampler hits
     (e.g. x = 0, point 0 of an unrandomized net). :func:`mcqcl.estimate` warns with the
     point and the remedies; a study flags the cell ``non_finite``."""
+
+
+def short(value, limit: int = 80) -> str:
+    """A bounded ``repr(value)`` for a message: at most ``limit`` characters, with an
+    ellipsis where it was cut. A study value can be huge (a 5000-character name, a list
+    of a million items, nested aliases): a message quotes it, never copies it, and never
+    walks more of it than it shows."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 3, 8, 8, 8, 8
+    r.maxstring = r.maxother = r.maxlong = max(limit, 12)
+    text = r.repr(value)
+    if len(text) > limit:
+        text = text[:limit - 1] + "…"
+    if isinstance(value, str) and len(value) > limit:
+        text += f" ({len(value)} characters)"
+    return text

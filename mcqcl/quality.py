@@ -515,6 +515,10 @@ def radial_average(spectrum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---- one table per sampler configuration ----------------------------------------------------
+MAX_PAIR_TERMS = 1 << 40
+"""The most trials x n^2 x d terms of :func:`quality_table`'s discrepancies."""
+
+
 def quality_table(sampler: str, n: int, d: int, *, randomize: str = "none", seed: int = 0,
                   trials: int = 1, methods: Sequence[str] = DISCREPANCIES,
                   device=None) -> pd.DataFrame:
@@ -550,6 +554,14 @@ def quality_table(sampler: str, n: int, d: int, *, randomize: str = "none", seed
                                + ", ".join(DISCREPANCIES))
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise QualityError(f"trials: expected an integer >= 1, got {trials!r}")
+    for what, v in (("n", n), ("d", d)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise QualityError(f"{what}: expected an integer >= 1, got {v!r}")
+    if trials * n * n * d > MAX_PAIR_TERMS:
+        raise QualityError(f"n: {trials} trials x n^2 x d = {trials * n * n * d:.3g} pair "
+                           f"terms, above the {MAX_PAIR_TERMS:.3g} a quality table computes "
+                           f"(~1 min); lower n, d or trials (e.g. n <= "
+                           f"{math.isqrt(MAX_PAIR_TERMS // (trials * d))})")
     dev = get_device(device)
     t_net = math.nan
     if sampler == "sobol" and n >= 2 and n & (n - 1) == 0:

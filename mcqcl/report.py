@@ -39,6 +39,7 @@ THEORY_CHARS = 60
 """The same for the theory text."""
 
 _NA = ["", "NaN", "nan", "<NA>"]
+_NAME_COLUMNS = ("sampler", "randomize", "integrand", "estimator")
 _DASH = "—"
 
 
@@ -146,7 +147,9 @@ def _read_csv(out: Path, name: str) -> pd.DataFrame | None:
     if not path.is_file():
         return None
     try:
-        frame = pd.read_csv(path, keep_default_na=False, na_values=_NA)
+        # names stay text: an integrand called "007" or "NA" is not a number or missing
+        frame = pd.read_csv(path, keep_default_na=False, na_values=_NA,
+                            dtype={c: str for c in _NAME_COLUMNS})
     except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError):
         return None
     for col in ("sampler", "randomize", "integrand", "estimator"):
@@ -169,9 +172,9 @@ def _read_run(out: Path) -> dict:
 
 def _read_study_file(out: Path) -> dict:
     try:
-        import yaml
+        from .safeyaml import load_yaml_file
 
-        data = yaml.safe_load((out / "study.yaml").read_text())
+        data = load_yaml_file(out / "study.yaml")
         return data if isinstance(data, dict) else {}
     except Exception:  # a missing or unreadable copy: the report goes on without it
         return {}

@@ -1,13 +1,19 @@
-"""Run a study: plan -> fused estimates cell by cell -> tables, plots, run.json.
+"""Run a study: plan -> limits -> fused estimates cell by cell -> tables, plots, run.json.
 
-Every completed cell is written atomically to ``<out>/cells/<cell_id>.csv`` before the
-next starts, and the combined tables are rebuilt after each cell, so an interrupted run
-leaves everything it finished readable and ``--resume`` skips it.
+The study is validated, planned and checked against the limits (:mod:`mcqcl.limits`),
+and the output directory chosen (:func:`mcqcl.store.choose_target`: an existing results
+directory is never overwritten without ``force``), before anything is written. Every
+completed cell is written atomically with a checksum to ``<out>/cells/<cell_id>.csv``
+before the next starts and appended to trials.csv, so an interrupted run leaves
+everything it finished readable and ``--resume`` skips it. run.json says whether the run
+is ``running``, ``complete``, ``failed`` or ``interrupted``.
 """
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import numbers
+import os
 import platform
 import sys
 import time
@@ -16,11 +22,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import __version__, analysis, codegen, engine, estimators, plots, results_schema
+from . import (__version__, analysis, codegen, engine, estimators, limits, plots,
+               results_schema, store)
 from .check import CHECKS_FILE
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
-from .errors import McqclBuildError
+from .errors import McqclBuildError, McqclTypeError, McqclValueError, short
 from .executor import make_executor
 from .progress import StudyProgress
 from .integrands import resolve_integrand
@@ -35,6 +42,12 @@ KEYS = analysis.CELL_KEYS + ["estimator"]
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def cell_keys(cell: Cell) -> dict:
+    """The columns every trials.csv row of a cell has in common."""
+    return {"sampler": cell.sampler, "randomize": cell.randomize,
+            "integrand": cell.integrand, "d": cell.d, "estimator": cell.estimator}
 
 
 def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:
@@ -197,7 +210,9 @@ def executor_spec(study: Study, scheduler: str | None = None) -> dict:
 
 def run_study(study, out: str | Path | None = None, *, device=None, resume: bool = False,
               quiet: bool = False, make_plots: bool = True,
-              scheduler: str | None = None, trusted_code: bool = False) -> Path:
+              scheduler: str | None = None, trusted_code: bool = False,
+              force: bool = False, max_samples: int | None = None,
+              max_memory: int | None = None) -> Path:
     """Run a study (a path, a parsed mapping or a :class:`Study`) and write its results.
 
     ``scheduler`` overrides the study's ``executor``: ``"local"`` runs in this process,
@@ -206,56 +221,117 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
     results are the same bit for bit. ``trusted_code`` allows raw OpenCL C (``opencl``
     keys) in a study given as a path or mapping. Returns the output directory (default
     ``results/<name>/``).
+
+    An existing, non-empty ``out`` is refused unless ``resume`` (it holds a run of the
+    same study: its valid cells are kept) or ``force`` (it holds an mcqcl run, which the
+    new one replaces once it is complete). ``max_samples`` (default
+    :data:`mcqcl.limits.DEFAULT_MAX_SAMPLES`) and ``max_memory`` (bytes per pass, default
+    :data:`mcqcl.limits.DEFAULT_MAX_MEMORY`) bound the study before it runs.
     """
     if isinstance(study, (str, Path)):
         study = load_study(study, trusted_code=trusted_code)
     elif isinstance(study, dict):
         study = parse_study(study, trusted_code=trusted_code)
-    out = Path(out) if out is not None else Path("results") / study.name
+    elif not isinstance(study, Study):
+        raise McqclTypeError(f"study: expected a path, a mapping or a Study, got "
+                             f"{type(study).__name__}")
+    for flag, value in (("resume", resume), ("force", force), ("quiet", quiet),
+                        ("make_plots", make_plots)):
+        if not isinstance(value, bool):
+            raise McqclTypeError(f"{flag}: expected True or False, got {short(value)}")
+    for flag, value in (("max_samples", max_samples), ("max_memory", max_memory)):
+        if value is not None and (isinstance(value, bool) or not isinstance(
+                value, numbers.Real) or not value >= 1 or value == float("inf")):
+            raise McqclValueError(f"{flag}: expected a positive number, got {short(value)}")
+    limits.check_study(study, max_samples=max_samples, max_memory=max_memory)
+    if out is None:
+        out = Path("results") / study.name
+    elif not isinstance(out, (str, os.PathLike)):
+        raise McqclTypeError(f"out: expected a directory path, got {type(out).__name__}")
+    target = store.choose_target(out, store.study_hash(study.resolved()), resume=resume,
+                                 force=force)
+    spec = executor_spec(study, scheduler)
     # Connect (or start the cluster) before anything is written: a missing Dask or an
     # unreachable scheduler leaves no trace.
-    executor = make_executor(executor_spec(study, scheduler), device)
+    executor = make_executor(spec, device)
     try:
         # Every program is built (and first launched) before the output directory is
         # touched: a kernel that does not compile leaves no trace, and no cell's
         # seconds pay for a build.
-        cells_dir = out / "cells"
-        pending = [c for c in study.cells
-                   if not (resume and (cells_dir / f"{c.cell_id}.csv").exists())]
+        cells_dir = target.work / "cells"
+        pending = [c for c in study.cells if not (
+            target.mode == "resume" and (cells_dir / f"{c.cell_id}.csv").exists())]
         builds = build_programs(pending, executor.build_device(), quiet)
-        return _run(study, out, executor, resume, quiet, make_plots, builds)
+        try:
+            _run(study, target, executor, quiet, make_plots, builds)
+        except BaseException:
+            target.abandon()
+            raise
+        target.finish()
+        return target.out
     finally:
         executor.close()
 
 
-def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
-         make_plots: bool, builds: tuple[dict, dict] = ({}, {})) -> Path:
-    build_of, build_total = builds
+def _mark(work: Path, run: dict, status: str, exc: BaseException | None = None) -> None:
+    """Record how the run ended in run.json (best effort: the original error matters)."""
+    run.update(end=_now(), status=status)
+    if exc is not None:
+        run["error"] = short(str(exc) or type(exc).__name__, 2000)
+    try:
+        atomic_write_text(work / "run.json", json.dumps(run, indent=2, default=str))
+    except OSError as err:  # pragma: no cover - a full disk
+        print(f"mcqcl: warning: run.json not updated ({err})", file=sys.stderr)
+
+
+def _run(study: Study, target, executor, quiet: bool, make_plots: bool,
+         builds: tuple[dict, dict] = ({}, {})) -> Path:
+    out = target.work
+    resume = target.mode == "resume"
     cells_dir = out / "cells"
-    cells_dir.mkdir(parents=True, exist_ok=True)
-    wanted = {c.cell_id for c in study.cells}
-    for stale in cells_dir.glob("*.csv"):
-        if not resume or stale.stem not in wanted:
-            stale.unlink()
-    if study.source:
-        atomic_write_text(out / "study.yaml", study.source)
+    try:
+        cells_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise store.OutputError(f"--out {short(str(target.out))}: cannot create it "
+                                f"({exc.strerror})") from None
     devices = executor.devices()
     run = {"mcqcl_version": __version__, "kernels_version": codegen.kernels_version(),
            "device": devices[0] if devices else None, "python": sys.version.split()[0],
            "platform": platform.platform(), "seed": study.seed, "start": _now(),
            "end": None, "status": "running", "resumed": resume,
            "executor": executor.describe(),
-           "cells": len(study.cells), "build": build_total, "study": study.resolved()}
-    atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+           "cells": len(study.cells), "build": builds[1], "study": study.resolved(),
+           "study_sha256": store.study_hash(study.resolved())}
+    try:
+        atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+        wanted = {c.cell_id for c in study.cells}
+        for stale in cells_dir.glob("*.csv"):
+            if not resume or stale.stem not in wanted:
+                store.remove_cell(cells_dir, stale.stem)
+        if study.source:
+            atomic_write_text(out / "study.yaml", study.source)
+        return _run_cells(study, out, executor, quiet, make_plots, resume, run, builds[0])
+    except KeyboardInterrupt as exc:
+        _mark(out, run, "interrupted", exc)
+        raise
+    except BaseException as exc:
+        _mark(out, run, "failed", exc)
+        raise
 
+
+def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
+               resume: bool, run: dict, build_of: dict) -> Path:
+    cells_dir = out / "cells"
     frames: dict[str, pd.DataFrame] = {}
     todo: list[Cell] = []
     for cell in study.cells:
-        path = cells_dir / f"{cell.cell_id}.csv"
-        if resume and path.exists():
-            frames[cell.cell_id] = results_schema.conform(pd.read_csv(path), TRIAL_COLUMNS)
-        else:
-            todo.append(cell)
+        if resume:
+            got = store.read_cell(cells_dir, cell.cell_id, limits.expected_passes(cell)[1],
+                                  TRIAL_COLUMNS, cell_keys(cell))
+            if got is not None:
+                frames[cell.cell_id] = got
+                continue
+        todo.append(cell)
 
     def combined() -> pd.DataFrame:
         # Plan order, whatever order the cells completed (or were resumed) in.
@@ -279,7 +355,7 @@ def _run(study: Study, out: Path, executor, resume: bool, quiet: bool,
                                      bar.update if bar is not None else lambda n: None):
             if cell.cell_id in build_of:   # measured on this host before the run
                 df["build_seconds"] = build_of[cell.cell_id]
-            atomic_csv(cells_dir / f"{cell.cell_id}.csv", df)
+            store.write_cell(cells_dir, cell.cell_id, df)
             frames[cell.cell_id] = df
             with open(trials_path, "a") as fh:
                 df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,

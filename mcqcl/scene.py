@@ -1143,9 +1143,9 @@ def tile_rmse(scene, rows: int, cols: int, *, spp: int = 4, ref_spp: int = 256,
 def study_scenes(study_path) -> list[tuple[str, dict]]:
     """The distinct scenes with an image among a study's integrands, the shading point
     aside (entries that differ only in it are one image): (name, scene)."""
-    import yaml
+    from .safeyaml import load_yaml_file
 
-    data = yaml.safe_load(Path(study_path).read_text())
+    data = load_yaml_file(study_path)
     seen: list[tuple[str, dict]] = []
     for g in data.get("integrands", []):
         if isinstance(g, dict) and "scene" in g and "image" in g["scene"]:

@@ -100,7 +100,7 @@ def test_resume_after_interruption(dev, tmp_path, monkeypatch):
     assert len(done) == 2
     partial = pd.read_csv(out / "trials.csv")  # completed cells are readable
     assert len(partial) > 0
-    assert json.loads((out / "run.json").read_text())["status"] == "running"
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
 
     ran = []
     monkeypatch.setattr(executor, "run_cell", lambda c, s, d, **kw: ran.append(c) or real(c, s, d, **kw))
