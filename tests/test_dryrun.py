@@ -89,6 +89,7 @@ def _cli(*args, cwd):
                           capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_dry_run_lists_yaml_order_and_source_takes_its_index(tmp_path):
     study = tmp_path / "s.yaml"
     # YAML order: sobol before random (the plan sorts random first).
@@ -115,6 +116,7 @@ def test_dry_run_lists_yaml_order_and_source_takes_its_index(tmp_path):
         assert f"sampler='{r[1].split('/')[0]}'" in head and f"d={r[3]}," in head, head
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_a_run_says_when_n_are_remapped(tmp_path):
     study = tmp_path / "s.yaml"
     study.write_text("name: s\ntrials: 2\nn: [16, 64]\ndims: [3]\n"

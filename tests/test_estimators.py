@@ -430,6 +430,7 @@ def test_rejection_warp_matches_numpy():
         mcqcl.estimate(f, "random", d=2, n=16, estimator=dict(e, bound=10.0))
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_variance_reduction_study_holds_its_expectations(tmp_path):
     """configs/variance_reduction.yaml: the lecture's points as verdicts (zero variance,
     plateau of a pdf with a hole, infinite variance flagged, MC and CV rates)."""

@@ -540,6 +540,7 @@ def test_intact_cells_are_not_rerun(done, tmp_path, monkeypatch):
 
 
 # ---- exit codes --------------------------------------------------------------------------
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_exit_codes(done, work):
     assert mcqcl_cli("check", done, cwd=work, isolate=True).rc == EXIT_OK
     failing = write(work.parent / "f.yaml",
@@ -554,6 +555,7 @@ def test_exit_codes(done, work):
     assert not (work / "g").exists()
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_sigint_exits_130(dev, work):
     import signal
 

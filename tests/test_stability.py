@@ -383,6 +383,7 @@ def test_linear_scrambles_have_heavy_tails_the_rmse_slope_hides(dev):
     assert fo.slope == pytest.approx(fo.slope_median, abs=0.1)
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_stability_study_expectations_hold(dev, tmp_path):
     """configs/stability.yaml end to end through the Python API (no plots): every
     expectation matches a cell and passes, as `mcqcl check` would report (~10 s)."""

@@ -38,6 +38,7 @@ def _one_cell(cache: Path) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow  # whole study / several processes: the full suite runs it
 def test_cold_and_warm_cache_report_the_same_seconds(tmp_path):
     """One cell on an empty PoCL cache, then on the cache it filled (two processes): the
     estimates are the same bits and the seconds agree within 3x (builds used to be timed
