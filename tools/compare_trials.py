@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 TIMING = {"seconds", "build_seconds"}
+KEY = ["sampler", "randomize", "integrand", "d", "estimator", "n", "trial"]
 
 
 def read(path: Path) -> pd.DataFrame:
@@ -33,10 +34,18 @@ def compare(before: Path, after: Path) -> bool:
         x, y = read(b), read(a)
         common = [c for c in x.columns if c in y.columns and c not in TIMING]
         extra = sorted(set(x.columns) ^ set(y.columns))
-        if len(x) != len(y):
-            print(f"{name}: {len(x)} rows before, {len(y)} after")
+        partial = len(x) != len(y)
+        if partial:
+            # rows of one side only (a deliberate change of the N a cell uses), then the
+            # rows both sides have, compared as below
+            key = [c for c in KEY if c in common]
+            both = x.merge(y[key], on=key, how="inner")
+            only = len(x) - len(both), len(y) - len(both)
+            print(f"{name}: {len(x)} rows before, {len(y)} after; {only[0]} only before, "
+                  f"{only[1]} only after (n: {sorted(set(x.n) ^ set(y.n), key=int)})")
             ok = False
-            continue
+            x = both.reset_index(drop=True)
+            y = y.merge(x[key], on=key, how="inner").reset_index(drop=True)
         diff = [c for c in common if not x[c].equals(y[c])]
         note = f" (columns on one side only: {', '.join(extra)})" if extra else ""
         if diff:
@@ -44,7 +53,8 @@ def compare(before: Path, after: Path) -> bool:
             rows = int((x[diff] != y[diff]).any(axis=1).sum())
             print(f"{name}: DIFFERENT in {', '.join(diff)} ({rows} of {len(x)} rows){note}")
         else:
-            print(f"{name}: identical, {len(x)} rows x {len(common)} columns{note}")
+            print(f"{name}: identical, {len(x)} {'common ' if partial else ''}rows x "
+                  f"{len(common)} columns{note}")
     return ok
 
 
