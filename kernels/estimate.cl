@@ -21,32 +21,107 @@
 #define MCQ_K 1
 #endif
 
+/* Weight diagnostics (MCQ_WEIGHT_DIAG, set by the generated code of a weighting
+ * estimator: is, mis, scene strategies): the sample's magnitude w = |f / p| (channel 0,
+ * after any quadrature weight) feeds MCQ_KW more channels after the integrand's own:
+ * sum w, sum w^2, sum (w 2^-600)^2 (w^2 overflows beyond 1.3e154; the scaled square keeps
+ * the ratio (sum w)^2 / sum w^2 there) and max w. The diagnostic sums are plain (not
+ * compensated) additions in the lane: deterministic per block like every sum, and far
+ * more accurate than a diagnostic needs. The max channel keeps c = 0 and the host
+ * combines it by max (associative and exact, so the block tree's result is the same
+ * whatever the lanes or slices). The lanes also write the maximum of every aligned
+ * sub-block of 2^log2_sub samples to `submax`, from which the host picks the sub-blocks
+ * that hold the largest weights; mcq_weights (below) evaluates just those again for the
+ * Pareto tail fit (mcqcl/weights.py). */
+#ifdef MCQ_WEIGHT_DIAG
+#define MCQ_KW 4
+#else
+#define MCQ_KW 0
+#endif
+#define MCQ_KT (MCQ_K + MCQ_KW)   /* channels written per trial */
+
+/* One sample at index i: the integrand's channels, times a quadrature weight. */
+MCQ_INLINE void mcq_sample_channels(mcq_stream *st, const mcq_ulong i, mcq_real *f,
+                                    const mcq_ctx *ctx, __global const double *params)
+{
+    mcq_real x[MCQ_D];
+    mcq_stream_point(st, i, x, ctx);
+#if MCQ_K == 1
+    f[0] = mcq_integrand(x, params);
+#else
+    mcq_integrand_channels(x, params, f);
+#endif
+#ifdef MCQ_SAMPLER_WEIGHTED
+#pragma unroll
+    for (uint q = 0; q < MCQ_K; ++q)
+        f[q] *= mcq_stream_weight(st);  /* quadrature: N w_i, see sampler_tensor.h */
+#endif
+}
+
+#ifdef MCQ_WEIGHT_DIAG
+/* The running maximum of the lanes' current sub-blocks and where they go. */
+typedef struct {
+    mcq_real sub;
+    __global double *out;   /* submax + this work-item's first block (lane 0) */
+    uint log2_sub;
+    uint n_blocks;          /* the launch's blocks: the stride between sub-block rows */
+    uint lanes_valid;       /* lanes whose block is in the launch */
+} mcq_wdiag;
+
+/* Row k >> log2_sub of submax holds that sub-block of every block, so the lanes'
+ * (consecutive blocks') maxima are one vector store. */
+MCQ_INLINE void mcq_wdiag_store(mcq_wdiag *wd, const uint k)
+{
+    __global double *row = wd->out + (size_t)(k >> wd->log2_sub) * wd->n_blocks;
+#if MCQ_W == 1
+    row[0] = wd->sub;
+#else
+    if (wd->lanes_valid == MCQ_W) {
+        MCQ_CAT(vstore, MCQ_W)(wd->sub, 0, row);
+    } else {
+        double v[MCQ_W];
+        MCQ_CAT(vstore, MCQ_W)(wd->sub, 0, v);
+        for (uint l = 0; l < wd->lanes_valid; ++l) row[l] = v[l];
+    }
+#endif
+    wd->sub = (mcq_real)0.0;
+}
+#define MCQ_WDIAG_ARG , mcq_wdiag *wd
+#define MCQ_WDIAG_PASS , &wd
+#else
+#define MCQ_WDIAG_ARG
+#define MCQ_WDIAG_PASS
+#endif
+
 /* Samples at local offsets [k, end) of every lane, in order, into the lanes' sums; the
  * stream steps after each sample (to end at most, which may be MCQ_BLOCK). With `masked`
  * (a constant at each call, so the check folds away where it is false), lanes add 0 for
  * indices >= n_total. The hot loop stores nothing, so parameters stay in registers. */
 MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const uint end,
                            const bool masked, const ulong n_total, mcq_real *s, mcq_real *c,
-                           const mcq_ctx *ctx, __global const double *params)
+                           const mcq_ctx *ctx, __global const double *params MCQ_WDIAG_ARG)
 {
     for (; k < end; ++k) {
         const mcq_ulong i = i0 + k;
-        mcq_real x[MCQ_D];
-        mcq_stream_point(st, i, x, ctx);
         mcq_real f[MCQ_K];
-#if MCQ_K == 1
-        f[0] = mcq_integrand(x, params);
-#else
-        mcq_integrand_channels(x, params, f);
-#endif
+        mcq_sample_channels(st, i, f, ctx, params);
 #pragma unroll
         for (uint q = 0; q < MCQ_K; ++q) {
-#ifdef MCQ_SAMPLER_WEIGHTED
-            f[q] *= mcq_stream_weight(st);  /* quadrature: N w_i, see sampler_tensor.h */
-#endif
             if (masked) f[q] = mcq_select_real((mcq_real)0.0, f[q], (mcq_mask)(i < n_total));
             mcq_neumaier_add(&s[q], &c[q], f[q]);
         }
+#ifdef MCQ_WEIGHT_DIAG
+        {
+            const mcq_real w = mcq_fabs(f[0]);
+            const mcq_real ws = w * 0x1p-600;
+            s[MCQ_K] += w;
+            s[MCQ_K + 1] += w * w;
+            s[MCQ_K + 2] += ws * ws;
+            s[MCQ_K + 3] = mcq_select_real(s[MCQ_K + 3], w, (mcq_mask)(w > s[MCQ_K + 3]));
+            wd->sub = mcq_select_real(wd->sub, w, (mcq_mask)(w > wd->sub));
+            if (((k + 1) & ((1u << wd->log2_sub) - 1u)) == 0) mcq_wdiag_store(wd, k);
+        }
+#endif
         mcq_stream_next(st, k + 1, ctx);
     }
 }
@@ -61,7 +136,12 @@ __kernel void mcq_estimate(
     __global const ulong *table,   /* sampler tables */
     __global const double *params, /* integrand parameters */
     __global double *partials,     /* [trial][channel][n_blocks][2]: sum, compensation */
-    __global double *prefix)       /* [trial][channel][MCQ_LOG2_BLOCK][2]: block 0 at 2^p */
+    __global double *prefix        /* [trial][channel][MCQ_LOG2_BLOCK][2]: block 0 at 2^p */
+#ifdef MCQ_WEIGHT_DIAG
+    , const uint log2_sub,         /* sub-blocks of 2^log2_sub samples (<= the block) */
+    __global double *submax        /* [trial][sub-block in block][n_blocks]: max w */
+#endif
+    )
 {
     const uint g = get_global_id(0);
     const uint t = get_global_id(1);
@@ -81,13 +161,25 @@ __kernel void mcq_estimate(
 
     mcq_stream st;
     mcq_stream_begin(&st, i0, &ctx);
-    mcq_real s[MCQ_K], c[MCQ_K];
+    mcq_real s[MCQ_KT], c[MCQ_KT];
 #pragma unroll
-    for (uint q = 0; q < MCQ_K; ++q) s[q] = c[q] = (mcq_real)0.0;
+    for (uint q = 0; q < MCQ_KT; ++q) s[q] = c[q] = (mcq_real)0.0;
     const ulong remaining = n_total - first_index;
+#ifdef MCQ_WEIGHT_DIAG
+    mcq_wdiag wd;
+    wd.sub = (mcq_real)0.0;
+    wd.log2_sub = log2_sub;
+    {
+        const ulong b = first_block - block_first;
+        const ulong left = (ulong)n_blocks - b;
+        wd.lanes_valid = (uint)(left < MCQ_W ? left : MCQ_W);
+        wd.n_blocks = n_blocks;
+        wd.out = submax + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * n_blocks + b;
+    }
+#endif
     if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {
         /* Every lane's block is whole and nothing is recorded: the hot loop. */
-        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, s, c, &ctx, params);
+        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, s, c, &ctx, params MCQ_WDIAG_PASS);
     } else {
         /* Block 0 (which records its sum after 2^p samples, p < MCQ_LOG2_BLOCK) and the
          * work-item that holds n_total: in segments [2^(p-1), 2^p), masked. */
@@ -96,12 +188,15 @@ __kernel void mcq_estimate(
         for (uint p = 0; k < steps; ++p) {
             const bool record = record_prefix && p < MCQ_LOG2_BLOCK;
             const uint end = (record && (1u << p) < steps) ? (1u << p) : steps;
-            mcq_accumulate(&st, i0, k, end, true, n_total, s, c, &ctx, params);
+            mcq_accumulate(&st, i0, k, end, true, n_total, s, c, &ctx, params MCQ_WDIAG_PASS);
             k = end;
             if (record && k == (1u << p)) {
-                for (uint q = 0; q < MCQ_K; ++q) {
+                /* unrolled, as every loop over channels: constant indices keep s and c
+                 * in registers (a variable index puts the arrays on the stack) */
+#pragma unroll
+                for (uint q = 0; q < MCQ_KT; ++q) {
                     __global double *out =
-                        prefix + (((size_t)t * MCQ_K + q) * MCQ_LOG2_BLOCK + p) * 2;
+                        prefix + (((size_t)t * MCQ_KT + q) * MCQ_LOG2_BLOCK + p) * 2;
 #if MCQ_W == 1
                     out[0] = s[q]; out[1] = c[q];
 #else
@@ -110,9 +205,14 @@ __kernel void mcq_estimate(
                 }
             }
         }
+#ifdef MCQ_WEIGHT_DIAG
+        /* the sub-block that holds n_total, cut short (its later samples count as 0) */
+        if (steps & ((1u << log2_sub) - 1u)) mcq_wdiag_store(&wd, steps - 1);
+#endif
     }
 
-    for (uint q = 0; q < MCQ_K; ++q) {
+#pragma unroll
+    for (uint q = 0; q < MCQ_KT; ++q) {
         double sl[MCQ_W], cl[MCQ_W];
 #if MCQ_W == 1
         sl[0] = s[q]; cl[0] = c[q];
@@ -124,10 +224,60 @@ __kernel void mcq_estimate(
             const ulong b = first_block + l - block_first;
             if (b < n_blocks) {
                 __global double *out =
-                    partials + (((size_t)t * MCQ_K + q) * n_blocks + b) * 2;
+                    partials + (((size_t)t * MCQ_KT + q) * n_blocks + b) * 2;
                 out[0] = sl[l];
                 out[1] = cl[l];
             }
         }
     }
 }
+
+#ifdef MCQ_WEIGHT_DIAG
+/* The weights w = |f / p| of chosen sub-blocks, again: work-item g evaluates MCQ_W
+ * sub-blocks of one trial (lane l: sub-block subs[g * MCQ_W + l], ascending within the
+ * work-item, each an aligned run of 2^log2_sub indices) with the same stream and
+ * integrand as mcq_estimate, so the values are those the sums saw, bit for bit. */
+__kernel void mcq_weights(
+    const ulong n_total,           /* the pass's points (the samplers' design size) */
+    const uint n_groups,           /* work-items with sub-blocks */
+    const ulong seed,              /* study seed */
+    const ulong strata_k,          /* strata per axis (jittered), else 0 */
+    const uint log2_sub,           /* sub-blocks of 2^log2_sub samples */
+    __global const ulong *table,   /* sampler tables */
+    __global const double *params, /* integrand parameters */
+    __global const uint *trial_of, /* [group]: the trial of the work-item's lanes */
+    __global const ulong *subs,    /* [group * MCQ_W + l]: sub-block of lane l */
+    __global double *weights)      /* [(group << log2_sub) + k][lane]: w of sample k */
+{
+    const uint g = get_global_id(0);
+    if (g >= n_groups) return;
+    mcq_ctx ctx;
+    ctx.seed = seed;
+    ctx.trial = trial_of[g];
+    ctx.d = MCQ_D;
+    ctx.n = n_total;
+    ctx.k = strata_k;
+    ctx.table = table;
+    ulong first[MCQ_W];
+    for (uint l = 0; l < MCQ_W; ++l) first[l] = subs[(size_t)g * MCQ_W + l] << log2_sub;
+#if MCQ_W == 1
+    const mcq_ulong i0 = first[0];
+#else
+    const mcq_ulong i0 = MCQ_CAT(vload, MCQ_W)(0, first);
+#endif
+    mcq_stream st;
+    mcq_stream_begin(&st, i0, &ctx);
+    const uint size = 1u << log2_sub;
+    for (uint k = 0; k < size; ++k) {
+        mcq_real f[MCQ_K];
+        mcq_sample_channels(&st, i0 + k, f, &ctx, params);
+        const mcq_real w = mcq_fabs(f[0]);
+#if MCQ_W == 1
+        weights[((size_t)g << log2_sub) + k] = w;
+#else
+        MCQ_CAT(vstore, MCQ_W)(w, ((size_t)g << log2_sub) + k, weights);
+#endif
+        if (k + 1 < size) mcq_stream_next(&st, k + 1, &ctx);
+    }
+}
+#endif

@@ -9,12 +9,12 @@ __version__ = "0.1.0"
 
 from .api import estimate, points  # noqa: E402
 from .errors import (McqclError, McqclTypeError, McqclValueError,  # noqa: E402
-                     SingularWarning)
+                     SingularWarning, WeightWarning)
 from .integrate import IntegrationResult, integrate  # noqa: E402
 
 __all__ = ["estimate", "points", "integrate", "IntegrationResult", "run_study", "discrepancy",
            "power_spectrum", "McqclError", "McqclTypeError", "McqclValueError",
-           "SingularWarning", "__version__"]
+           "SingularWarning", "WeightWarning", "__version__"]
 
 
 def __getattr__(name):

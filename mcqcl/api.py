@@ -17,6 +17,7 @@ from .device import get_device
 from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
 from .integrands import resolve_integrand
 from .registry import SAMPLERS, Design, design_for
+from .weights import COLUMNS as WEIGHT_COLUMNS
 
 TRIAL_COLUMNS = results_schema.ESTIMATE_COLUMNS
 """The columns of :func:`estimate`'s frame (:mod:`mcqcl.results_schema`)."""
@@ -287,10 +288,13 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
             if sec is None:
                 sec = max(per_trial * n_got / n_pass, loglog_between(timed, n_got))
             results[n_got] = (f.estimates(sums := res.sums[n_got], n_got), sec,
-                              f.extras(sums, n_got))
+                              f.extras(sums, n_got,
+                                       res.tails.get(n_got) if res.tails else None))
     rows = trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
                       results, trials, build_seconds=build)
     warn_singular(rows, f, sampler, randomize, D, dev, seed, geometry)
+    if f.weight_diag:
+        warn_weights(rows, stacklevel=2)
     return rows
 
 
@@ -408,12 +412,38 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
     for req in ns:
         n_used = used[req]
         est, sec, *extra = results[n_used]
-        acc = (extra[0] if extra else {}).get("acceptance_rate", nan)
+        extra = extra[0] if extra else {}
+        acc = extra.get("acceptance_rate", nan)
+        wcols = [extra.get(c, nan) for c in WEIGHT_COLUMNS]
         for t in range(trials):
             rows.append(results_schema.trial_row(
                 sampler=sampler, randomize=randomize, integrand=f.name, d=d, n=n_used,
                 n_requested=req, trial=t, estimate=est[t], exact=f.exact,
                 error=est[t] - f.exact, seconds=sec, estimator=f.estimator,
                 exact_kind=f.exact_kind, exact_se=float(getattr(f, "exact_se", 0.0)),
-                acceptance_rate=acc[t], build_seconds=build_seconds))
+                acceptance_rate=acc[t], build_seconds=build_seconds,
+                **{c: w[t] for c, w in zip(WEIGHT_COLUMNS, wcols)}))
     return results_schema.trial_frame(rows, TRIAL_COLUMNS)
+
+
+def warn_weights(df: pd.DataFrame, stacklevel: int = 2) -> None:
+    """A :class:`mcqcl.WeightWarning` when most trials' k-hat at the largest N exceed
+    0.7: the estimate of that estimator cannot be trusted."""
+    import warnings
+
+    from .errors import WeightWarning
+    from .weights import ADVICE, KHAT_UNRELIABLE, unreliable
+
+    top = df[df["n"] == df["n"].max()]
+    if not unreliable(top["weight_khat"]):
+        return
+    k = float(np.nanmedian(top["weight_khat"]))
+    ess = float(np.nanmedian(top["weight_ess"]))
+    share = float(np.nanmedian(top["weight_max_share"]))
+    warnings.warn(WeightWarning(
+        f"estimator {df['estimator'].iloc[0]} on {df['integrand'].iloc[0]}: its importance "
+        f"weights are unreliable at N = {int(top['n'].iloc[0])}: Pareto k-hat {k:.2f} > "
+        f"{KHAT_UNRELIABLE} (median over {len(top)} trials; weight_ess {ess:.3g} of N, "
+        f"the largest weight {share:.3g} of their sum). The proposal's tails are lighter "
+        f"than the integrand's, so the variance is infinite or nearly so and the estimate "
+        f"can be far off without looking it; {ADVICE}"), stacklevel=stacklevel + 1)

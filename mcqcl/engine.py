@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyopencl as cl
 
-from . import codegen
+from . import codegen, weights
 from .codegen import LOG2_BLOCK
 from .device import Device, get_device, require_fp64
 from .errors import McqclBuildError, McqclError
@@ -60,11 +60,29 @@ def _dd_add_(x, y):
     return np.stack([hi, lo], axis=-1)
 
 
-def tree_levels(pairs: np.ndarray) -> list[np.ndarray]:
+def _combine(x, y, max_rows):
+    """A level of the tree: double-double sums, and the maximum in ``max_rows`` (the
+    weight diagnostics' max channel, whose compensation is 0)."""
+    out = _dd_add(x, y)
+    if max_rows is not None:
+        out[max_rows] = np.stack([np.fmax(x[max_rows, ..., 0], y[max_rows, ..., 0]),
+                                  np.zeros_like(x[max_rows, ..., 0])], axis=-1)
+    return out
+
+
+def max_rows_of(rows: int, channels: int, integrand: Integrand) -> np.ndarray | None:
+    """Rows t * channels + q that combine by max (None: every row is a sum)."""
+    if not integrand.weight_diag:
+        return None
+    return np.arange(rows) % channels == channels - 1
+
+
+def tree_levels(pairs: np.ndarray, max_rows: np.ndarray | None = None) -> list[np.ndarray]:
     """Levels of the pairwise tree over the block axis of ``pairs`` (T, nb, 2).
 
     nb is padded with zero blocks to a power of two; levels[p][:, k] is the sum of
-    blocks [k 2^p, (k + 1) 2^p).
+    blocks [k 2^p, (k + 1) 2^p) (their maximum in ``max_rows``: the weights are >= 0, so
+    a zero block changes no maximum).
     """
     t, nb, _ = pairs.shape
     size = 1 << max(0, (nb - 1).bit_length())
@@ -72,7 +90,7 @@ def tree_levels(pairs: np.ndarray) -> list[np.ndarray]:
         pairs = np.concatenate([pairs, np.zeros((t, size - nb, 2))], axis=1)
     levels = [pairs]
     while pairs.shape[1] > 1:
-        pairs = _dd_add(pairs[:, 0::2], pairs[:, 1::2])
+        pairs = _combine(pairs[:, 0::2], pairs[:, 1::2], max_rows)
         levels.append(pairs)
     return levels
 
@@ -85,6 +103,7 @@ class PassResult:
     sums: dict[int, np.ndarray]   # N -> (trials,) float64
     seconds: float                # wall time of the pass (all trials)
     n_total: int
+    tails: dict | None = None     # weight diagnostics: N -> per trial the largest weights
 
 
 def table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Buffer:
@@ -205,6 +224,9 @@ class BlockSlice:
     prefix: np.ndarray | None         # block 0 only: (rows, LOG2_BLOCK, 2)
     seconds: float
     channels: int = 1                 # row t * channels + q: channel q of trial t
+    tails: dict | None = None
+    """Weight diagnostics: N -> per trial (a list) the largest weights among this
+    slice's samples below N, descending, at most :func:`mcqcl.weights.tail_count` (N)."""
 
     @property
     def trials(self) -> int:
@@ -226,7 +248,8 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
                log2_blocks: int | None = None, strata_k: int = 0, design_table=None,
                trial_first: int = 0, lanes: int = DEFAULT_LANES,
                max_blocks_per_launch: int = 1 << 14,
-               local_size: int | None = 1, progress=None) -> BlockSlice:
+               local_size: int | None = 1, progress=None,
+               tail_powers: bool = True) -> BlockSlice:
     """The block-tree node over blocks [block_first, block_first + 2^log2_blocks) of a
     pass of ``n_total`` points, for trials [trial_first, trial_first + trials).
 
@@ -234,6 +257,8 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     multiple of 2^log2_blocks and inside the pass. The sums depend only on the blocks,
     never on the launch geometry. ``progress``, when given, is called after each launch
     with the samples (points x trials) it evaluated, for a progress bar within a pass.
+    An integrand with weight diagnostics also gets the slice's largest weights at
+    n_total and (``tail_powers``) every power of two below.
     """
     require_fp64(dev)
     if n_total < 1:
@@ -255,16 +280,20 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
     return _sum_blocks(dev, prg, lanes, sampler, integrand, d, n_total, trials, seed,
                        block_first, q, strata_k, design_table, trial_first,
-                       max_blocks_per_launch, local_size, progress)
+                       max_blocks_per_launch, local_size, progress, tail_powers)
 
 
 def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand, d: int,
                 n_total: int, trials: int, seed: int, block_first: int, q: int,
                 strata_k: int, design_table, trial_first: int, max_blocks_per_launch: int,
-                local_size: int | None, progress=None) -> BlockSlice:
+                local_size: int | None, progress=None,
+                tail_powers: bool = True) -> BlockSlice:
     nb_total = pass_blocks(n_total)
     size = 1 << q
-    K = integrand.channels
+    K = integrand.total_channels
+    diag = integrand.weight_diag
+    log2_sub = weights.log2_sub_block(n_total) if diag else 0
+    subs_per_block = BLOCK >> log2_sub
     kernel = cl.Kernel(prg, "mcq_estimate")
     group = local_size
     if group is None and dev.device.type & cl.device_type.CPU:
@@ -285,10 +314,14 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     launches = range(block_first, block_end, m)
     # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
     trials_per_launch = max(1, min(trials, (1 << 20) // (m * K)))
+    if diag:   # and the sub-block maxima: at most 2^23 doubles per launch
+        trials_per_launch = max(1, min(trials_per_launch, (1 << 23) // (m * subs_per_block)))
     at_zero = block_first == 0
     # Rows t * K + q (trial t, channel q), as the kernel writes them.
     prefix_host = np.zeros((trials * K, LOG2_BLOCK, 2)) if at_zero else None
     roots = np.zeros((trials * K, size // m, 2))
+    n_sub = (block_end - block_first) * subs_per_block
+    submax_host = np.zeros((trials, n_sub)) if diag else None
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
@@ -296,6 +329,11 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
         rows = slice(tf * K, (tf + nt) * K)
         partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * m * 16)
         prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * LOG2_BLOCK * 16)
+        rows_max = max_rows_of(nt * K, K, integrand)
+        extra = ()
+        if diag:
+            submax = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * subs_per_block * 8)
+            extra = (np.uint32(log2_sub), submax)
         for li, b0 in enumerate(launches):
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
@@ -305,11 +343,18 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                 gsize = (-(-gx // group) * group, nt)
             kernel(queue, gsize, lsize, np.uint64(n_total), np.uint64(b0), np.uint32(nb),
                    np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
-                   table, params, partials, prefix)
+                   table, params, partials, prefix, *extra)
             host = np.empty((nt * K, nb, 2))
             cl.enqueue_copy(queue, host, partials)   # blocking: the launch is done
             if progress is not None:
                 progress(nt * min(nb * BLOCK, n_total - b0 * BLOCK))
+            if diag:   # the kernel's rows: (trial, sub-block in block, block)
+                sub_host = np.empty((nt, subs_per_block, m))
+                cl.enqueue_copy(queue, sub_host, submax)
+                at = (b0 - block_first) * subs_per_block
+                submax_host[tf:tf + nt, at:at + nb * subs_per_block] = (
+                    sub_host.reshape(-1)[:nt * subs_per_block * nb]
+                    .reshape(nt, subs_per_block, nb).transpose(0, 2, 1).reshape(nt, -1))
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[rows], prefix)
                 pre = prefix_host[rows]
@@ -317,7 +362,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
             # A block that met +-inf has compensation inf - inf = NaN: the sum is the inf.
             host[..., 1] = np.where(np.isinf(host[..., 0]), 0.0, host[..., 1])
             levels = tree_levels(host if nb == m else np.concatenate(
-                [host, np.zeros((nt * K, m - nb, 2))], axis=1))
+                [host, np.zeros((nt * K, m - nb, 2))], axis=1), rows_max)
             roots[rows, li] = levels[-1][:, 0]
             if b0 == 0:
                 if first_levels is None:
@@ -325,13 +370,129 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                 for lv, full in zip(levels, first_levels):
                     full[rows] = lv[:, 0]
     queue.finish()
+    # The estimator's time: the diagnostics' second look at the largest weights (below)
+    # is not the estimate's cost (it is benchmarks/bench_weights.py's).
     seconds = time.perf_counter() - t0
-    upper = tree_levels(roots)   # launch roots (zero past the pass) up to the slice root
+    tails = None
+    if diag:
+        tails = _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k,
+                              table, params, log2_sub, block_first * subs_per_block,
+                              submax_host, tail_powers)
+    # launch roots (zero past the pass) up to the slice root
+    upper = tree_levels(roots, max_rows_of(trials * K, K, integrand))
     edge = None
     if at_zero:
         edge = first_levels + [lv[:, 0] for lv in upper[1:]]
     return BlockSlice(n_total, block_first, q, trial_first, upper[-1][:, 0], edge,
-                      prefix_host, seconds, K)
+                      prefix_host, seconds, K, tails)
+
+
+def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, table,
+                  params, log2_sub, sub_first, submax, powers: bool) -> dict:
+    """N -> per trial the largest weights of a slice's samples below N (descending).
+
+    The largest M weights of a set lie in the M sub-blocks of the largest maxima: each
+    of those holds a weight >= the M-th largest maximum, and every other weight is <= it.
+    So for each N the host takes the top M(N) full sub-blocks below N (and the one that
+    N cuts, if any), mcq_weights evaluates them again, and the top M(N) of their weights
+    are the top M(N) of the slice's samples below N, exactly (ties: equal values). A
+    sub-block whose maximum is 0 holds zeros and is not evaluated."""
+    S = 1 << log2_sub
+    trials, n_sub = submax.shape
+    ns = sorted({n_total} | ({1 << p for p in range(64) if (1 << p) < n_total}
+                             if powers else set()))
+    ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
+    chosen = np.zeros((trials, n_sub), dtype=bool)
+    for n in ns:
+        M = weights.tail_count(n)
+        full = min(n // S - sub_first, n_sub)
+        if full <= M:
+            chosen[:, :full] = True
+        else:
+            # the M largest maxima: those above the M-th largest, and ties in index order
+            v = submax[:, :full]
+            tau = np.partition(v, full - M, axis=1)[:, full - M][:, None]
+            top = v >= tau
+            if (top.sum(axis=1) > M).any():    # ties at tau: the first ones suffice
+                tie = v == tau
+                need = M - (v > tau).sum(axis=1, keepdims=True)
+                top = (v > tau) | (tie & (np.cumsum(tie, axis=1) <= need))
+            chosen[:, :full] |= top
+        cut = n // S - sub_first
+        if n % S and cut < n_sub:
+            chosen[:, cut] = True
+    chosen &= submax > 0                             # zeros need no evaluation
+    # Work-items of `lanes` sub-blocks of one trial, ascending (padded with the last).
+    keys = np.flatnonzero(chosen)                    # t * n_sub + j, sorted
+    trial_of, subs = [], []
+    bounds = np.searchsorted(keys, np.arange(trials + 1) * n_sub)
+    for t in range(trials):
+        w = keys[bounds[t]:bounds[t + 1]] - t * n_sub
+        if len(w):
+            w = np.concatenate([w, np.full(-len(w) % lanes, w[-1])]).reshape(-1, lanes)
+            subs.append(w)
+            trial_of.append(np.full(len(w), trial_first + t, dtype=np.uint32))
+    vals = np.zeros((1 + len(keys), S))              # row 0: a sub-block of zeros
+    if subs:
+        ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
+        sub_arr = np.concatenate(subs)
+        n_groups = len(sub_arr)
+        trial_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                              hostbuf=np.concatenate(trial_of))
+        sub_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                            hostbuf=np.ascontiguousarray(sub_arr + sub_first, dtype=np.uint64))
+        out = cl.Buffer(ctx, mf.WRITE_ONLY, size=n_groups * S * lanes * 8)
+        gx = n_groups if group is None else -(-n_groups // group) * group
+        cl.Kernel(prg, "mcq_weights")(
+            queue, (gx,), None if group is None else (group,), np.uint64(n_total),
+            np.uint32(n_groups), np.uint64(seed), np.uint64(strata_k), np.uint32(log2_sub),
+            table, params, trial_buf, sub_buf, out)
+        host = np.empty((n_groups, S, lanes))
+        cl.enqueue_copy(queue, host, out)
+        host = host.transpose(0, 2, 1).reshape(-1, S)  # rows in the order of sub_arr
+        # drop each trial's padding: its rows follow its keys, in order
+        real = np.concatenate([np.arange(len(sa) * lanes) < (bounds[t + 1] - bounds[t])
+                               for t, sa in zip(
+                                   [t for t in range(trials) if bounds[t + 1] > bounds[t]],
+                                   subs)])
+        vals[1:] = host[real]
+    # Per trial: the evaluated weights in index order. For each N the largest M(N) of
+    # those below N are the top M(N) of all samples below N: N's own picks are among them,
+    # and a sample outside every pick is 0 whenever fewer than M(N) were evaluated (a
+    # pick of maximum 0 means the M-th largest maximum is 0).
+    tails: dict[int, list[np.ndarray]] = {n: [] for n in ns}
+    for t in range(trials):
+        rows = slice(1 + bounds[t], 1 + bounds[t + 1])
+        index = ((keys[bounds[t]:bounds[t + 1]] - t * n_sub + sub_first)[:, None] * S
+                 + np.arange(S)).ravel()
+        v = vals[rows].ravel()                       # in index order (keys ascend)
+        for n in ns:
+            M = weights.tail_count(n)
+            seg = v[:np.searchsorted(index, n)]
+            if len(seg) > M:
+                seg = np.partition(seg, len(seg) - M)[len(seg) - M:]
+            top = np.sort(seg)[::-1]
+            if len(top) < M:
+                here = min(n, n_total, (sub_first + n_sub) * S) - sub_first * S
+                top = np.concatenate([top, np.zeros(min(M, here) - len(top))])
+            tails[n].append(top)
+    return tails
+
+
+def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
+    """The weight tails of a pass from its slices (those of one trial range): per N the
+    top :func:`mcqcl.weights.tail_count` (N) of the slices' tails, descending."""
+    if not slices or slices[0].tails is None:
+        return None
+    out: dict[int, list[np.ndarray]] = {}
+    for n in sorted({n for s in slices for n in s.tails}):
+        M = weights.tail_count(n)
+        per = []
+        for t in range(slices[0].trials):
+            w = np.concatenate([s.tails[n][t] for s in slices if n in s.tails])
+            per.append(np.sort(w)[::-1][:M])
+        out[n] = per
+    return out
 
 
 def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[int, np.ndarray]:
@@ -361,7 +522,9 @@ def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[i
         hi = pairs[..., 0]
         return np.where(np.isinf(hi), hi, hi + pairs[..., 1])
 
-    upper = tree_levels(roots)
+    K = head.channels
+    upper = tree_levels(roots, np.arange(roots.shape[0]) % K == K - 1
+                        if head.tails is not None else None)
     sums: dict[int, np.ndarray] = {n_total: value(upper[-1][:, 0])}
     if report_powers:
         for p in range(LOG2_BLOCK):
@@ -373,7 +536,6 @@ def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[i
             if n >= n_total:
                 break
             sums[n] = value(head.edge[p] if p <= q else upper[p - q][:, 0])
-    K = head.channels
     if K > 1:
         sums = {n: v.reshape(tr, K) for n, v in sums.items()}
     return sums
@@ -397,8 +559,9 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
                        strata_k=strata_k, design_table=design_table,
                        trial_first=trial_first, lanes=lanes,
                        max_blocks_per_launch=max_blocks_per_launch, local_size=local_size,
-                       progress=progress)
-    return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total)
+                       progress=progress, tail_powers=report_powers)
+    return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total,
+                      merge_tails([whole]))
 
 
 def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *,

@@ -85,3 +85,9 @@ def short(value, limit: int = 80) -> str:
     if isinstance(value, str) and len(value) > limit:
         text += f" ({len(value)} characters)"
     return text
+
+
+class WeightWarning(UserWarning):
+    """An estimator's importance weights are unreliable (Pareto k-hat > 0.7 in most
+    trials): the estimate may be far off with nothing else to show it. The message names
+    the estimator and the diagnostic and says what to change (mcqcl.weights)."""

@@ -22,7 +22,10 @@ cell uses is in its program, and the engine stays one loop. A new warp is one en
 
 Numerics: a sample whose pdf is 0 (or underflows to 0) contributes 0, not inf or NaN,
 and so does one whose pdf is infinite; MIS weights are formed from densities scaled by
-their maximum, so no power overflows; the all-zero case gives weight 0.
+their maximum, so no power overflows; the all-zero case gives weight 0. A subnormal pdf
+is a positive pdf: f/p is computed as it is (a huge weight there is the proposal's fault,
+its tails too light), and the weight diagnostics of ``is`` and ``mis`` (mcqcl/weights.py,
+docs/estimators.md; key ``diagnostics``, default true) flag it.
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from . import expr as expr_lang
+from . import weights
 from .errors import McqclError
 from .registry import Integrand, rougher
 
@@ -439,16 +443,29 @@ def _single_value(gen: _Gen, j: int, name: str = "mcq_est_value_") -> str:
 
 def _compose(base: Integrand, label: str, code: str, data: list[float], uniforms: int,
              channels: int = 1, finish=None, *, warps: tuple[str, ...] = (),
-             smoothness: str = "smooth") -> Integrand:
+             smoothness: str = "smooth", weight_diag: bool = False) -> Integrand:
     """The composed integrand; its smoothness class is the worst of the base integrand's,
     the warps' and the estimator's own (``smoothness``: a one-sample MIS choice is a jump
-    in the function of the uniforms)."""
+    in the function of the uniforms). ``weight_diag``: the kernel also sums the
+    importance-weight diagnostics (mcqcl/weights.py)."""
     for w in warps:
         smoothness = rougher(smoothness, warp_of_label(w).smoothness)
+    if weight_diag:
+        code = weights.DEFINE + code
     return dataclasses.replace(base, code=code, params=np.asarray(data, dtype=np.float64),
                                dim=uniforms, channels=channels, finish=finish,
                                estimator=label,
-                               smoothness=rougher(base.smoothness, smoothness))
+                               smoothness=rougher(base.smoothness, smoothness),
+                               weight_diag=weight_diag)
+
+
+def _diagnostics(spec, path: str) -> bool:
+    """An estimator's ``diagnostics`` key: the weight diagnostics on (default) or off."""
+    v = spec.get("diagnostics", True)
+    if not isinstance(v, bool):
+        raise McqclError(f"{path}.diagnostics: expected true or false (the importance-weight "
+                         f"diagnostics weight_ess, weight_max_share, weight_khat), got {v!r}")
+    return v
 
 
 # ---- estimator types --------------------------------------------------------------------
@@ -461,19 +478,20 @@ def _mc(base, spec, domain, xd, path):
     if domain.name == "cube":
         return dataclasses.replace(base, estimator=spec.get("name", "mc"))
     return _is(base, dict(spec, warp=domain.uniform), domain, xd, path,
-               default_label="mc")
+               default_label="mc", weighted=False)
 
 
-def _is(base, spec, domain, xd, path, default_label=None):
+def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
+    diag = weighted and _diagnostics(spec, path)
     gen = _Gen(base, xd)
-    wname, code = _warp({k: v for k, v in spec.items() if k not in ("type", "name")},
-                        domain, xd, path)
+    wname, code = _warp({k: v for k, v in spec.items()
+                         if k not in ("type", "name", "diagnostics")}, domain, xd, path)
     j = gen.strategy(code)
     label = spec.get("name") or default_label or f"is:{wname}"
     if not code.draws:
         body = _single_value(gen, j, "mcq_integrand")
         return _compose(base, label, gen.source(body), gen.data, code.uniforms,
-                        warps=(wname,))
+                        warps=(wname,), weight_diag=diag)
     # A rejection warp: a second channel sums the candidates each point used, so the
     # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
     draws = code.draws.replace("@J", str(j))
@@ -495,7 +513,7 @@ def _is(base, spec, domain, xd, path, default_label=None):
             return {"acceptance_rate": accepts * float(n) / sums[:, 1]}
 
     f = _compose(base, label, gen.source(body), gen.data, code.uniforms, channels=2,
-                 finish=finish, warps=(wname,))
+                 finish=finish, warps=(wname,), weight_diag=diag)
     return dataclasses.replace(f, diagnostics=diagnostics)
 
 
@@ -637,7 +655,8 @@ def _mis(base, spec, domain, xd, path):
                                  + "+".join(names))
     return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U,
                     warps=tuple(warp_names),
-                    smoothness="discontinuous" if mode == "one_sample" else "smooth")
+                    smoothness="discontinuous" if mode == "one_sample" else "smooth",
+                    weight_diag=_diagnostics(spec, path))
 
 
 COEFFICIENTS = ("optimal", "cross")
@@ -736,9 +755,10 @@ WARP_KEYS = tuple(dict.fromkeys(k for w in WARPS.values() for k in w.params))
 
 ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
     EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
-    EstimatorType("is", ("name", "warp") + WARP_KEYS, _is,
+    EstimatorType("is", ("name", "warp", "diagnostics") + WARP_KEYS, _is,
                   "importance sampling: mean of f/p with a proposal warp"),
-    EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode"), _mis,
+    EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode", "diagnostics"),
+                  _mis,
                   "multiple importance sampling (Veach): balance or power heuristic, "
                   "multi-sample or one-sample"),
     EstimatorType("control_variate", ("name", "g", "coefficient", "warp") + WARP_KEYS,
@@ -825,7 +845,9 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
             T = len(est)
             var = float(np.var(est, ddof=1)) if T >= 2 else float("nan")
             err = g["error"].to_numpy(dtype=np.float64)
-            rmse = float(np.sqrt(np.mean(err * err))) if np.isfinite(err).all() else float("nan")
+            with np.errstate(over="ignore"):
+                rmse = (float(np.sqrt(np.mean(err * err))) if np.isfinite(err).all()
+                        else float("nan"))
             sec = float(g["seconds"].mean())
             eff = 1.0 / (var * sec) if var > 0 and sec > 0 else (
                 float("inf") if var == 0 else float("nan"))

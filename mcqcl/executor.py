@@ -31,7 +31,7 @@ import pandas as pd
 
 from . import api, results_schema
 from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
-from .errors import McqclError, SingularWarning
+from .errors import McqclError, SingularWarning, WeightWarning
 from .registry import SAMPLERS, Design, design_for
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
@@ -137,8 +137,10 @@ def run_cell(cell: Cell, seed: int, dev, progress=None) -> pd.DataFrame:
     """The trials of one cell, as the trials.csv rows (``progress``: as in
     :func:`mcqcl.api.estimate`)."""
     with warnings.catch_warnings():
-        # A study flags such a cell non_finite in slopes.csv (with a note) instead.
+        # A study flags such a cell non_finite in slopes.csv (with a note) instead, and
+        # unreliable weights as unreliable_weights (and in report.md).
         warnings.simplefilter("ignore", SingularWarning)
+        warnings.simplefilter("ignore", WeightWarning)
         df = api.estimate(cell.integrand_spec, cell.sampler, d=cell.d, n=list(cell.ns),
                           trials=cell.trials, randomize=cell.randomize, seed=seed,
                           device=dev, progress=progress, allow_larger_n=cell.allow_larger_n)
@@ -177,7 +179,8 @@ def run_unit(unit: Unit, seed: int, device=None):
     piece = engine.run_blocks(dev, cell.sampler, cell.randomize, f, cell.sampler_d, n,
                               unit.trials, seed, block_first=unit.block_first,
                               log2_blocks=unit.log2_blocks, strata_k=design.k,
-                              design_table=design.table, trial_first=unit.trial_first)
+                              design_table=design.table, trial_first=unit.trial_first,
+                              tail_powers=s.extensible)
     return piece, _environment(dev)
 
 
@@ -196,12 +199,13 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
     results: dict[int, tuple[np.ndarray, float]] = {}
     for pi, p in enumerate(passes):
         ranges = by_pass.get(pi, {})
-        merged, seconds, covered = [], 0.0, 0
+        merged, tails, seconds, covered = [], [], 0.0, 0
         for t0 in sorted(ranges):
             if t0 != covered:
                 raise McqclError(f"cell {cell.cell_id}: pass {p.n} misses trials "
                                  f"{covered}..{t0 - 1}")
             merged.append(engine.merge_slices(ranges[t0], report_powers=s.extensible))
+            tails.append(engine.merge_tails(ranges[t0]))
             seconds += sum(x.seconds for x in ranges[t0])
             covered = t0 + ranges[t0][0].trials
         if covered != cell.trials:
@@ -210,9 +214,11 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
         for n_got in merged[0]:
             if n_got not in results:
                 sums = np.concatenate([m[n_got] for m in merged])
+                top = (None if tails[0] is None else
+                       [w for tl in tails for w in tl[n_got]])
                 results[n_got] = (f.estimates(sums, n_got),
                                   seconds * n_got / p.n / cell.trials,
-                                  f.extras(sums, n_got))
+                                  f.extras(sums, n_got, top))
     # The rows of api.estimate, then run_cell's post-processing.
     used = {req: u.n for req, u in
             api.plan_passes(s, cell.ns, cell.sampler_d, cell.n_max)[0].items()}

@@ -15,7 +15,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from . import genz, quadrature, tables
+from . import genz, quadrature, tables, weights
 from .errors import McqclError
 
 #: Smoothness classes, from the best to the worst for a point set's rate: what an
@@ -399,17 +399,38 @@ class Integrand:
     helpers: str | None = None
     """Generated helper functions ``expr`` calls (an expression's sum/prod), one line,
     compiled as ``MCQ_USER_HELPERS`` before the integrand."""
+    weight_diag: bool = False
+    """Whether the kernel also sums the weight diagnostics of :mod:`mcqcl.weights` (its
+    generated code defines MCQ_WEIGHT_DIAG): :data:`mcqcl.weights.CHANNELS` more channels
+    after the integrand's own, and the largest weights of every trial."""
 
-    def extras(self, sums: np.ndarray, n: int) -> dict:
-        """The diagnostic columns at N = n (empty for most integrands)."""
-        if self.diagnostics is None:
-            return {}
-        return self.diagnostics(np.asarray(sums, dtype=np.float64), n)
+    @property
+    def total_channels(self) -> int:
+        """Channels the kernel writes per trial: the integrand's and the diagnostics'."""
+        return self.channels + (weights.CHANNELS if self.weight_diag else 0)
+
+    def _own(self, sums: np.ndarray) -> np.ndarray:
+        """The integrand's channels of a pass's sums (without the weight diagnostics)."""
+        sums = np.asarray(sums, dtype=np.float64)
+        if not self.weight_diag:
+            return sums
+        return sums[:, 0] if self.channels == 1 else sums[:, :self.channels]
+
+    def extras(self, sums: np.ndarray, n: int, tails=None) -> dict:
+        """The diagnostic columns at N = n (empty for most integrands); ``tails``: the
+        largest weights per trial (:attr:`mcqcl.engine.PassResult.tails` at n)."""
+        out = {}
+        if self.diagnostics is not None:
+            out.update(self.diagnostics(self._own(sums), n))
+        if self.weight_diag:
+            out.update(weights.columns(np.asarray(sums)[:, self.channels:], n, tails))
+        return out
 
     def estimates(self, sums: np.ndarray, n: int) -> np.ndarray:
         """Per-trial estimates at N = n from the pass's sums."""
+        sums = self._own(sums)
         if self.finish is not None:
-            return self.finish(np.asarray(sums, dtype=np.float64), n)
+            return self.finish(sums, n)
         return sums / n
 
     @property

@@ -509,6 +509,37 @@ def _target_of(r) -> tuple[str, float]:
     if kind != "relative" and not math.isfinite(value):
         value = _num(r["target_rmse"])
     return kind, value
+def _weights(study: _Study, summary, slopes) -> list[str]:
+    """One line on the importance weights: which weighting cells have unreliable weights
+    (Pareto k-hat > 0.7 at their largest N), or that none has."""
+    if summary is None or "weight_khat" not in summary.columns:
+        return []
+    last: dict = {}
+    for _, r in summary.iterrows():
+        k = _cell_key(r)
+        if math.isfinite(_num(r.get("weight_khat"))) and (
+                k not in last or _num(r["n"]) > _num(last[k]["n"])):
+            last[k] = r
+    if not last:
+        return []
+    status = {}
+    if slopes is not None and "status" in slopes.columns:
+        status = {_cell_key(r): _text(r.get("status")) for _, r in slopes.iterrows()}
+    bad = [(k, r) for k, r in last.items() if status.get(k) == "unreliable_weights"]
+    head = (f"**Importance weights** ({len(last)} weighting cells; summary.csv "
+            "`weight_ess`, `weight_max_share`, `weight_khat`, medians over trials at the "
+            "largest N): ")
+    if not bad:
+        line = head + "Pareto k-hat <= 0.7 in most trials of every cell."
+    else:
+        cells = "; ".join(
+            f"{_label(r, True)} (k-hat {_g(r.get('weight_khat'))}, ESS "
+            f"{_g(_num(r.get('weight_ess')) * 100)}% of N, largest weight "
+            f"{_g(r.get('weight_max_share'))} of the sum)" for k, r in bad)
+        line = (head + f"**unreliable** (k-hat > 0.7, status `unreliable_weights`) in "
+                f"{cells}: those estimates cannot be trusted whatever their error bars; use "
+                "a proposal with heavier tails or a defensive mixture (docs/estimators.md).")
+    return [line, ""]
 
 
 def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
@@ -624,6 +655,8 @@ def _variance(study: _Study, var, slopes, with_estimator: bool) -> list[str]:
             if fit is not None:
                 if _text(fit.get("status")) == "plateau":
                     notes.append("biased? the error plateaus (slopes.csv)")
+                if _text(fit.get("status")) == "unreliable_weights":
+                    notes.append("unreliable weights (k-hat > 0.7)")
                 if as_flag(fit.get("heavy_tail")):
                     notes.append("heavy-tailed errors")
             if _num(r.get("variance")) == 0.0:
@@ -748,6 +781,7 @@ def build_report(out) -> str:
     lines += _verdict(study, slopes, r["checks"])
     lines += _convergence(out, study, slopes, r["summary"], r["verdicts"],
                           with_estimator, r["estimated"])
+    lines += _weights(study, r["summary"], slopes)
     lines += _accuracy(study, r["accuracy"], r["summary"], with_estimator)
     lines += _variance(study, r["variance"], slopes, with_estimator)
     lines += _quality(out, r["quality_slopes"])

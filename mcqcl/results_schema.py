@@ -48,17 +48,25 @@ COLUMNS: tuple[Column, ...] = (
     Column("acceptance_rate", "float64", math.nan, "rejection warps: accepted / drawn"),
     Column("build_seconds", "float64", math.nan,
            "seconds the cell's program took to build and first-launch (not in seconds)"),
+    Column("weight_ess", "float64", math.nan,
+           "weighting estimators: Kish ESS (sum w)^2 / sum w^2 as a fraction of N"),
+    Column("weight_max_share", "float64", math.nan,
+           "weighting estimators: the largest weight over the sum of the weights"),
+    Column("weight_khat", "float64", math.nan,
+           "weighting estimators: Pareto k-hat of the weights' upper tail (mcqcl.weights)"),
 )
 BY_NAME = {c.name: c for c in COLUMNS}
 
 ESTIMATE_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                     "estimate", "exact", "error", "seconds", "estimator", "exact_kind",
-                    "exact_se", "acceptance_rate", "build_seconds"]
+                    "exact_se", "acceptance_rate", "build_seconds", "weight_ess",
+                    "weight_max_share", "weight_khat"]
 """Column order of :func:`mcqcl.estimate`'s frame."""
 
 TRIALS_CSV_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                       "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
-                      "exact_se", "acceptance_rate", "build_seconds"]
+                      "exact_se", "acceptance_rate", "build_seconds", "weight_ess",
+                    "weight_max_share", "weight_khat"]
 """Column order of ``trials.csv`` and ``cells/*.csv``."""
 
 TIMING_COLUMNS = ("seconds", "build_seconds")

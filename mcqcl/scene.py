@@ -49,6 +49,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from . import weights
 from .errors import McqclError
 from .registry import Integrand, rougher
 
@@ -952,10 +953,14 @@ def scene_integrand(spec, strategy: str, *, name: str | None = None, reference: 
         kind = "estimated"
         note = (f"estimated: {REFERENCE_STRATEGY}, sobol/owen, {cfg['trials']} x "
                 f"{cfg['n']} samples, standard error {se:.3g}")
+    # Every strategy weights its samples (f cos / p): the weight diagnostics are on for
+    # the estimate (not for second moments).
+    diag = moment == 1
     return SceneIntegrand(name or f"scene_{strategy}", f"scene:{strategy}", None, prm, exact,
-                          code=code, dim=lay.dim, exact_kind=kind, exact_se=se,
-                          reference_note=note, scene=scene, strategy=strategy,
-                          smoothness=smoothness(scene, strategy))
+                          code=(weights.DEFINE + code) if diag else code, dim=lay.dim,
+                          exact_kind=kind, exact_se=se, reference_note=note, scene=scene,
+                          strategy=strategy, smoothness=smoothness(scene, strategy),
+                          weight_diag=diag)
 
 
 def smoothness(scene: Scene, strategy: str) -> str:

@@ -29,6 +29,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from .. import weights
+from ..weights import COLUMNS as WEIGHT_COLUMNS
 from .theory import theory_rate
 
 __all__ = [
@@ -72,9 +74,11 @@ PLATEAU_SLOPE = -0.1
 #: ``status`` values of :func:`fit_slopes`; only ``ok``, ``pre_asymptotic`` and
 #: ``heavy_tail`` come with a slope.
 FIT_STATUSES = ("ok", "heavy_tail", "pre_asymptotic", "plateau", "zero_error",
-                "rounding_floor", "non_finite", "nan_error", "insufficient", "below_theory")
+                "rounding_floor", "non_finite", "nan_error", "insufficient", "below_theory",
+                "unreliable_weights")
 """``below_theory`` (set by :func:`flag_below_theory` once the theory rate is known, also
-with a slope): a straight-line fit whose whole interval is slower than theory."""
+with a slope): a straight-line fit whose whole interval is slower than theory.
+``unreliable_weights``: most trials' Pareto k-hat above 0.7 (over any other status)."""
 
 _SUMMARY_COLUMNS = [
     "n", "trials", "exact", "mean", "bias", "std", "rmse", "rmse_se",
@@ -82,6 +86,8 @@ _SUMMARY_COLUMNS = [
     # robust statistics and the heavy-tail test (added; earlier columns unchanged)
     "abs_error_q25", "abs_error_q75", "abs_error_q90", "abs_error_max",
     "error_kurtosis", "tail_z", "heavy_tail",
+    # importance-weight diagnostics (medians over the trials; NaN if unweighted)
+    *WEIGHT_COLUMNS,
 ]
 _SLOPE_COLUMNS = [
     "slope", "intercept", "ci_low", "ci_high", "r2", "n_lo", "n_hi",
@@ -254,7 +260,8 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
     out = size.reset_index()[by]
 
     mean, var = _group_moments(est, codes, counts)
-    sq = err * err
+    with np.errstate(over="ignore"):   # an infinite square is the right answer
+        sq = err * err
     mse, var_sq = _group_moments(sq, codes, counts)
     # exact: first non-NaN value of the group
     exact = (
@@ -305,6 +312,10 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
     flag = pd.array(tail_z > _tail_z_threshold(), dtype="boolean")
     flag[~testable] = pd.NA
     out["heavy_tail"] = flag
+    for col in WEIGHT_COLUMNS:
+        vals = df[col].to_numpy(dtype=float) if col in df else np.full(len(df), np.nan)
+        out[col] = (pd.Series(vals, index=df.index).groupby(codes).median()
+                    .reindex(range(counts.size)).to_numpy(dtype=float))
     return out[out_cols]
 
 
@@ -506,6 +517,7 @@ def fit_slopes(
             elif nan_n:
                 row["status"] = "nan_error"
             notes.append(f"fewer than {MIN_FIT_POINTS} usable N: no slope")
+            _weights_status(row, sub, notes)
             row["note"] = "; ".join(notes)
             rows.append(row)
             continue
@@ -651,6 +663,7 @@ def fit_slopes(
             row["status"] = "ok"
         if shape_sig is None and row["method"] == "ols":
             notes.append("window shape not tested (fewer than 4 points, one trial)")
+        _weights_status(row, sub, notes)
         row["note"] = "; ".join(notes)
         rows.append(row)
 
@@ -659,6 +672,22 @@ def fit_slopes(
     out = pd.DataFrame(rows, columns=out_cols)
     out["heavy_tail"] = out["heavy_tail"].astype("boolean")
     return out
+
+
+def _weights_status(row: dict, sub: pd.DataFrame, notes: list[str]) -> None:
+    """Status ``unreliable_weights`` (over any other; the slope, if any, is kept) when
+    most trials at the window's largest N have a Pareto k-hat above 0.7."""
+    if "weight_khat" not in sub:
+        return
+    top = sub[sub["n"] == sub["n"].max()]
+    k = top["weight_khat"].to_numpy(dtype=float)
+    if not weights.unreliable(k):
+        return
+    notes.append(f"unreliable importance weights (was {row['status']}): Pareto k-hat "
+                 f"{float(np.nanmedian(k)):.2f} > {weights.KHAT_UNRELIABLE} in "
+                 f"{int(np.sum(k > weights.KHAT_UNRELIABLE))} of {k.size} trials at "
+                 f"N = {int(top['n'].iloc[0])}; {weights.ADVICE}")
+    row["status"] = "unreliable_weights"
 
 
 # ----------------------------------------------------------------------------

@@ -1,0 +1,144 @@
+"""Importance-weight diagnostics: Kish's effective sample size, the largest weight's
+share, and the Pareto k-hat of the upper weight tail.
+
+The weights of a weighting estimator are the magnitudes of its samples, w = |f / p| (for
+MIS the whole sample of a point): the ratio of the zero-variance proposal |f| / int |f|
+to the proposal actually used, up to a constant that none of the diagnostics depends on.
+The device sums them (``kernels/estimate.cl``: sum w, sum w^2, a scaled sum of squares,
+max w) and returns the largest weights of every trial (:func:`mcqcl.engine.run_blocks`);
+this module turns those into per-trial columns of ``trials.csv``. NumPy only: it sits
+below the registry and the engine.
+
+k-hat is the shape of a generalized Pareto distribution fitted to the M largest weights
+over the (M + 1)-th (M = ceil(min(N / 5, 3 sqrt N))) by the empirical-Bayes estimate of
+Zhang & Stephens (2009), with the weakly informative prior on k of Vehtari et al. that
+PSIS uses. k-hat > 0.7: the weights' distribution has so heavy a tail that the estimate
+is not reliable at any practical N (the variance is infinite for k >= 1/2 and the mean
+itself for k >= 1); 0.5 < k-hat <= 0.7: convergence is slow.
+
+References
+----------
+Kish, L. (1965). Survey Sampling. Wiley.
+Zhang, J. and Stephens, M. A. (2009). A new and efficient estimation method for the
+generalized Pareto distribution. Technometrics 51(3), 316-325.
+Vehtari, A., Simpson, D., Gelman, A., Yao, Y. and Gabry, J. (2024). Pareto smoothed
+importance sampling. Journal of Machine Learning Research 25(72), 1-58.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+COLUMNS = ("weight_ess", "weight_max_share", "weight_khat")
+"""The trials.csv columns, NaN for estimators that do not weight their samples."""
+
+KHAT_UNRELIABLE = 0.7
+"""k-hat above this: the estimate cannot be trusted (Vehtari et al.)."""
+KHAT_SLOW = 0.5
+"""k-hat above this (up to :data:`KHAT_UNRELIABLE`): slow, pre-asymptotic convergence."""
+MIN_TAIL = 5
+"""Fewest tail weights for a fit (ArviZ's bound): below it k-hat is NaN."""
+
+DEFINE = ("/* weight diagnostics: sum w, sum w^2, max w and the largest weights "
+          "(estimate.cl, mcqcl/weights.py) */\n#define MCQ_WEIGHT_DIAG 1\n")
+"""What a generated integrand's code starts with to turn the diagnostics on."""
+CHANNELS = 4
+"""Diagnostic channels after an integrand's own: sum w, sum w^2, sum (w 2^-600)^2, max w."""
+SQUARE_SCALE = 2.0 ** -600
+"""The device's second sum of squares sums (w SQUARE_SCALE)^2 (see estimate.cl)."""
+MAX_SUB_BLOCKS = 1 << 18
+"""Sub-block maxima a pass keeps per trial: sub-blocks of 2^4 .. 2^12 samples."""
+MIN_LOG2_SUB = 4
+"""The smallest sub-block: 16 samples (each lane stores its maximum every 16 samples;
+every 4 samples cost the kernel ~2x, every 16 ~1.15x, measured at N = 2^20)."""
+
+
+def tail_count(n: int) -> int:
+    """The largest weights a k-hat at N = n needs: the tail (ceil(min(n/5, 3 sqrt n)))
+    and the cutoff below it."""
+    return int(math.ceil(min(0.2 * n, 3.0 * math.sqrt(n)))) + 1
+
+
+def log2_sub_block(n_total: int) -> int:
+    """log2 of the sub-block a pass of n_total points records maxima for: 16 samples,
+    or more where that keeps at most :data:`MAX_SUB_BLOCKS` per trial (4096 at most,
+    the summation block). The re-evaluated samples, about 1.7 x 3 sqrt(N) sub-blocks
+    over the N ladder, are then ~8% of N = 2^20 and grow as sqrt(N) beyond it."""
+    need = max(0, (int(n_total) - 1).bit_length() - MAX_SUB_BLOCKS.bit_length() + 1)
+    return int(min(12, max(MIN_LOG2_SUB, need)))
+
+
+def gpd_fit(x: np.ndarray) -> tuple[float, float]:
+    """Shape k and scale sigma of a generalized Pareto distribution (location 0) fitted to
+    the exceedances ``x`` > 0 by Zhang & Stephens' empirical-Bayes estimate, with PSIS's
+    prior on k (k = (n k + 5) / (n + 10)).
+
+    k > 0 is a heavy (Pareto) tail of index 1/k; k < 0 a bounded one."""
+    x = np.sort(np.asarray(x, dtype=np.float64))
+    n = x.size
+    m = 30 + int(math.sqrt(n))
+    # The profile over theta = -k / sigma on the grid of Zhang & Stephens.
+    theta = (1.0 - np.sqrt(m / (np.arange(1, m + 1) - 0.5))) / (3.0 * x[int(n / 4 + 0.5) - 1])
+    theta += 1.0 / x[-1]
+    k = np.log1p(-theta[:, None] * x).mean(axis=1)
+    log_lik = n * (np.log(-theta / k) - k - 1.0)
+    post = 1.0 / np.exp(log_lik - log_lik[:, None]).sum(axis=1)
+    keep = post >= 10 * np.finfo(float).eps
+    theta, post = theta[keep], post[keep] / post[keep].sum()
+    theta_hat = np.sum(theta * post)
+    k_hat = float(np.log1p(-theta_hat * x).mean())
+    sigma = float(-k_hat / theta_hat) if theta_hat != 0 else float("nan")
+    return (n * k_hat + 10 * 0.5) / (n + 10), sigma
+
+
+def pareto_khat(top: np.ndarray, n: int) -> float:
+    """k-hat of the weights of N = n samples from their largest ``tail_count(n)``
+    (``top``, any order): the fit to the excesses over the cutoff (the smallest of them)
+    of the weights above it, as PSIS does. NaN when fewer than :data:`MIN_TAIL` weights
+    exceed the cutoff (small N, or weights that are nearly all equal)."""
+    w = np.sort(np.asarray(top, dtype=np.float64))[::-1][:tail_count(n)]
+    if w.size < 2 or not np.isfinite(w).all() or not w[0] > 0:
+        return float("nan")
+    w = w / w[0]                         # scale-free; as ArviZ, exponentials of log w - max
+    cutoff = max(w[-1], np.finfo(float).tiny)
+    excess = w[w > cutoff] - cutoff
+    if excess.size < MIN_TAIL:
+        return float("nan")
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return gpd_fit(excess)[0]
+
+
+def kish_ess(s1: np.ndarray, s2: np.ndarray, s2_scaled: np.ndarray) -> np.ndarray:
+    """(sum w)^2 / sum w^2 from the device's sums; where sum w^2 overflowed, from the
+    scaled sum of squares. NaN where every weight is 0."""
+    s1, s2, s2s = (np.asarray(a, dtype=np.float64) for a in (s1, s2, s2_scaled))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        plain = (s1 / np.sqrt(s2)) ** 2
+        scaled = (s1 * SQUARE_SCALE / np.sqrt(s2s)) ** 2
+    return np.where(np.isfinite(s2), np.where(s2 > 0, plain, np.nan), scaled)
+
+
+def columns(diag: np.ndarray, n: int, tails: list[np.ndarray] | None) -> dict:
+    """The per-trial columns at N = n from the diagnostic channels ``diag`` (trials, 4):
+    sum w, sum w^2, sum (w 2^-600)^2, max w; ``tails`` the largest weights per trial."""
+    diag = np.asarray(diag, dtype=np.float64)
+    s1, s2, s2s, wmax = (diag[:, i] for i in range(4))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ess = kish_ess(s1, s2, s2s) / float(n)
+        share = np.where(s1 > 0, wmax / s1, np.nan)
+    khat = np.full(len(s1), np.nan)
+    if tails is not None:
+        khat = np.array([pareto_khat(t, n) for t in tails], dtype=np.float64)
+    return {"weight_ess": ess, "weight_max_share": share, "weight_khat": khat}
+
+
+def unreliable(khat) -> bool:
+    """Whether most trials' k-hat exceed :data:`KHAT_UNRELIABLE` (NaN counts as not)."""
+    k = np.asarray(khat, dtype=np.float64)
+    return k.size > 0 and int(np.sum(k > KHAT_UNRELIABLE)) * 2 > k.size
+
+
+ADVICE = ("use a proposal with heavier tails than the integrand (a wider normal, or a "
+          "Cauchy by change_of_variables), or a defensive mixture: mis with "
+          "mode: one_sample and a uniform or wider second strategy")
