@@ -48,10 +48,9 @@ CHANNELS = 4
 SQUARE_SCALE = 2.0 ** -600
 """The device's second sum of squares sums (w SQUARE_SCALE)^2 (see estimate.cl)."""
 MAX_SUB_BLOCKS = 1 << 18
-"""Sub-block maxima a pass keeps per trial: sub-blocks of 2^4 .. 2^12 samples."""
-MIN_LOG2_SUB = 4
-"""The smallest sub-block: 16 samples (each lane stores its maximum every 16 samples;
-every 4 samples cost the kernel ~2x, every 16 ~1.15x, measured at N = 2^20)."""
+"""Sub-block maxima a pass keeps per trial: sub-blocks of 2^2 .. 2^12 samples."""
+SMALL_PASS = 1 << 16
+"""Passes up to this N use sub-blocks of 4 samples, larger ones of 16 (or more)."""
 
 
 def tail_count(n: int) -> int:
@@ -61,12 +60,18 @@ def tail_count(n: int) -> int:
 
 
 def log2_sub_block(n_total: int) -> int:
-    """log2 of the sub-block a pass of n_total points records maxima for: 16 samples,
-    or more where that keeps at most :data:`MAX_SUB_BLOCKS` per trial (4096 at most,
-    the summation block). The re-evaluated samples, about 1.7 x 3 sqrt(N) sub-blocks
-    over the N ladder, are then ~8% of N = 2^20 and grow as sqrt(N) beyond it."""
+    """log2 of the sub-block a pass of n_total points records maxima for.
+
+    The host re-evaluates about 1.7 x 3 sqrt(N) sub-blocks per trial over the N ladder, a
+    fraction ~5 S / sqrt(N) of the samples, while the lanes store a maximum every S
+    samples, which costs the pass itself (measured at N = 2^20: every 4 samples ~2x,
+    every 16 ~1.15x). So S = 4 up to :data:`SMALL_PASS` (at most ~16% re-evaluated at
+    N = 2^14, where the pass is short), 16 beyond (~8% at 2^20), and more where that
+    keeps at most :data:`MAX_SUB_BLOCKS` per trial (4096 at most, the summation block)."""
+    if n_total <= SMALL_PASS:
+        return 2
     need = max(0, (int(n_total) - 1).bit_length() - MAX_SUB_BLOCKS.bit_length() + 1)
-    return int(min(12, max(MIN_LOG2_SUB, need)))
+    return int(min(12, max(4, need)))
 
 
 def gpd_fit(x: np.ndarray) -> tuple[float, float]:

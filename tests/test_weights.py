@@ -122,6 +122,20 @@ def test_device_diagnostics_equal_numpy_on_the_same_weights(dev, sampler, random
             np.testing.assert_allclose(tails[n][t], top, rtol=1e-15, atol=0)
 
 
+def test_tails_are_exact_with_larger_sub_blocks(dev):
+    """A pass beyond 2^16 records maxima per 16 samples: the tails stay exact."""
+    k, n = 0.4, 1 << 18
+    assert weights.log2_sub_block(n) == 4
+    f = resolve_integrand(dict(pareto(k), estimator=IS_UNIFORM), 1)
+    tails = engine.run_pass(dev, "sobol", "owen", f, 1, n, 2, SEED).tails
+    for t in range(2):
+        u = mcqcl.points("sobol", n, 1, randomize="owen", seed=SEED, trial=t)[:, 0]
+        w = (1.0 - u) ** (-k)
+        for m in (n, n // 2, 1 << 12, 1 << 5):
+            top = np.sort(w[:m])[::-1][:weights.tail_count(m)]
+            np.testing.assert_allclose(tails[m][t], top, rtol=1e-15, atol=0)
+
+
 def test_ess_survives_squares_that_overflow(dev):
     """Weights of 1e200 (squares beyond double): the ESS from the scaled sum of squares
     equals the scale-free NumPy value of the unscaled weights."""
