@@ -80,21 +80,39 @@ def gpd_fit(x: np.ndarray) -> tuple[float, float]:
     prior on k (k = (n k + 5) / (n + 10)).
 
     k > 0 is a heavy (Pareto) tail of index 1/k; k < 0 a bounded one."""
-    x = np.sort(np.asarray(x, dtype=np.float64))
-    n = x.size
+    k, sigma = gpd_fit_rows(np.asarray(x, dtype=np.float64)[None, :])
+    return float(k[0]), float(sigma[0])
+
+
+def gpd_fit_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gpd_fit` of every row of ``x`` (rows of the same length), at once."""
+    x = np.sort(np.asarray(x, dtype=np.float64), axis=1)
+    n = x.shape[1]
     m = 30 + int(math.sqrt(n))
     # The profile over theta = -k / sigma on the grid of Zhang & Stephens.
-    theta = (1.0 - np.sqrt(m / (np.arange(1, m + 1) - 0.5))) / (3.0 * x[int(n / 4 + 0.5) - 1])
-    theta += 1.0 / x[-1]
-    k = np.log1p(-theta[:, None] * x).mean(axis=1)
+    grid = 1.0 - np.sqrt(m / (np.arange(1, m + 1) - 0.5))
+    theta = grid / (3.0 * x[:, int(n / 4 + 0.5) - 1:int(n / 4 + 0.5)]) + 1.0 / x[:, -1:]
+    k = np.log1p(-theta[:, :, None] * x[:, None, :]).mean(axis=2)
     log_lik = n * (np.log(-theta / k) - k - 1.0)
-    post = 1.0 / np.exp(log_lik - log_lik[:, None]).sum(axis=1)
-    keep = post >= 10 * np.finfo(float).eps
-    theta, post = theta[keep], post[keep] / post[keep].sum()
-    theta_hat = np.sum(theta * post)
-    k_hat = float(np.log1p(-theta_hat * x).mean())
-    sigma = float(-k_hat / theta_hat) if theta_hat != 0 else float("nan")
+    post = 1.0 / np.exp(log_lik[:, None, :] - log_lik[:, :, None]).sum(axis=2)
+    post = np.where(post >= 10 * np.finfo(float).eps, post, 0.0)
+    post /= post.sum(axis=1, keepdims=True)
+    theta_hat = np.sum(theta * post, axis=1)
+    k_hat = np.log1p(-theta_hat[:, None] * x).mean(axis=1)
+    sigma = np.where(theta_hat != 0, -k_hat / np.where(theta_hat != 0, theta_hat, 1.0),
+                     np.nan)
     return (n * k_hat + 10 * 0.5) / (n + 10), sigma
+
+
+def _excess(top: np.ndarray, n: int) -> np.ndarray | None:
+    """The excesses over the cutoff of the largest weights (scale-free), or None."""
+    w = np.sort(np.asarray(top, dtype=np.float64))[::-1][:tail_count(n)]
+    if w.size < 2 or not np.isfinite(w).all() or not w[0] > 0:
+        return None
+    w = w / w[0]                         # scale-free; as ArviZ, exponentials of log w - max
+    cutoff = max(w[-1], np.finfo(float).tiny)
+    excess = w[w > cutoff] - cutoff
+    return excess if excess.size >= MIN_TAIL else None
 
 
 def pareto_khat(top: np.ndarray, n: int) -> float:
@@ -102,16 +120,22 @@ def pareto_khat(top: np.ndarray, n: int) -> float:
     (``top``, any order): the fit to the excesses over the cutoff (the smallest of them)
     of the weights above it, as PSIS does. NaN when fewer than :data:`MIN_TAIL` weights
     exceed the cutoff (small N, or weights that are nearly all equal)."""
-    w = np.sort(np.asarray(top, dtype=np.float64))[::-1][:tail_count(n)]
-    if w.size < 2 or not np.isfinite(w).all() or not w[0] > 0:
-        return float("nan")
-    w = w / w[0]                         # scale-free; as ArviZ, exponentials of log w - max
-    cutoff = max(w[-1], np.finfo(float).tiny)
-    excess = w[w > cutoff] - cutoff
-    if excess.size < MIN_TAIL:
-        return float("nan")
+    return float(pareto_khats([top], n)[0])
+
+
+def pareto_khats(tops: list[np.ndarray], n: int) -> np.ndarray:
+    """:func:`pareto_khat` of every trial's largest weights, trials of the same tail
+    length fitted together."""
+    out = np.full(len(tops), np.nan)
+    excess = [_excess(t, n) for t in tops]
+    by_len: dict[int, list[int]] = {}
+    for i, e in enumerate(excess):
+        if e is not None:
+            by_len.setdefault(e.size, []).append(i)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        return gpd_fit(excess)[0]
+        for idx in by_len.values():
+            out[idx] = gpd_fit_rows(np.stack([excess[i] for i in idx]))[0]
+    return out
 
 
 def kish_ess(s1: np.ndarray, s2: np.ndarray, s2_scaled: np.ndarray) -> np.ndarray:
@@ -134,7 +158,7 @@ def columns(diag: np.ndarray, n: int, tails: list[np.ndarray] | None) -> dict:
         share = np.where(s1 > 0, wmax / s1, np.nan)
     khat = np.full(len(s1), np.nan)
     if tails is not None:
-        khat = np.array([pareto_khat(t, n) for t in tails], dtype=np.float64)
+        khat = pareto_khats(tails, n)
     return {"weight_ess": ess, "weight_max_share": share, "weight_khat": khat}
 
 
