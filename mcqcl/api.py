@@ -273,7 +273,8 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         n_pass = design.n
         res = engine.run_pass(dev, sampler, randomize, f, D, n_pass, trials, seed,
                               strata_k=design.k, design_table=design.table,
-                              report_powers=s.extensible, progress=progress, **geometry)
+                              report_powers=s.extensible, progress=progress,
+                              tail_ns=wanted, **geometry)
         mine = sorted(n for n in res.sums if n in wanted and n not in results)
         per_trial = res.seconds / trials
         timed = {n_pass: per_trial}

@@ -249,7 +249,7 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
                trial_first: int = 0, lanes: int = DEFAULT_LANES,
                max_blocks_per_launch: int = 1 << 14,
                local_size: int | None = 1, progress=None,
-               tail_powers: bool = True) -> BlockSlice:
+               tail_powers: bool = True, tail_ns=None) -> BlockSlice:
     """The block-tree node over blocks [block_first, block_first + 2^log2_blocks) of a
     pass of ``n_total`` points, for trials [trial_first, trial_first + trials).
 
@@ -258,7 +258,8 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     never on the launch geometry. ``progress``, when given, is called after each launch
     with the samples (points x trials) it evaluated, for a progress bar within a pass.
     An integrand with weight diagnostics also gets the slice's largest weights at
-    n_total and (``tail_powers``) every power of two below.
+    n_total and (``tail_powers``) every power of two below, or at the N in ``tail_ns``
+    only (those a caller will report: each N costs its own selection of sub-blocks).
     """
     require_fp64(dev)
     if n_total < 1:
@@ -377,7 +378,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     if diag:
         tails = _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k,
                               table, params, log2_sub, block_first * subs_per_block,
-                              submax_host, tail_powers)
+                              submax_host, _tail_ns(n_total, tail_powers, tail_ns))
     # launch roots (zero past the pass) up to the slice root
     upper = tree_levels(roots, max_rows_of(trials * K, K, integrand))
     edge = None
@@ -387,8 +388,17 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                       prefix_host, seconds, K, tails)
 
 
+def _tail_ns(n_total: int, powers: bool, wanted) -> list[int]:
+    """The N of a pass that get the largest weights: n_total and the powers of two below
+    it (``powers``), those in ``wanted`` if given."""
+    ns = {n_total} | ({1 << p for p in range(64) if (1 << p) < n_total} if powers else set())
+    if wanted is not None:
+        ns &= {int(n) for n in wanted}
+    return sorted(ns)
+
+
 def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, table,
-                  params, log2_sub, sub_first, submax, powers: bool) -> dict:
+                  params, log2_sub, sub_first, submax, ns: list[int]) -> dict:
     """N -> per trial the largest weights of a slice's samples below N (descending).
 
     The largest M weights of a set lie in the M sub-blocks of the largest maxima: each
@@ -399,8 +409,6 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
     sub-block whose maximum is 0 holds zeros and is not evaluated."""
     S = 1 << log2_sub
     trials, n_sub = submax.shape
-    ns = sorted({n_total} | ({1 << p for p in range(64) if (1 << p) < n_total}
-                             if powers else set()))
     ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
     chosen = np.zeros((trials, n_sub), dtype=bool)
     for n in ns:
@@ -546,20 +554,20 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
              trial_first: int = 0,
              lanes: int = DEFAULT_LANES, max_blocks_per_launch: int = 1 << 14,
              local_size: int | None = 1, report_powers: bool = True,
-             progress=None) -> PassResult:
+             progress=None, tail_ns=None) -> PassResult:
     """Sum f over points [0, n_total) for ``trials`` trials in fused launches.
 
     Returns the sums at n_total and, when ``report_powers``, at every power of two
     below it that the block tree or block 0's prefix record can give exactly.
     ``local_size`` None leaves the work-group size to the driver, except on CPU devices
     (one work-item per group, see below); the results do not depend on it.
-    ``progress``: as in :func:`run_blocks`.
+    ``progress``, ``tail_ns``: as in :func:`run_blocks`.
     """
     whole = run_blocks(dev, sampler, randomize, integrand, d, n_total, trials, seed,
                        strata_k=strata_k, design_table=design_table,
                        trial_first=trial_first, lanes=lanes,
                        max_blocks_per_launch=max_blocks_per_launch, local_size=local_size,
-                       progress=progress, tail_powers=report_powers)
+                       progress=progress, tail_powers=report_powers, tail_ns=tail_ns)
     return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total,
                       merge_tails([whole]))
 

@@ -180,8 +180,15 @@ def run_unit(unit: Unit, seed: int, device=None):
                               unit.trials, seed, block_first=unit.block_first,
                               log2_blocks=unit.log2_blocks, strata_k=design.k,
                               design_table=design.table, trial_first=unit.trial_first,
-                              tail_powers=s.extensible)
+                              tail_powers=s.extensible, tail_ns=_reported(cell))
     return piece, _environment(dev)
+
+
+def _reported(cell: Cell) -> set[int]:
+    """The N a cell reports (its designs' sizes)."""
+    from .api import plan_passes
+
+    return {u.n for u in plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d)[0].values()}
 
 
 def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:

@@ -103,6 +103,11 @@ def test_device_diagnostics_equal_numpy_on_the_same_weights(dev, sampler, random
     ns = [1 << p for p in range(2, 17)]   # 2^16: the sub-blocks' groups prefilter too
     df = mcqcl.estimate(pareto(k), sampler, d=1, n=ns, trials=T, randomize=randomize,
                         seed=SEED, estimator=IS_UNIFORM, device=dev)
+    one = mcqcl.estimate(pareto(k), sampler, d=1, n=[1 << 10, ns[-1]], trials=T,
+                         randomize=randomize, seed=SEED, estimator=IS_UNIFORM, device=dev)
+    for col in weights.COLUMNS:   # the tails of just the N asked for: the same columns
+        np.testing.assert_array_equal(one[col].to_numpy(),
+                                      df[df.n.isin([1 << 10, ns[-1]])][col].to_numpy())
     f = resolve_integrand(dict(pareto(k), estimator=IS_UNIFORM), 1)
     tails = engine.run_pass(dev, sampler, randomize, f, 1, ns[-1], T, SEED).tails
     for t in range(T):
