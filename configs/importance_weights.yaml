@@ -37,4 +37,4 @@ expect:
   - {sampler: halton, randomize: none, estimator: "is:normal (light tails)", status: unreliable_weights}
   - {estimator: "is:normal std 2 (heavier tails)", status: [ok, pre_asymptotic, zero_error, rounding_floor]}
   - {estimator: "is:cauchy", status: [ok, pre_asymptotic]}
-  - {estimator: "defensive mixture", status: [ok, pre_asymptotic]}
+  - {estimator: "defensive mixture", status: [ok, pre_asymptotic, below_theory]}   # one-sample MIS: a jump in u

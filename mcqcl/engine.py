@@ -281,14 +281,14 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
     return _sum_blocks(dev, prg, lanes, sampler, integrand, d, n_total, trials, seed,
                        block_first, q, strata_k, design_table, trial_first,
-                       max_blocks_per_launch, local_size, progress, tail_powers)
+                       max_blocks_per_launch, local_size, progress, tail_powers, tail_ns)
 
 
 def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand, d: int,
                 n_total: int, trials: int, seed: int, block_first: int, q: int,
                 strata_k: int, design_table, trial_first: int, max_blocks_per_launch: int,
                 local_size: int | None, progress=None,
-                tail_powers: bool = True) -> BlockSlice:
+                tail_powers: bool = True, tail_ns=None) -> BlockSlice:
     nb_total = pass_blocks(n_total)
     size = 1 << q
     K = integrand.total_channels

@@ -14,7 +14,7 @@ import pytest
 
 import mcqcl
 from mcqcl import analysis, engine, weights
-from mcqcl.registry import resolve_integrand
+from mcqcl.integrands import resolve_integrand
 
 SEED = 23
 GAUSS = {"expr": "exp(-0.25*x[0]*x[0])", "exact": 2 * math.sqrt(math.pi),
