@@ -466,212 +466,219 @@ def fit_slopes(
                    r2=np.nan, n_lo=np.nan, n_hi=np.nan, n_points=0,
                    method="insufficient", note="", status="insufficient",
                    heavy_tail=pd.NA, slope_median=np.nan)
-        notes: list[str] = []
-        if sub is None or len(sub) == 0:
-            row["note"] = "no N in window"
-            rows.append(row)
-            continue
-        nn = sub["n"].to_numpy()
-        err = sub["error"].to_numpy(dtype=float)
-        order = np.argsort(nn, kind="stable")
-        nn, err = nn[order], err[order]
-        uniq, start, cnt = np.unique(nn, return_index=True, return_counts=True)
-        err_list = [err[s:s + c] for s, c in zip(start, cnt)]
-        with np.errstate(over="ignore", invalid="ignore"):
-            sq_list = [e * e for e in err_list]
-            mse = np.array([q.mean() for q in sq_list])
-        nan_n = [int(u) for u, m in zip(uniq, mse) if np.isnan(m)]
-        inf_n = [int(u) for u, m in zip(uniq, mse) if np.isinf(m)]
-        zero_n = [int(u) for u, m in zip(uniq, mse) if m == 0]
-        # Errors at the level of double rounding measure arithmetic, not convergence
-        # (spectral rules and exact designs reach them): a fit through them would lie.
-        exact_abs = float(np.nanmax(np.abs(sub["exact"].to_numpy(dtype=float)))) \
-            if "exact" in sub and np.isfinite(sub["exact"].to_numpy(dtype=float)).any() else 0.0
-        floor = ROUNDING_FLOOR * exact_abs
-        floor_n = [int(u) for u, m in zip(uniq, mse)
-                   if 0 < m < np.inf and np.sqrt(m) <= floor]
-        use = np.isfinite(mse) & (mse > 0) & (np.sqrt(mse) > floor)
-        if zero_n:
-            notes.append(f"dropped N with zero RMSE: {zero_n}")
-        if floor_n:
-            notes.append(f"dropped N at the rounding floor (RMSE <= {ROUNDING_FLOOR:.0e} |I|): "
-                         f"{floor_n}")
-        if inf_n:
-            notes.append(f"dropped N with infinite error (a singular point sampled?): {inf_n}")
-        if nan_n:
-            notes.append(f"dropped N with NaN error (exact unknown?): {nan_n}")
-        k_use = int(use.sum())
-        row["n_points"] = k_use
-        if k_use < MIN_FIT_POINTS:
-            n_win = uniq.size
-            if len(zero_n) == n_win:
-                row["status"] = "zero_error"
-                notes.append("the error is exactly zero at every N: the estimate is exact, "
-                             "there is no rate to fit")
-            elif len(zero_n) + len(floor_n) == n_win:
-                row["status"] = "rounding_floor"
-                notes.append("the error is at the rounding floor at every N: exact to "
-                             "rounding, there is no rate to fit")
-            elif inf_n:
-                row["status"] = "non_finite"
-            elif nan_n:
-                row["status"] = "nan_error"
-            notes.append(f"fewer than {MIN_FIT_POINTS} usable N: no slope")
-            _weights_status(row, sub, notes)
-            row["note"] = "; ".join(notes)
-            rows.append(row)
-            continue
-        n_used = uniq[use]
-        x = np.log(n_used.astype(float))
-        y = 0.5 * np.log(mse[use])
-        cnt_use = cnt[use]
-        sq_use = [q for q, u in zip(sq_list, use) if u]
-        err_use = [e for e, u in zip(err_list, use) if u]
-        slope, intercept, r2 = _ols(x, y)
-        row.update(slope=slope, intercept=intercept, r2=r2,
-                   n_lo=n_used.min(), n_hi=n_used.max())
-
-        # the robust rate: median |error|
-        med = np.array([np.median(np.abs(e)) for e in err_use])
-        pos = med > 0
-        if int(pos.sum()) >= MIN_FIT_POINTS:
-            row["slope_median"] = _ols(x[pos], np.log(med[pos]))[0]
-        if not pos.all():
-            notes.append(f"slope_median: dropped N with zero median |error|: "
-                         f"{[int(u) for u in n_used[~pos]]}")
-
-        # heavy tails: kurtosis of the errors at each usable N
-        codes = np.repeat(np.arange(k_use), cnt_use)
-        z = _kurtosis_z(_group_kurtosis(np.concatenate(err_use), codes, cnt_use), cnt_use)
-        testable = (cnt_use >= HEAVY_TAIL_MIN_TRIALS) & np.isfinite(z)
-        heavy = False
-        if testable.any():
-            thr = _tail_z_threshold(int(testable.sum()))
-            flagged = testable & (np.nan_to_num(z, nan=-np.inf) > thr)
-            heavy = bool(flagged.any())
-            row["heavy_tail"] = heavy
-            if heavy:
-                notes.append(
-                    f"heavy-tailed errors at N = {[int(u) for u in n_used[flagged]]} "
-                    f"(kurtosis z > {thr:.2f}): the RMSE follows a few trials; "
-                    f"slope_median = {row['slope_median']:.3f}")
-
-        # the two halves of the window, for curvature and plateaus
-        h = (k_use + 1) // 2
-        lo_half, hi_half = slice(0, h), slice(k_use - h, k_use)
-
-        def half_slopes(yy):
-            out = []
-            for part in (lo_half, hi_half):
-                xc = x[part] - x[part].mean()
-                yc = yy[..., part] - yy[..., part].mean(axis=-1, keepdims=True)
-                out.append(yc @ xc / float(xc @ xc))
-            return out
-
-        # the curve whose shape is judged: log RMSE, or log median |error| under heavy
-        # tails (where the RMSE follows a few trials)
-        robust_shape = heavy and bool(pos.all())
-        curve = np.log(med) if robust_shape else y
-        curve_slope = row["slope_median"] if robust_shape else slope
-        s_lo, s_hi = (float(v) for v in half_slopes(curve))
-        change = s_hi - s_lo
-        shape_sig: bool | None = None          # None: not testable
-
-        if cnt_use.max() == 1:
-            # deterministic cell: log|error| (== log RMSE for one trial)
-            row["method"] = "ols"
-            lr = stats.linregress(x, y)
-            t = stats.t.ppf(q_hi, k_use - 2)
-            row["ci_low"] = slope - t * lr.stderr
-            row["ci_high"] = slope + t * lr.stderr
-            if k_use >= 4:
-                xc = x - x.mean()
-                design = np.column_stack([np.ones_like(xc), xc, xc * xc])
-                coef, *_ = np.linalg.lstsq(design, y, rcond=None)
-                res = y - design @ coef
-                dof = k_use - 3
-                s2 = float(res @ res) / dof
-                cov = s2 * np.linalg.inv(design.T @ design)
-                se_c = math.sqrt(max(cov[2, 2], 0.0))
-                if se_c > 0:
-                    p = 2.0 * stats.t.sf(abs(coef[2]) / se_c, dof)
-                    shape_sig = bool(p < 1.0 - SHAPE_LEVEL)
-                else:
-                    shape_sig = bool(abs(coef[2]) > 1e-9)   # exact data: any curvature
-        else:
-            row["method"] = "bootstrap"
-            if cnt_use.min() == 1:
-                notes.append("some N have a single trial (no resampling variability)")
-            rng = _cell_seed(seed, key)
-            yb = np.empty((n_boot, k_use))
-            mb = np.empty((n_boot, k_use)) if heavy else None
-            for j, q in enumerate(sq_use):
-                t_j = q.size
-                if t_j == 1:
-                    yb[:, j] = q[0]
-                    if heavy:
-                        mb[:, j] = med[j]
-                else:
-                    idx = rng.integers(0, t_j, size=(n_boot, t_j))
-                    yb[:, j] = q[idx].mean(axis=1)
-                    if heavy:
-                        mb[:, j] = np.median(np.abs(err_use[j])[idx], axis=1)
-            with np.errstate(divide="ignore"):
-                yb = 0.5 * np.log(yb)
-            ok = np.all(np.isfinite(yb), axis=1)
-            n_ok = int(ok.sum())
-            if n_ok < n_boot:
-                notes.append(f"{n_boot - n_ok} bootstrap replicates with zero RMSE dropped")
-            if n_ok >= 2:
-                xc = x - x.mean()
-                sb = (yb[ok] - yb[ok].mean(axis=1, keepdims=True)) @ xc / float(xc @ xc)
-                lo, hi = np.quantile(sb, [q_lo, q_hi])
-                row["ci_low"], row["ci_high"] = float(lo), float(hi)
-            # Under heavy tails the RMSE curve follows a few trials, so the shape of the
-            # window is judged on the median |error| curve (bootstrapped alike).
-            if robust_shape:
-                with np.errstate(divide="ignore"):
-                    reps = np.log(mb)
-                reps = reps[np.all(np.isfinite(reps), axis=1)]
-            else:
-                reps = yb[ok]
-            if len(reps) >= 2:
-                b_lo, b_hi = half_slopes(reps)
-                if change != 0:
-                    shape_sig = bool(np.mean((b_hi - b_lo) * np.sign(change) > 0)
-                                     >= SHAPE_LEVEL)
-                else:
-                    shape_sig = False
-
-        curved = bool(shape_sig) and abs(change) >= SHAPE_TOL
-        halves = (f"{'median |error|' if robust_shape else 'RMSE'} slope {s_lo:+.2f} over "
-                  f"N = {int(n_used[lo_half][0])}..{int(n_used[lo_half][-1])}, {s_hi:+.2f} "
-                  f"over N = {int(n_used[hi_half][0])}..{int(n_used[hi_half][-1])}")
-        if s_hi > PLATEAU_SLOPE and (curve_slope > PLATEAU_SLOPE or (curved and change > 0)):
-            row["status"] = "plateau"
-            notes.append(f"plateau: the error stops decreasing ({halves}): a bias, a wrong "
-                         "exact value or a precision floor; slope refused")
-            row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
-                       r2=np.nan)
-        elif curved:
-            row["status"] = "pre_asymptotic"
-            notes.append(f"pre-asymptotic window: the local slope changes ({halves}); "
-                         "a larger fit.n_min may reach the asymptotic rate")
-        elif heavy:
-            row["status"] = "heavy_tail"
-        else:
-            row["status"] = "ok"
-        if shape_sig is None and row["method"] == "ols":
-            notes.append("window shape not tested (fewer than 4 points, one trial)")
-        _weights_status(row, sub, notes)
-        row["note"] = "; ".join(notes)
-        rows.append(row)
+        rows.append(_fit_cell(row, sub, key, n_boot=n_boot, seed=seed, q_lo=q_lo,
+                              q_hi=q_hi))
 
     if on_cell is not None:
         on_cell(len(all_cells), len(all_cells))
     out = pd.DataFrame(rows, columns=out_cols)
     out["heavy_tail"] = out["heavy_tail"].astype("boolean")
     return out
+
+
+
+def _fit_cell(row: dict, sub, key: tuple, *, n_boot: int, seed: int, q_lo: float,
+              q_hi: float) -> dict:
+    """One cell's row of :func:`fit_slopes`: ``row`` holds its keys and the defaults of
+    a cell without a fit; ``sub`` its trials in the fit window (None: none)."""
+    notes: list[str] = []
+    if sub is None or len(sub) == 0:
+        row["note"] = "no N in window"
+        return row
+    nn = sub["n"].to_numpy()
+    err = sub["error"].to_numpy(dtype=float)
+    order = np.argsort(nn, kind="stable")
+    nn, err = nn[order], err[order]
+    uniq, start, cnt = np.unique(nn, return_index=True, return_counts=True)
+    err_list = [err[s:s + c] for s, c in zip(start, cnt)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        sq_list = [e * e for e in err_list]
+        mse = np.array([q.mean() for q in sq_list])
+    nan_n = [int(u) for u, m in zip(uniq, mse) if np.isnan(m)]
+    inf_n = [int(u) for u, m in zip(uniq, mse) if np.isinf(m)]
+    zero_n = [int(u) for u, m in zip(uniq, mse) if m == 0]
+    # Errors at the level of double rounding measure arithmetic, not convergence
+    # (spectral rules and exact designs reach them): a fit through them would lie.
+    exact_abs = float(np.nanmax(np.abs(sub["exact"].to_numpy(dtype=float)))) \
+        if "exact" in sub and np.isfinite(sub["exact"].to_numpy(dtype=float)).any() else 0.0
+    floor = ROUNDING_FLOOR * exact_abs
+    floor_n = [int(u) for u, m in zip(uniq, mse)
+               if 0 < m < np.inf and np.sqrt(m) <= floor]
+    use = np.isfinite(mse) & (mse > 0) & (np.sqrt(mse) > floor)
+    if zero_n:
+        notes.append(f"dropped N with zero RMSE: {zero_n}")
+    if floor_n:
+        notes.append(f"dropped N at the rounding floor (RMSE <= {ROUNDING_FLOOR:.0e} |I|): "
+                     f"{floor_n}")
+    if inf_n:
+        notes.append(f"dropped N with infinite error (a singular point sampled?): {inf_n}")
+    if nan_n:
+        notes.append(f"dropped N with NaN error (exact unknown?): {nan_n}")
+    k_use = int(use.sum())
+    row["n_points"] = k_use
+    if k_use < MIN_FIT_POINTS:
+        n_win = uniq.size
+        if len(zero_n) == n_win:
+            row["status"] = "zero_error"
+            notes.append("the error is exactly zero at every N: the estimate is exact, "
+                         "there is no rate to fit")
+        elif len(zero_n) + len(floor_n) == n_win:
+            row["status"] = "rounding_floor"
+            notes.append("the error is at the rounding floor at every N: exact to "
+                         "rounding, there is no rate to fit")
+        elif inf_n:
+            row["status"] = "non_finite"
+        elif nan_n:
+            row["status"] = "nan_error"
+        notes.append(f"fewer than {MIN_FIT_POINTS} usable N: no slope")
+        _weights_status(row, sub, notes)
+        row["note"] = "; ".join(notes)
+        return row
+    n_used = uniq[use]
+    x = np.log(n_used.astype(float))
+    y = 0.5 * np.log(mse[use])
+    cnt_use = cnt[use]
+    sq_use = [q for q, u in zip(sq_list, use) if u]
+    err_use = [e for e, u in zip(err_list, use) if u]
+    slope, intercept, r2 = _ols(x, y)
+    row.update(slope=slope, intercept=intercept, r2=r2,
+               n_lo=n_used.min(), n_hi=n_used.max())
+
+    # the robust rate: median |error|
+    med = np.array([np.median(np.abs(e)) for e in err_use])
+    pos = med > 0
+    if int(pos.sum()) >= MIN_FIT_POINTS:
+        row["slope_median"] = _ols(x[pos], np.log(med[pos]))[0]
+    if not pos.all():
+        notes.append(f"slope_median: dropped N with zero median |error|: "
+                     f"{[int(u) for u in n_used[~pos]]}")
+
+    # heavy tails: kurtosis of the errors at each usable N
+    codes = np.repeat(np.arange(k_use), cnt_use)
+    z = _kurtosis_z(_group_kurtosis(np.concatenate(err_use), codes, cnt_use), cnt_use)
+    testable = (cnt_use >= HEAVY_TAIL_MIN_TRIALS) & np.isfinite(z)
+    heavy = False
+    if testable.any():
+        thr = _tail_z_threshold(int(testable.sum()))
+        flagged = testable & (np.nan_to_num(z, nan=-np.inf) > thr)
+        heavy = bool(flagged.any())
+        row["heavy_tail"] = heavy
+        if heavy:
+            notes.append(
+                f"heavy-tailed errors at N = {[int(u) for u in n_used[flagged]]} "
+                f"(kurtosis z > {thr:.2f}): the RMSE follows a few trials; "
+                f"slope_median = {row['slope_median']:.3f}")
+
+    # the two halves of the window, for curvature and plateaus
+    h = (k_use + 1) // 2
+    lo_half, hi_half = slice(0, h), slice(k_use - h, k_use)
+
+    def half_slopes(yy):
+        out = []
+        for part in (lo_half, hi_half):
+            xc = x[part] - x[part].mean()
+            yc = yy[..., part] - yy[..., part].mean(axis=-1, keepdims=True)
+            out.append(yc @ xc / float(xc @ xc))
+        return out
+
+    # the curve whose shape is judged: log RMSE, or log median |error| under heavy
+    # tails (where the RMSE follows a few trials)
+    robust_shape = heavy and bool(pos.all())
+    curve = np.log(med) if robust_shape else y
+    curve_slope = row["slope_median"] if robust_shape else slope
+    s_lo, s_hi = (float(v) for v in half_slopes(curve))
+    change = s_hi - s_lo
+    shape_sig: bool | None = None          # None: not testable
+
+    if cnt_use.max() == 1:
+        # deterministic cell: log|error| (== log RMSE for one trial)
+        row["method"] = "ols"
+        lr = stats.linregress(x, y)
+        t = stats.t.ppf(q_hi, k_use - 2)
+        row["ci_low"] = slope - t * lr.stderr
+        row["ci_high"] = slope + t * lr.stderr
+        if k_use >= 4:
+            xc = x - x.mean()
+            design = np.column_stack([np.ones_like(xc), xc, xc * xc])
+            coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+            res = y - design @ coef
+            dof = k_use - 3
+            s2 = float(res @ res) / dof
+            cov = s2 * np.linalg.inv(design.T @ design)
+            se_c = math.sqrt(max(cov[2, 2], 0.0))
+            if se_c > 0:
+                p = 2.0 * stats.t.sf(abs(coef[2]) / se_c, dof)
+                shape_sig = bool(p < 1.0 - SHAPE_LEVEL)
+            else:
+                shape_sig = bool(abs(coef[2]) > 1e-9)   # exact data: any curvature
+    else:
+        row["method"] = "bootstrap"
+        if cnt_use.min() == 1:
+            notes.append("some N have a single trial (no resampling variability)")
+        rng = _cell_seed(seed, key)
+        yb = np.empty((n_boot, k_use))
+        mb = np.empty((n_boot, k_use)) if heavy else None
+        for j, q in enumerate(sq_use):
+            t_j = q.size
+            if t_j == 1:
+                yb[:, j] = q[0]
+                if heavy:
+                    mb[:, j] = med[j]
+            else:
+                idx = rng.integers(0, t_j, size=(n_boot, t_j))
+                yb[:, j] = q[idx].mean(axis=1)
+                if heavy:
+                    mb[:, j] = np.median(np.abs(err_use[j])[idx], axis=1)
+        with np.errstate(divide="ignore"):
+            yb = 0.5 * np.log(yb)
+        ok = np.all(np.isfinite(yb), axis=1)
+        n_ok = int(ok.sum())
+        if n_ok < n_boot:
+            notes.append(f"{n_boot - n_ok} bootstrap replicates with zero RMSE dropped")
+        if n_ok >= 2:
+            xc = x - x.mean()
+            sb = (yb[ok] - yb[ok].mean(axis=1, keepdims=True)) @ xc / float(xc @ xc)
+            lo, hi = np.quantile(sb, [q_lo, q_hi])
+            row["ci_low"], row["ci_high"] = float(lo), float(hi)
+        # Under heavy tails the RMSE curve follows a few trials, so the shape of the
+        # window is judged on the median |error| curve (bootstrapped alike).
+        if robust_shape:
+            with np.errstate(divide="ignore"):
+                reps = np.log(mb)
+            reps = reps[np.all(np.isfinite(reps), axis=1)]
+        else:
+            reps = yb[ok]
+        if len(reps) >= 2:
+            b_lo, b_hi = half_slopes(reps)
+            if change != 0:
+                shape_sig = bool(np.mean((b_hi - b_lo) * np.sign(change) > 0)
+                                 >= SHAPE_LEVEL)
+            else:
+                shape_sig = False
+
+    curved = bool(shape_sig) and abs(change) >= SHAPE_TOL
+    halves = (f"{'median |error|' if robust_shape else 'RMSE'} slope {s_lo:+.2f} over "
+              f"N = {int(n_used[lo_half][0])}..{int(n_used[lo_half][-1])}, {s_hi:+.2f} "
+              f"over N = {int(n_used[hi_half][0])}..{int(n_used[hi_half][-1])}")
+    if s_hi > PLATEAU_SLOPE and (curve_slope > PLATEAU_SLOPE or (curved and change > 0)):
+        row["status"] = "plateau"
+        notes.append(f"plateau: the error stops decreasing ({halves}): a bias, a wrong "
+                     "exact value or a precision floor; slope refused")
+        row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
+                   r2=np.nan)
+    elif curved:
+        row["status"] = "pre_asymptotic"
+        notes.append(f"pre-asymptotic window: the local slope changes ({halves}); "
+                     "a larger fit.n_min may reach the asymptotic rate")
+    elif heavy:
+        row["status"] = "heavy_tail"
+    else:
+        row["status"] = "ok"
+    if shape_sig is None and row["method"] == "ols":
+        notes.append("window shape not tested (fewer than 4 points, one trial)")
+    _weights_status(row, sub, notes)
+    row["note"] = "; ".join(notes)
+    return row
 
 
 def _weights_status(row: dict, sub: pd.DataFrame, notes: list[str]) -> None:
