@@ -16,7 +16,7 @@ from . import engine, limits, results_schema
 from .device import get_device
 from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
 from .integrands import resolve_integrand
-from .registry import SAMPLERS, Design, design_for
+from .registry import SAMPLERS, Design, design_for, plan_passes  # noqa: F401 (api.plan_passes)
 from .weights import COLUMNS as WEIGHT_COLUMNS
 
 TRIAL_COLUMNS = results_schema.ESTIMATE_COLUMNS
@@ -371,23 +371,6 @@ def warn_singular(rows: pd.DataFrame, f, sampler: str, randomize: str, D: int, d
            "an open rule that avoids the boundary (midpoint, gauss_legendre); mcqcl does "
            "not drop point 0 of a net (that would cost scrambled Sobol its rate).")
     warnings.warn(msg, SingularWarning, stacklevel=3)
-
-
-def plan_passes(s, ns, D: int, n_max: int | None = None
-                ) -> tuple[dict[int, Design], list[tuple[int, Design]]]:
-    """Requested N -> the design used, and the fused passes that give them all, as
-    (a requested N, its design), largest first: a pass of an extensible sampler also
-    reports every power of two below its N, so those need no pass of their own.
-    ``n_max`` bounds a fixed-size design's N (:func:`design_for`)."""
-    used = {req: design_for(s, req, D, n_max) if s.grid else Design(0, req, req)
-            for req in ns}
-    todo = sorted({u.n for u in used.values()})
-    passes = []
-    while todo:
-        n_pass = todo[-1]
-        passes.append(next((r, u) for r, u in used.items() if u.n == n_pass))
-        todo = [n for n in todo[:-1] if not (s.extensible and n & (n - 1) == 0)]
-    return used, passes
 
 
 def point_dim(spec, f, d: int) -> int:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from .config import Cell, Study
-from .registry import SAMPLERS, design_for
+from .registry import SAMPLERS, design_for, plan_passes
 
 NOMINAL_NS_PER_SAMPLE = 10.0
 """The rate a dry run without ``--probe`` assumes (ns per sample): PoCL on a 2-core
@@ -34,7 +34,6 @@ def planned_n(cell: Cell) -> dict[int, int]:
 def planned_passes(cell: Cell) -> list[int]:
     """The N of each fused pass of a cell (one pass to max N for a one-pass ladder of
     powers of two)."""
-    from .api import plan_passes
 
     _, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d, cell.n_max)
     return [design.n for _, design in passes]

@@ -32,7 +32,7 @@ import pandas as pd
 from . import api, results_schema
 from .config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
 from .errors import McqclError, SingularWarning, WeightWarning
-from .registry import SAMPLERS, Design, design_for
+from .registry import SAMPLERS, Design, design_for, plan_passes
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
              "'.[dask]'; dask[distributed] >= 2024.1), "
@@ -50,8 +50,7 @@ class Pass:
 
 def cell_passes(cell: Cell) -> list[Pass]:
     """The passes :func:`mcqcl.api.estimate` runs for a cell, in its order
-    (:func:`mcqcl.api.plan_passes`)."""
-    from .api import plan_passes
+    (:func:`mcqcl.registry.plan_passes`)."""
 
     _, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d, cell.n_max)
     return [Pass(design.n, request) for request, design in passes]
@@ -185,10 +184,10 @@ def run_unit(unit: Unit, seed: int, device=None):
 
 
 def _reported(cell: Cell) -> set[int]:
-    """The N a cell reports (its designs' sizes)."""
-    from .api import plan_passes
-
-    return {u.n for u in plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d)[0].values()}
+    """The N a cell reports (its designs' sizes, capped at the ladder as the plan caps
+    them)."""
+    return {u.n for u in plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d,
+                                   cell.n_max)[0].values()}
 
 
 def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
@@ -228,7 +227,7 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
                                   f.extras(sums, n_got, top))
     # The rows of api.estimate, then run_cell's post-processing.
     used = {req: u.n for req, u in
-            api.plan_passes(s, cell.ns, cell.sampler_d, cell.n_max)[0].items()}
+            plan_passes(s, cell.ns, cell.sampler_d, cell.n_max)[0].items()}
     df = api.trial_rows(cell.sampler, cell.randomize, f, cell.d, cell.ns, used, results,
                         cell.trials)
     return cell_frame(cell, df)

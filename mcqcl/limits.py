@@ -50,9 +50,8 @@ def check_pass_memory(n_pass: int, trials: int, channels: int, rows: int, where:
 
 
 def expected_passes(cell):
-    """(N of each pass, rows) of a cell, as :func:`mcqcl.api.plan_passes` runs it."""
-    from .api import plan_passes
-    from .registry import SAMPLERS
+    """(N of each pass, rows) of a cell, as :func:`mcqcl.registry.plan_passes` runs it."""
+    from .registry import SAMPLERS, plan_passes
 
     used, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d, cell.n_max)
     rows = len({u.n for u in used.values()}) * cell.trials

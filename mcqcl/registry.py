@@ -436,3 +436,20 @@ class Integrand:
     @property
     def structural_key(self) -> tuple:
         return (self.header, self.define, self.expr, self.code, self.helpers)
+
+
+def plan_passes(s, ns, D: int, n_max: int | None = None
+                ) -> tuple[dict[int, Design], list[tuple[int, Design]]]:
+    """Requested N -> the design used, and the fused passes that give them all, as
+    (a requested N, its design), largest first: a pass of an extensible sampler also
+    reports every power of two below its N, so those need no pass of their own.
+    ``n_max`` bounds a fixed-size design's N (:func:`design_for`)."""
+    used = {req: design_for(s, req, D, n_max) if s.grid else Design(0, req, req)
+            for req in ns}
+    todo = sorted({u.n for u in used.values()})
+    passes = []
+    while todo:
+        n_pass = todo[-1]
+        passes.append(next((r, u) for r, u in used.items() if u.n == n_pass))
+        todo = [n for n in todo[:-1] if not (s.extensible and n & (n - 1) == 0)]
+    return used, passes
