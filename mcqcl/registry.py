@@ -269,6 +269,10 @@ def _lattice_table(d: int) -> np.ndarray:
     return tables.lattice_generating_vector(d)
 
 
+def _kronecker_table(d: int) -> np.ndarray:
+    return tables.kronecker_alphas(d)
+
+
 SAMPLERS: Mapping[str, Sampler] = {
     s.name: s
     for s in [
@@ -318,6 +322,12 @@ SAMPLERS: Mapping[str, Sampler] = {
                       "is a lattice; point 0 is the origin",
                 description="rank-1 lattice sequence, Cools-Kuo-Nuyens "
                             "lattice-32001-1024-1048576.3600 generating vector"),
+        Sampler("kronecker", "sampler_kronecker.h", ("none", "shift"), extensible=True,
+                max_d=tables.KRONECKER_MAX_DIM, table=_kronecker_table, family="qmc",
+                order="index order: x_i = frac(i alpha), alpha_j = frac(sqrt(p_j)) for the "
+                      "first d primes (Richtmyer); point 0 is the origin",
+                description="Kronecker (Weyl) sequence of the square roots of the primes, "
+                            "any N"),
     ] + [
         Sampler(rule.name, "sampler_tensor.h",
                 ("none", "shift") if rule.name == "midpoint" else ("none",),

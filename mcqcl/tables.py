@@ -27,6 +27,7 @@ multivariate integration", SIAM J. Sci. Comput. 28(6), 2162-2188 (2006).
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,7 @@ import numpy as np
 SOBOL_BITS = 64
 SOBOL_MAX_DIM = 21201
 LATTICE_MAX_DIM = 3600
+KRONECKER_MAX_DIM = 21201
 LATTICE_NAME = "lattice-32001-1024-1048576.3600"
 
 
@@ -87,6 +89,17 @@ def sobol_direction_numbers(d: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
+def kronecker_alphas(d: int) -> np.ndarray:
+    """floor(frac(sqrt(p_j)) 2^64) for the first ``d`` primes p_j (uint64): Richtmyer's
+    Kronecker sequence in 64-bit fixed point, exact (an integer square root)."""
+    if not 1 <= d <= KRONECKER_MAX_DIM:
+        raise ValueError(f"kronecker: d must be in 1..{KRONECKER_MAX_DIM}, got {d}")
+    out = np.array([math.isqrt(int(p) << 128) & ((1 << 64) - 1) for p in first_primes(d)],
+                   dtype=np.uint64)
+    out.setflags(write=False)
+    return out
+
+
 def first_primes(d: int) -> np.ndarray:
     """The first ``d`` primes (int64), the Halton bases."""
     if d < 1:

@@ -425,6 +425,7 @@ PINNED = {
     ("hammersley", "none"): "test_samplers.py::test_hammersley_equals_formula",
     ("hammersley", "faure"): "test_samplers.py::test_hammersley_faure_equals_formula",
     ("lattice", "none"): "test_samplers.py::test_lattice_equals_formula",
+    ("kronecker", "none"): "test_samplers.py::test_kronecker_equals_formula",
     # every tensor rule, parametrized over the catalogue's weighted samplers
     **{(name, "none"): "test_quadrature.py::test_points_are_the_tensor_grid_of_the_nodes"
        for name, s in SAMPLERS.items() if s.weighted},

@@ -8,6 +8,8 @@ kernel's hash), structure by counting (strata, elementary intervals). The checks
 (sampler, randomize) pair shares (bounds, continuation, trials and seeds, uniformity and
 unbiasedness, estimate = mean of the points, lane and slice identity, stream = direct
 formula) are in test_conformance.py."""
+import math
+
 import numpy as np
 import pyopencl as cl
 import pytest
@@ -352,3 +354,27 @@ def test_lattice_vector_provenance():
                                245333, 283199, 408519, 391023]
     with pytest.raises(McqclError, match="d <= 3600"):
         SAMPLERS["lattice"].check_d(3601)
+
+
+def _kronecker_oracle(n, d, start=0, shifts=None):
+    """frac(i alpha_j + Delta_j) in exact integer arithmetic, alpha_j = frac(sqrt(p_j))
+    from an integer square root (independent of tables.kronecker_alphas' code path)."""
+    primes = [p for p in range(2, 200) if all(p % q for q in range(2, int(p**0.5) + 1))][:d]
+    alphas = [math.isqrt(p * (1 << 128)) % (1 << 64) for p in primes]
+    shifts = shifts or [0] * d
+    return np.array([[(((i * a + s) % (1 << 64)) >> 11) * 2.0**-53
+                      for a, s in zip(alphas, shifts)] for i in range(start, start + n)])
+
+
+@pytest.mark.parametrize("n,d,start", [(1000, 8, 0), (64, 40, 0), (300, 3, 2**40 + 7)])
+def test_kronecker_equals_formula(dev, n, d, start):
+    np.testing.assert_array_equal(mcqcl.points("kronecker", n, d, start=start, device=dev),
+                                  _kronecker_oracle(n, d, start))
+
+
+def test_kronecker_shift_equals_formula(dev):
+    n, d, seed, trial = 512, 5, 9, 2
+    pts = mcqcl.points("kronecker", n, d, randomize="shift", seed=seed, trial=trial,
+                       device=dev)
+    shifts = [_hash4(seed, trial, j, 16) for j in range(d)]
+    np.testing.assert_array_equal(pts, _kronecker_oracle(n, d, shifts=shifts))
