@@ -50,7 +50,7 @@ class Rule:
             raise ValueError(f"{self.name}: at most {self.max_nodes} nodes per axis "
                              f"(asked for {self.nodes_for(m)}); a spectral rule reaches "
                              "rounding long before")
-        return self.make(m)
+        return _sizes(self, m)
 
     def nearest(self, n: int, d: int) -> tuple[int, int]:
         """The size m whose tensor grid nodes_for(m)^d is nearest n in log scale."""
@@ -80,6 +80,17 @@ class Rule:
         return m, self.nodes_for(m) ** d
 
 
+@functools.lru_cache(maxsize=512)
+def _sizes(rule: Rule, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """A rule's nodes and weights at size m, made once (planning asks for the same sizes
+    again for every cell and N; a 1000-node Gauss rule takes ~0.1 s, a composite rule's
+    weights ~0.02 s), read-only so that no caller can change the shared arrays."""
+    x, w = rule.make(m)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
+
+
 def _newton_cotes(weights_panel: list[float], panel_nodes: int):
     """Composite closed Newton–Cotes with panels of (panel_nodes - 1) intervals."""
     base = np.array(weights_panel, dtype=np.float64)
@@ -89,9 +100,14 @@ def _newton_cotes(weights_panel: list[float], panel_nodes: int):
     def make(m: int):
         panels = m // q
         x = np.arange(m + 1, dtype=np.float64) / m
-        w = np.zeros(m + 1)
-        for p in range(panels):
-            w[p * q:p * q + q + 1] += base / panels
+        # Panel p adds base / panels at nodes p q .. p q + q: a shared node (p q, 0 < p <
+        # panels) gets the last weight of one panel plus the first of the next, each
+        # other node one panel's weight (the sums a loop over the panels forms).
+        bp = base / panels
+        w = np.empty(m + 1)
+        w[:m].reshape(panels, q)[:] = bp[:q]
+        w[m] = bp[q]
+        w[q:m:q] += bp[q]
         return x, w
 
     return make
