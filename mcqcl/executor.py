@@ -371,9 +371,15 @@ class DaskExecutor:
                                          pure=False, retries=0)
                 futures[fut] = (cid, unit)
         ours = _kernels_version()
-        done = distributed.as_completed(list(futures), with_results=True)
+        # On this client's event loop (as_completed defaults to the process's default
+        # client, another loop where several clients exist, as in the tests: a unit
+        # whose worker died could then never complete, seen once in CI). Results are
+        # fetched here, one by one: fut.result() waits for a unit a dead worker held
+        # to be rerun, where a background fetch (with_results=True) may give up.
+        done = distributed.as_completed(list(futures), loop=self.client.loop)
         try:
-            for fut, (result, env) in done:
+            for fut in done:
+                result, env = fut.result()
                 cid, unit = futures.pop(fut)
                 del fut  # release the result on the cluster: it is held here now
                 if env["kernels_version"] != ours:
