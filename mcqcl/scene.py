@@ -529,15 +529,27 @@ def may_block(scene: Scene, target: Shape, blocker: Shape) -> bool:
             gap = np.maximum(np.maximum((1 - lam) * lo - q, q - (1 - lam) * hi), 0.0)
             return np.maximum(0.0, np.linalg.norm(gap, axis=-1) - lam[..., 0] * rt)
 
+        # The same arithmetic on one lam in plain floats (NumPy per scalar is ~20x
+        # slower; the sum of squares and sqrt round exactly as np.linalg.norm's do).
+        cbl, ctl, lol, hil = (tuple(map(float, v)) for v in (cb, ct, lo, hi))
+
+        def dist1(lam: float) -> float:
+            sq = 0.0
+            for c, t, a0, b0 in zip(cbl, ctl, lol, hil):
+                q = c - lam * t
+                gap = max(max((1 - lam) * a0 - q, q - (1 - lam) * b0), 0.0)
+                sq += gap * gap
+            return max(0.0, math.sqrt(sq) - lam * rt)
+
         grid = np.linspace(0.0, 1.0, 257)
         vals = dist(grid)
         i = int(np.argmin(vals))
-        a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        a, b = float(grid[max(i - 1, 0)]), float(grid[min(i + 1, len(grid) - 1)])
         g = (math.sqrt(5.0) - 1.0) / 2.0
         best = float(vals[i])
         for _ in range(40):
             x1, x2 = b - g * (b - a), a + g * (b - a)
-            f1, f2 = float(dist(x1)), float(dist(x2))
+            f1, f2 = dist1(x1), dist1(x2)
             best = min(best, f1, f2)
             if f1 <= f2:
                 b = x2
