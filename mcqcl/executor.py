@@ -118,7 +118,29 @@ def plan_units(cell: Cell, unit_samples: int = DEFAULT_UNIT_SAMPLES) -> list[Uni
     return units
 
 
+def plan_references(cells: Iterable[Cell]) -> list:
+    """The estimated scene references the cells need (one per distinct content key, in
+    plan order): planned work an executor runs on its device before the cells
+    (:meth:`LocalExecutor.references`), so that validation and assembly run nothing."""
+    from .integrands import reference_job
+
+    jobs: dict[str, object] = {}
+    for cell in cells:
+        job = reference_job(cell.integrand_spec, f"integrands[{cell.integrand!r}]")
+        if job is not None:
+            jobs.setdefault(job.key, job)
+    return list(jobs.values())
+
+
 # ---- running a unit (on a worker) --------------------------------------------------
+def run_reference(job, device=None) -> tuple[float, float]:
+    """One planned scene reference on this process's device (a Dask task)."""
+    from . import scene
+    from .device import get_device
+
+    return scene.run_reference(job, get_device(device))
+
+
 def _kernels_version() -> str:
     from . import codegen
 
@@ -156,16 +178,20 @@ def cell_frame(cell: Cell, df: pd.DataFrame) -> pd.DataFrame:
 
 
 
-def run_unit(unit: Unit, seed: int, device=None):
+def run_unit(unit: Unit, seed: int, device=None, references: dict | None = None):
     """Compute one unit: a whole cell's trials.csv rows, or an engine.BlockSlice.
 
     Returns (result, environment). Runs wherever it is called: in a Dask worker it uses
     that process's own Device (context, queue, program cache), built on first use.
+    ``references``: the planned scene references already run ({key: (mean, se)}), so a
+    worker does not run them again.
     """
-    from . import engine
+    from . import engine, scene
     from .device import get_device
     from .integrands import resolve_integrand
 
+    if references:
+        scene.remember_references(references)
     dev = get_device(device)
     cell = unit.cell
     if unit.pass_index is None:
@@ -193,16 +219,22 @@ def _reported(cell: Cell) -> set[int]:
 def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
     """A cell's trials.csv rows from the BlockSlices of all its units, exactly as
     :func:`run_cell` computes them in one piece."""
-    from . import api, engine
-    from .integrands import resolve_integrand
+    from . import api, engine, scene
+    from .integrands import reference_job, resolve_integrand
 
     passes = cell_passes(cell)
     by_pass: dict[int, dict[int, list]] = {}
     for pass_index, piece in pieces:
         by_pass.setdefault(pass_index, {}).setdefault(piece.trial_first, []).append(piece)
     s = SAMPLERS[cell.sampler]
+    # Its reference was planned work, run before (remember_references): nothing runs here.
+    job = reference_job(cell.integrand_spec)
+    if job is not None and not scene.known_reference(job.key):
+        raise McqclError(f"cell {cell.cell_id}: its scene reference was not run before the "
+                         "cell was assembled (internal: executor.plan_references)")
     f = resolve_integrand(cell.integrand_spec, cell.d)
     results: dict[int, tuple[np.ndarray, float]] = {}
+    reported = _reported(cell)
     for pi, p in enumerate(passes):
         ranges = by_pass.get(pi, {})
         merged, tails, seconds, covered = [], [], 0.0, 0
@@ -218,7 +250,9 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
             raise McqclError(f"cell {cell.cell_id}: pass {p.n} has {covered} of "
                              f"{cell.trials} trials")
         for n_got in merged[0]:
-            if n_got not in results:
+            # A pass reports every power of two below it (extensible samplers); the
+            # cell's rows (and the weight tails the units kept) are its reported N only.
+            if n_got not in results and n_got in reported:
                 sums = np.concatenate([m[n_got] for m in merged])
                 top = (None if tails[0] is None else
                        [w for tl in tails for w in tl[n_got]])
@@ -256,6 +290,15 @@ class LocalExecutor:
 
     def devices(self) -> list[dict]:
         return [self.dev.describe()]
+
+    def references(self, jobs: list, progress=None) -> dict:
+        """Run the planned scene references on this executor's device: {key: (mean, se)}."""
+        out = {}
+        for i, job in enumerate(jobs, 1):
+            if progress is not None:
+                progress(i, len(jobs))
+            out[job.key] = run_reference(job, self.dev)
+        return out
 
     def run(self, cells: list[Cell], seed: int, progress: Progress) -> Iterator[tuple]:
         for cell in cells:
@@ -311,6 +354,7 @@ class DaskExecutor:
         self.unit_samples = int(unit_samples)
         self.cluster = None
         self._devices: dict[str, dict] = {}
+        self._references: dict[str, tuple[float, float]] = {}
         try:
             if self.address.startswith("local:"):
                 n = int(self.address.split(":", 1)[1])
@@ -344,6 +388,26 @@ class DaskExecutor:
     def devices(self) -> list[dict]:
         return list(self._devices.values())
 
+    def references(self, jobs: list, progress=None) -> dict:
+        """Run the planned scene references on the workers (their devices):
+        {key: (mean, se)}; they are sent with every unit, so no worker runs one twice."""
+        from . import scene
+
+        if not jobs:
+            return {}
+        run_id = uuid.uuid4().hex[:8]
+        futs = [self.client.submit(run_reference, job, self.device, pure=False, retries=0,
+                                   key=f"mcqcl-{run_id}-reference-{i}")
+                for i, job in enumerate(jobs)]
+        out = {}
+        for i, (job, fut) in enumerate(zip(jobs, futs), 1):
+            out[job.key] = tuple(fut.result())
+            if progress is not None:
+                progress(i, len(jobs))
+        scene.remember_references(out)
+        self._references = out
+        return out
+
     def build_device(self):
         """The device the runner builds every program on before the run: this host's
         (the same selector the workers open), so a kernel that does not compile fails
@@ -367,8 +431,9 @@ class DaskExecutor:
         for cid, (cell, units) in plans.items():
             for i, unit in enumerate(units):
                 key = f"mcqcl-{run_id}-{cid}-{i}"
-                fut = self.client.submit(run_unit, unit, seed, self.device, key=key,
-                                         pure=False, retries=0)
+                fut = self.client.submit(run_unit, unit, seed, self.device,
+                                         self._references, key=key, pure=False,
+                                         retries=0)
                 futures[fut] = (cid, unit)
         ours = _kernels_version()
         # On this client's event loop (as_completed defaults to the process's default

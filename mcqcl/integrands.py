@@ -18,7 +18,7 @@ from . import expr as expr_lang
 from .errors import McqclError
 from .registry import INTEGRAND_FAMILIES, Integrand
 
-__all__ = ["resolve_integrand"]
+__all__ = ["reference_job", "resolve_integrand"]
 
 
 def resolve_integrand(spec, d: int, where: str = "integrand", *,
@@ -50,6 +50,15 @@ def resolve_integrand(spec, d: int, where: str = "integrand", *,
     dom = estimators.domain_of(domain, f"{where}.domain")
     return estimators.compose(base, estimator, dom.name, d,
                               estimator_where or f"{where}.estimator")
+
+
+def reference_job(spec, where: str = "integrand"):
+    """The planned reference run an integrand spec needs before its cells can report
+    errors (a :class:`mcqcl.scene.ReferenceJob`), or None: only a scene without an
+    analytic reference has one."""
+    if isinstance(spec, Mapping) and "scene" in spec:
+        return scene.reference_job(spec, where)
+    return None
 
 
 def _base(spec: dict, d: int, where: str, domain: str) -> Integrand:

@@ -28,7 +28,7 @@ from .check import CHECKS_FILE
 from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                      parse_study)
 from .errors import McqclBuildError, McqclTypeError, McqclValueError, short
-from .executor import make_executor
+from .executor import make_executor, plan_references
 from .progress import StudyProgress
 from .integrands import resolve_integrand
 from .store import atomic_csv, atomic_write_text
@@ -81,6 +81,23 @@ def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, d
             per_cell[c.cell_id] = sec
     progress.close()
     return per_cell, {"programs": n, "seconds": round(total, 6)}
+
+
+def run_references(cells: list[Cell], executor, quiet: bool = False) -> dict:
+    """Run the estimated scene references the cells need on the executor's device(s)
+    before any cell (validation ran none), reporting "scene references i/n"."""
+    jobs = plan_references(cells)
+    if not jobs:
+        return {}
+    progress = StudyProgress(quiet)
+    try:
+        out = executor.references(
+            jobs, lambda i, n: progress.step("scene references", i, n))
+    except BaseException:
+        progress.abandon()
+        raise
+    progress.close()
+    return out
 
 
 def _rule_window_slope(cell, summary: pd.DataFrame) -> float:
@@ -262,6 +279,7 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
         pending = [c for c in study.cells if not (
             target.mode == "resume" and (cells_dir / f"{c.cell_id}.csv").exists())]
         builds = build_programs(pending, executor.build_device(), quiet)
+        run_references(pending, executor, quiet)
         try:
             _run(study, target, executor, quiet, make_plots, builds)
         except BaseException:

@@ -892,20 +892,78 @@ def _reference_settings(ref, where: str) -> dict:
     return out
 
 
+def reference_key(scene: Scene, n: int = DEFAULT_REFERENCE["n"],
+                  trials: int = DEFAULT_REFERENCE["trials"],
+                  seed: int = DEFAULT_REFERENCE["seed"]) -> str:
+    """The content key of an estimated reference: the kernels' version, the generated
+    code, the parameters and the settings."""
+    from . import codegen
+
+    code, lay = generate(scene, REFERENCE_STRATEGY)
+    prm = params(scene, lay, "point")
+    return hashlib.sha256(json.dumps([codegen.kernels_version(), code, prm.tolist(), n,
+                                      trials, seed]).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class ReferenceJob:
+    """Planned work: the estimated reference of one scene (``where``: its study entry),
+    run by an executor on its device before the cells that need it."""
+
+    key: str
+    scene: Scene
+    n: int
+    trials: int
+    seed: int
+    where: str = "integrand"
+
+
+def reference_job(spec, where: str = "integrand") -> ReferenceJob | None:
+    """The reference a scene entry needs estimated (None: it has an analytic one)."""
+    entry = check_entry(spec, where)
+    scene = parse_scene(entry["scene"], f"{where}.scene")
+    if scene.point is None or analytic_reference(scene) is not None:
+        return None
+    cfg = _reference_settings(entry.get("reference"), f"{where}.reference")
+    return ReferenceJob(reference_key(scene, **cfg), scene, where=where, **cfg)
+
+
+def run_reference(job: ReferenceJob, device=None) -> tuple[float, float]:
+    """Run (or find cached) one planned reference on ``device``: (mean, standard error)."""
+    return estimated_reference(job.scene, n=job.n, trials=job.trials, seed=job.seed,
+                               device=device)
+
+
+def remember_references(values: Mapping[str, tuple[float, float]]) -> None:
+    """Make references computed elsewhere (a Dask worker) known in this process, keyed
+    by :func:`reference_key`: resolving their scenes then runs nothing."""
+    for key, (mean, se) in values.items():
+        _REF_CACHE[key] = (float(mean), float(se))
+
+
+def known_reference(key: str) -> bool:
+    """Whether the reference of this key is known in this process (memory or disk)."""
+    if key in _REF_CACHE:
+        return True
+    try:
+        return key in json.loads(_cache_file().read_text())
+    except (OSError, ValueError):
+        return False
+
+
 def estimated_reference(scene: Scene, *, n: int = DEFAULT_REFERENCE["n"],
                         trials: int = DEFAULT_REFERENCE["trials"],
                         seed: int = DEFAULT_REFERENCE["seed"], device=None) -> tuple[float, float]:
     """(mean, standard error) of the balance-heuristic estimator at the scene's point from
     ``trials`` Owen-scrambled Sobol runs of n points; cached in memory and on disk
-    ($MCQCL_CACHE_DIR or ~/.cache/mcqcl/scene_references.json), keyed by the kernels'
-    version, the generated code, the parameters and the settings."""
-    from . import codegen, engine
+    ($MCQCL_CACHE_DIR or ~/.cache/mcqcl/scene_references.json), keyed by
+    :func:`reference_key`."""
+    from . import engine
     from .device import get_device
 
     code, lay = generate(scene, REFERENCE_STRATEGY)
     prm = params(scene, lay, "point")
-    key = hashlib.sha256(json.dumps([codegen.kernels_version(), code, prm.tolist(), n, trials,
-                                     seed]).encode()).hexdigest()
+    key = reference_key(scene, n, trials, seed)
     if key in _REF_CACHE:
         return _REF_CACHE[key]
     path = _cache_file()
