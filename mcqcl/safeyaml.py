@@ -12,6 +12,7 @@ unfold into billions of values once anything walks them). Errors are
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -119,6 +120,14 @@ class _BoundedLoader(yaml.SafeLoader):
                             "appear once in a mapping")
                     seen[key] = key_node.start_mark.line
         return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) reads 1e-2 and 1E+3 as strings (a float needs a dot there); YAML 1.2
+# and every user read them as numbers: targets: [1e-3], n_max: 1e6.
+_BoundedLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def expanded_size(root) -> int:

@@ -102,3 +102,16 @@ def test_deterministic_randomizations_run_one_trial():
            for c in st.cells}
     assert got == {"faure": (1, True), "owen": (8, False), "none": (1, True),
                    "random": (8, False)}
+
+
+def test_exponent_floats_without_a_dot_are_numbers():
+    # PyYAML (YAML 1.1) reads 1e-3 as a string; a study file reads it as YAML 1.2 does.
+    from mcqcl.safeyaml import load_yaml
+
+    got = load_yaml("targets: [1e-2, 1E+3, -3e2, 1.0e-2]\nname: 1e5x\nquoted: '1e5'\n")
+    assert got == {"targets": [0.01, 1000.0, -300.0, 0.01], "name": "1e5x", "quoted": "1e5"}
+    assert all(isinstance(v, float) for v in got["targets"])
+    study = parse_study(load_yaml(
+        "name: t\nsamplers: [random]\nintegrands: [genz_gaussian]\ndims: [2]\n"
+        "n: [16, 64]\ntrials: 4\ntargets: [1e-2]\n"))
+    assert study.targets == [0.01]
