@@ -1161,10 +1161,9 @@ def comparison_figure(scene, path, *, title: str = "", spp: int = 4, ref_spp: in
     with its RMSE against the reference; one tone map (x / white)^(1/2.2), white the
     reference's 99.5% quantile, for all. Returns {"reference": image, strategy: image,
     "rmse": {strategy: value}}."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # The object-oriented API on an Agg canvas: no pyplot, no global backend switch.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     sc = parse_scene(scene)
     ref = render(sc, "mis_balance", ref_spp, sampler="sobol", randomize="owen", seed=seed,
@@ -1177,8 +1176,9 @@ def comparison_figure(scene, path, *, title: str = "", spp: int = 4, ref_spp: in
     n = 1 + len(strategies)
     cols = n if aspect >= 0.75 else 3
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(2.7 * cols, (2.7 * aspect + 0.55) * rows),
-                             squeeze=False)
+    fig = Figure(figsize=(2.7 * cols, (2.7 * aspect + 0.55) * rows))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
     panels = [(f"reference: mis_balance, {ref_spp} spp", ref)] + [
         (f"{s}, {spp} spp: RMSE {rmse[s]:.3g}", imgs[s]) for s in strategies]
     for ax in axes.ravel():
@@ -1190,7 +1190,6 @@ def comparison_figure(scene, path, *, title: str = "", spp: int = 4, ref_spp: in
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return {"reference": ref, **imgs, "rmse": rmse}
 
 

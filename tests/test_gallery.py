@@ -226,3 +226,22 @@ def test_koksma_hlawka_picture_numbers(tmp_path, dev):
     assert (table["ratio"] > 1).all()
     owen = table[(table["randomize"] == "owen") & (table["integrand"] == "genz_gaussian")]
     assert owen["ratio"].iloc[-1] > 50  # the randomized error falls far below the bound
+
+
+def test_the_mis_comparison_changes_no_global_matplotlib_state(tmp_path, dev):
+    # comparison_figure once switched the process's backend (matplotlib.use("Agg")) and
+    # drew through pyplot; a library must not change its caller's matplotlib.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, matplotlib\n"
+        "matplotlib.use('svg')\n"
+        "from mcqcl import gallery\n"
+        f"res = gallery.mis_figure({str(tmp_path / 'mis.png')!r}, spp=1, ref_spp=4)\n"
+        "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()\n"
+        "assert 'matplotlib.pyplot' not in sys.modules\n"
+        "assert set(res['rmse']) == {'bsdf', 'light', 'mis_balance', 'mis_power'}\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=600)
+    with Image.open(tmp_path / "mis.png") as im:
+        assert im.size[0] > 400 and im.size[1] > 100
