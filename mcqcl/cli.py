@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 
-from .errors import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_PIPE, EXIT_USAGE, McqclError
+from .errors import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_PIPE, EXIT_USAGE, McqclError, short
 
 
 def _positive(kind, what: str):
@@ -115,43 +115,89 @@ def _cmd_report(args) -> int:
     return 0
 
 
-def _cmd_list(args) -> int:
-    from .registry import EXPR_PARAMS, INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS
+def _list_samplers() -> None:
+    from .registry import SAMPLERS
 
     print("samplers:")
     for s in SAMPLERS.values():
         kind = "extensible" if s.extensible else "per-N design"
         print(f"  {s.name:<16} {s.description} ({kind}); randomize: "
               f"{', '.join(s.randomizations)}")
+
+
+def _list_randomizations() -> None:
+    from .registry import RANDOMIZATIONS
+
     print("randomizations:")
     for r in RANDOMIZATIONS.values():
         print(f"  {r.name:<16} {r.description}")
+
+
+def _list_integrands() -> None:
+    from .registry import EXPR_PARAMS, INTEGRAND_FAMILIES
+
     print("integrands:")
     for f in INTEGRAND_FAMILIES.values():
         print(f"  {f.name:<20} {f.description}; " +
               "; ".join(f"{k}: {v}" for k, v in f.params.items()))
     print(f"  {'<expr>':<20} user expression; " +
           "; ".join(f"{k}: {v}" for k, v in EXPR_PARAMS.items()))
-    from .estimators import DOMAINS, ESTIMATORS, WARPS
+
+
+def _list_domains() -> None:
+    from .estimators import DOMAINS
 
     print("domains (an expression's 'domain'):")
     for dom in DOMAINS.values():
         print(f"  {dom.name:<16} {dom.description} ({dom.measure})")
+
+
+def _list_estimators() -> None:
+    from .estimators import ESTIMATORS
+
     print("estimators:")
     for e in ESTIMATORS.values():
         print(f"  {e.name:<16} {e.description}")
+
+
+def _list_warps() -> None:
+    from .estimators import WARPS
+
     print("warps (proposals of is, mis, control_variate, antithetic):")
     for w in WARPS.values():
         params = "; ".join(f"{k}: {v}" for k, v in w.params.items())
         print(f"  {w.name:<20} [{', '.join(w.domains)}] {w.description}"
               + (f"; {params}" if params else ""))
+
+
+def _list_scenes() -> None:
     from . import scene
 
-    print("scenes (an integrand {name, scene, strategy}; see the README's Scenes):")
+    print("scenes (an integrand {name, scene, strategy}; see docs/scenes.md):")
     print(f"  strategies: {', '.join(scene.STRATEGIES)}")
     print(f"  bsdf: {'; '.join(f'{k} ({chr(44).join(v)})' for k, v in scene.BSDF_PARAMS.items())}")
     print(f"  lights: {', '.join(scene.LIGHT_KEYS)}; occluders: {', '.join(scene.OCCLUDER_KEYS)}; "
           f"medium: {', '.join(scene.MEDIUM_KEYS)}")
+
+
+LIST_SECTIONS = {"samplers": _list_samplers, "randomizations": _list_randomizations,
+                 "integrands": _list_integrands, "domains": _list_domains,
+                 "estimators": _list_estimators, "warps": _list_warps,
+                 "scenes": _list_scenes}
+"""What ``mcqcl list [WHAT]`` prints, in order."""
+
+
+def _cmd_list(args) -> int:
+    import difflib
+
+    for name in args.what:
+        if name not in LIST_SECTIONS:
+            near = difflib.get_close_matches(name, LIST_SECTIONS, n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise McqclError(f"list: no section {short(name)}; {hint}choose from "
+                             f"{', '.join(LIST_SECTIONS)}")
+    for name in args.what or list(LIST_SECTIONS):
+        LIST_SECTIONS[name]()
     return 0
 
 
@@ -276,6 +322,22 @@ def _cmd_source(args) -> int:
     return 0
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with a suggestion for a mistyped verb or choice ("did you mean 'run'?")."""
+
+    def error(self, message):
+        import difflib
+        import re
+
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            options = re.findall(r"'([^']*)'", m.group(2))
+            near = difflib.get_close_matches(m.group(1), options, n=1)
+            if near:
+                message += f"; did you mean {near[0]!r}?"
+        super().error(message)
+
+
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows each option's default, unless it is None, False or already in the help."""
 
@@ -294,7 +356,7 @@ TRUSTED_HELP = ("allow raw OpenCL C ('opencl' keys) in the study: it runs inside
 def build_parser() -> argparse.ArgumentParser:
     from .registry import RANDOMIZATIONS, SAMPLERS
 
-    p = argparse.ArgumentParser(prog="mcqcl", description="OpenCL convergence studies of "
+    p = Parser(prog="mcqcl", description="OpenCL convergence studies of "
                                 "Monte Carlo, quasi-Monte Carlo and quadrature.",
                                 epilog="exit codes: 0 ok, 1 an expectation failed, 2 bad "
                                 "input, 3 device or kernel build, 4 check on an "
@@ -373,9 +435,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also write DIR/report.html, one self-contained page")
     rp.set_defaults(func=_cmd_report)
 
-    sub.add_parser("list", help="samplers, randomizations, integrands, estimators, scenes",
-                   description="Everything a study file can name.").set_defaults(
-        func=_cmd_list)
+    ls = sub.add_parser("list", help="samplers, randomizations, integrands, estimators, scenes",
+                        description="Everything a study file can name (all sections, or "
+                        "the ones named).")
+    ls.add_argument("what", nargs="*", metavar="WHAT",
+                    help=f"sections to print: {', '.join(LIST_SECTIONS)} (default: all)")
+    ls.set_defaults(func=_cmd_list)
 
     lc = sub.add_parser("list-cells", help="the cells of a study, with their index",
                         description="The cells a study runs, in the study file's order "

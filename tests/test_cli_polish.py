@@ -142,3 +142,28 @@ def test_generated_source_cites_only_files_the_repository_has(dev, capsys):
                 continue
             assert not (doc.endswith(("NOTES", "DESIGN", "CONVENTIONS"))), doc
     assert "estimate.cl" in seen and "mcq_common.h" in seen
+
+
+@pytest.mark.parametrize("argv, near", [(["runn", "x.yaml"], "'run'"),
+                                        (["points", "sobl", "--n", "4", "--d", "2"],
+                                         "'sobol'")])
+def test_a_mistyped_verb_or_choice_gets_a_suggestion(argv, near, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    assert f"did you mean {near}?" in capsys.readouterr().err
+
+
+def test_list_prints_the_named_sections_only(capsys):
+    assert cli.main(["list"]) == 0
+    everything = capsys.readouterr().out
+    for section in cli.LIST_SECTIONS:
+        assert cli.main(["list", section]) == 0
+        part = capsys.readouterr().out
+        assert part and part in everything
+        assert part.splitlines()[0].startswith(section)
+    assert cli.main(["list", "warps", "samplers"]) == 0
+    out = capsys.readouterr().out
+    assert out.index("warps") < out.index("samplers:") and "randomizations:" not in out
+    assert cli.main(["list", "sampler"]) == 2
+    assert "did you mean 'samplers'?" in capsys.readouterr().err
