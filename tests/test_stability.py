@@ -121,8 +121,9 @@ def test_singular_integrand_at_the_origin_point(dev):
     """Unrandomized Sobol and Halton start at the origin: 1/sqrt(x) is +inf there.
     Documented: the estimate is then inf (no silent clamping); randomized sets never
     hit 0 exactly in practice and give finite estimates."""
-    df = mcqcl.estimate({"expr": "rsqrt(x[0])", "exact": 2.0}, "sobol", d=1, n=1024,
-                        device=dev)
+    with pytest.warns(mcqcl.SingularWarning, match="point i = 0 is x = 0"):
+        df = mcqcl.estimate({"expr": "rsqrt(x[0])", "exact": 2.0}, "sobol", d=1, n=1024,
+                            device=dev)
     assert np.isinf(df.estimate.item())
     df = mcqcl.estimate({"expr": "rsqrt(x[0])", "exact": 2.0}, "sobol", d=1, n=2**16,
                         trials=16, randomize="owen", device=dev)
