@@ -32,6 +32,10 @@ def _cmd_run(args) -> int:
 
     from .progress import StudyProgress
 
+    from .lecture import file_kind
+
+    if file_kind(args.study) is not None:  # a study with a 'kind' (docs/lecture.md)
+        return _run_kind(args)
     planning = StudyProgress(args.quiet)
     # validates before anything is written (designs of the rules, scene references)
     planning.phase("planning the study")
@@ -60,6 +64,28 @@ def _cmd_run(args) -> int:
                     max_samples=args.max_samples, max_memory=memory)
     from .check import check_results, format_checks
 
+    checks = check_results(out)
+    if not args.quiet:
+        print(f"results: {out}")
+        if not checks.empty:
+            print(format_checks(checks))
+    if args.check and not checks.empty and not bool(checks.passed.all()):
+        return EXIT_FAIL
+    return 0
+
+
+def _run_kind(args) -> int:
+    """``mcqcl run`` of a study with a ``kind`` (mcqcl.lecture): no cells to plan, resume
+    or distribute."""
+    from .check import check_results, format_checks
+    from .lecture import run
+
+    for flag, given in (("--dry-run", args.dry_run), ("--resume", args.resume),
+                        ("--scheduler", args.scheduler is not None)):
+        if given:
+            raise McqclError(f"{flag}: not available for a study with a 'kind' (it has no "
+                             "cells); run it without")
+    out = run(args.study, args.out, device=args.device, force=args.force, quiet=args.quiet)
     checks = check_results(out)
     if not args.quiet:
         print(f"results: {out}")

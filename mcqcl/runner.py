@@ -245,6 +245,12 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
     :data:`mcqcl.limits.DEFAULT_MAX_SAMPLES`) and ``max_memory`` (bytes per pass, default
     :data:`mcqcl.limits.DEFAULT_MAX_MEMORY`) bound the study before it runs.
     """
+    from .lecture import file_kind, kind_of
+
+    if (file_kind(study) if isinstance(study, (str, Path)) else kind_of(study)) is not None:
+        from .lecture import run   # a study with a 'kind' (docs/lecture.md): no cells
+        return run(study, out, device=device, force=force, quiet=quiet,
+                   make_plots=make_plots)
     if isinstance(study, (str, Path)):
         study = load_study(study, trusted_code=trusted_code)
     elif isinstance(study, dict):
