@@ -21,13 +21,15 @@ products and are refused.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 
 from .errors import McqclError
 
 __all__ = ["PRODUCT_FAMILIES", "factors", "hardy_krause_variation", "koksma_hlawka",
-           "koksma_hlawka_bound"]
+           "koksma_hlawka_bound", "star_discrepancy_upper", "star_discrepancy_bound"]
 
 PRODUCT_FAMILIES = ("genz_gaussian", "genz_continuous", "genz_product_peak",
                     "genz_discontinuous")
@@ -160,3 +162,68 @@ def koksma_hlawka(name: str, d: int, sampler: str, ns, *, a=None, u=None,
                      "holds": bool(all(holds)) if exact_star else pd.NA,
                      "ratio": var * star / rmse if rmse > 0 else np.inf})
     return pd.DataFrame(rows)
+
+
+def star_discrepancy_upper(points, k: int) -> float:
+    """An upper bound on the star discrepancy from a grid of k cells per axis (a
+    delta-cover): every box [0, y) lies between the boxes [0, a) and [0, b] at the
+    lower and upper corners of y's grid cell, so
+
+        A([0, y))/n - vol([0, y)) <= A([0, b])/n - vol([0, a)),
+        vol([0, y)) - A([0, y))/n <= vol([0, b)) - A([0, a))/n,
+
+    and the maximum of the right-hand sides over the k^d cells bounds D* from above
+    (Thiemard 2001, "An algorithm to compute bounds for the star discrepancy", J.
+    Complexity 17; here with a uniform grid). It exceeds D* by at most about 2 d / k.
+    O(n d + k^d) time and memory by cumulative counts."""
+    from .quality import unit_points
+
+    x = unit_points(points)
+    n, d = x.shape
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise McqclError(f"k: expected an integer >= 1, got {k!r}")
+    shape = (k + 1,) * d
+    # closed boxes [0, i/k]: x_j <= i_j / k  <=>  ceil(x_j k) <= i_j. Rounding of x k
+    # may only err to the safe side: a point counted in a closed box it is just outside
+    # (the 1e-12 guard) or left out of an open box it is just inside makes the bound
+    # larger, never smaller (fl is monotone and i is exact).
+    closed = np.maximum(np.minimum(np.ceil(x * k - 1e-12 * k).astype(np.int64), k), 0)
+    # open boxes [0, i/k): x_j < i_j / k  <=>  floor(x_j k) + 1 <= i_j
+    opened = np.minimum(np.floor(x * k).astype(np.int64) + 1, k + 1)
+
+    def cumulative(idx):
+        inside = np.all(idx <= k, axis=1)
+        flat = np.ravel_multi_index(tuple(idx[inside].T), shape)
+        h = np.bincount(flat, minlength=(k + 1) ** d).astype(np.int32).reshape(shape)
+        for j in range(d):
+            np.cumsum(h, axis=j, out=h)
+        return h
+
+    c_closed, c_open = cumulative(closed), cumulative(opened)
+    g = np.arange(k + 1) / k
+    vol = g
+    for _ in range(d - 1):
+        vol = np.multiply.outer(vol, g)
+    lo = (slice(0, k),) * d
+    hi = (slice(1, k + 1),) * d
+    over = c_closed[hi] / n - vol[lo]
+    under = vol[hi] - c_open[lo] / n
+    return float(max(over.max(), under.max(), 0.0))
+
+
+def star_discrepancy_bound(points, *, max_cells: int = 1 << 24,
+                           bound_cells: int = 1 << 21) -> tuple[float, str]:
+    """D* exactly (``"exact"``, :func:`mcqcl.quality.star_discrepancy`) while the critical
+    grid has at most ``max_cells`` cells, else the grid upper bound of
+    :func:`star_discrepancy_upper` with the most cells per axis that ``bound_cells``
+    allows (``"upper_bound"``): a value that is never below D*, so V_HK times it is
+    still a Koksma–Hlawka bound (a looser one: the grid adds up to ~2 d / k)."""
+    from .quality import star_discrepancy, unit_points
+
+    x = unit_points(points)
+    n, d = x.shape
+    cells = math.prod(len(np.unique(x[:, j])) + 1 for j in range(d))
+    if d == 1 or cells <= max_cells:
+        return star_discrepancy(x, max_cells=max_cells)[0], "exact"
+    k = max(1, int(math.floor(bound_cells ** (1.0 / d) + 1e-9)) - 1)
+    return star_discrepancy_upper(x, k), "upper_bound"
