@@ -301,8 +301,11 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
     Warp("tabulated", ("cube",), {"weights": "bin weights of a piecewise-constant pdf on "
                                              "[0, 1), the same in every dimension"},
          _cube_tabulated, "piecewise-constant pdf, CDF inverted by binary search"),
+    # The concentric map folds the square along its diagonals: continuous, with a kink
+    # there (as mcqcl.scene says of light sampling through it), and so is every map
+    # built on it (cosine_hemisphere).
     Warp("concentric_disk", ("disk",), {}, _disk("concentric_disk"),
-         "Shirley-Chiu concentric map (uniform)"),
+         "Shirley-Chiu concentric map (uniform)", smoothness="kink"),
     Warp("disk_polar", ("disk",), {}, _disk("disk_polar"), "r = sqrt(u0), phi = 2 pi u1"),
     Warp("disk_rejection", ("disk",), {"candidates": "candidate pairs from the square per "
                                                      "point, 8 .. 32 (default 16)"},
@@ -314,7 +317,8 @@ WARPS: Mapping[str, Warp] = {w.name: w for w in [
                     "mcq_uniform_hemisphere_pdf({c})"), "uniform in solid angle, 1/(2 pi)"),
     Warp("cosine_hemisphere", ("hemisphere",), {},
          _direction("mcq_sample_cosine_hemisphere(u[0], u[1])",
-                    "mcq_cosine_hemisphere_pdf({c})"), "cos(theta)/pi (Malley)"),
+                    "mcq_cosine_hemisphere_pdf({c})"), "cos(theta)/pi (Malley)",
+         smoothness="kink"),
     Warp("uniform_sphere", ("sphere",), {},
          _direction("mcq_sample_uniform_sphere(u[0], u[1])", "mcq_uniform_sphere_pdf()"),
          "uniform in solid angle, 1/(4 pi)"),

@@ -111,6 +111,7 @@ def _rule_window_slope(cell, summary: pd.DataFrame) -> float:
         return float("nan")
     sel = summary[(summary.sampler == cell.sampler) & (summary.randomize == cell.randomize)
                   & (summary.integrand == cell.integrand) & (summary.d == cell.d)
+                  & (summary.estimator == cell.estimator)
                   & (summary.n >= cell.n_lo) & (summary.n <= cell.n_hi)]
     ns = np.unique(sel.n.to_numpy())
     if len(ns) < 2:
@@ -126,7 +127,8 @@ def _local_slopes(cell, summary: pd.DataFrame) -> str:
     """Spectral rules: the first and last local log-log slopes above the rounding floor
     (a steepening sequence says "geometric", which no single power law describes)."""
     sel = summary[(summary.sampler == cell.sampler) & (summary.randomize == cell.randomize)
-                  & (summary.integrand == cell.integrand) & (summary.d == cell.d)]
+                  & (summary.integrand == cell.integrand) & (summary.d == cell.d)
+                  & (summary.estimator == cell.estimator)]
     sel = sel[sel.rmse > analysis.ROUNDING_FLOOR * sel.exact.abs()].sort_values("n")
     if len(sel) < 3:
         return "geometric convergence: too few N above the rounding floor for local slopes"

@@ -550,6 +550,8 @@ def test_theory_rate_knows_what_an_estimator_does_to_smoothness():
     assert theory_rate("random", "none", "f", 2, estimator="is:disk_rejection")[0] == -0.5
     cone = "mis_power:cosine_hemisphere+cone(cos_theta_max=0.98)"
     assert theory_rate("sobol", "owen", "f", 4, estimator=cone)[0] == pytest.approx(-0.625)
-    assert theory_rate("sobol", "owen", "f", 2, estimator="is:cosine_hemisphere")[0] == -1.5
+    # the cosine hemisphere is the concentric disk map lifted: a kink along the diagonals
+    assert theory_rate("sobol", "owen", "f", 2, estimator="is:cosine_hemisphere")[0] == -1.0
+    assert theory_rate("sobol", "owen", "f", 2, estimator="is:uniform_hemisphere")[0] == -1.5
     assert theory_rate("sobol", "owen", "f", 2) == theory_rate("sobol", "owen", "f", 2,
                                                                estimator="mc")
