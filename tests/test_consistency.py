@@ -206,3 +206,30 @@ def test_bad_study_writes_nothing(tmp_path):
                                          "'halton'"):
         lecture.run(dict(STUDY, sampler={"name": "halton", "randomize": "lms"}),
                     tmp_path / "o")
+
+
+@pytest.mark.parametrize("kind", ["snis", "density"])
+def test_bit_identical_whatever_the_lanes_and_launches(dev, kind):
+    from mcqcl import engine
+
+    est = _snis() if kind == "snis" else _density(2, [0.1, 0.2], 1.0, 0.2)
+    f = cs.integrand_of(est, None if kind == "snis" else 0.7)
+    # vector widths and launch slices; not lanes=1: PoCL's scalar exp differs from its
+    # vector exp by an ulp, for any expression integrand (mcqcl.estimate too)
+    runs = [engine.run_pass(dev, "sobol", "owen", f, est.d, 20000, 3, 7, lanes=lanes,
+                            max_blocks_per_launch=mb).sums
+            for lanes, mb in ((16, 1 << 14), (2, 1), (4, 2))]
+    for other in runs[1:]:
+        assert set(other) == set(runs[0])
+        for n in runs[0]:
+            assert np.array_equal(other[n], runs[0][n])
+
+
+def test_run_study_dispatches_a_kind(tmp_path, dev):
+    import mcqcl
+
+    small = dict(STUDY, n=[64, 128, 256], trials=8, bootstrap=100,
+                 estimators=[STUDY["estimators"][1]], expect=[])
+    out = mcqcl.run_study(small, tmp_path / "o", quiet=True, make_plots=False)
+    assert (out / "bias_variance.csv").exists() and not (out / "plots").exists()
+    assert not (out / "checks.csv").exists()
