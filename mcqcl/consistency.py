@@ -506,10 +506,14 @@ def write_plots(table: pd.DataFrame, slopes: pd.DataFrame, estimators, out_dir) 
     their intervals, the theory curves dashed) and, with two or more density estimators
     of one d, ``plots/bias_variance_alpha_d<d>.png`` (the fitted slopes of the three
     components against alpha beside -4 alpha, -(1 - d alpha) and their minimum)."""
-    import matplotlib
+    # The object-oriented API on an Agg canvas: no pyplot, no global backend switch.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def subplots():
+        fig = Figure(figsize=(6.4, 4.6))
+        FigureCanvasAgg(fig)
+        return fig, fig.subplots()
     from pathlib import Path
 
     out_dir = Path(out_dir)
@@ -519,7 +523,7 @@ def write_plots(table: pd.DataFrame, slopes: pd.DataFrame, estimators, out_dir) 
     names = {"bias2": "bias²", "variance": "variance", "mse": "MSE"}
     for est in estimators:
         tab = table[table.estimator == est.name].sort_values("n")
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        fig, ax = subplots()
         for comp in COMPONENTS:
             y = tab[comp].to_numpy()
             s = slopes[(slopes.estimator == est.name) & (slopes.component == comp)].iloc[0]
@@ -550,14 +554,13 @@ def write_plots(table: pd.DataFrame, slopes: pd.DataFrame, estimators, out_dir) 
         fig.tight_layout()
         path = out_dir / f"bias_variance_{est.name}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     dens = [e for e in estimators if e.type == "density"]
     for d in sorted({e.d for e in dens}):
         group = [e for e in dens if e.d == d]
         if len(group) < 2:
             continue
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        fig, ax = subplots()
         a = np.linspace(1e-3, 1 / d - 1e-3, 200)
         ax.plot(a, -4 * a, color="tab:red", lw=1, label="bias²: -4α")
         ax.plot(a, -(1 - d * a), color="tab:blue", lw=1, label=f"variance: -(1 - {d}α)")
@@ -582,6 +585,5 @@ def write_plots(table: pd.DataFrame, slopes: pd.DataFrame, estimators, out_dir) 
         fig.tight_layout()
         path = out_dir / f"bias_variance_alpha_d{d}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written

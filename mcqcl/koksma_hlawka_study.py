@@ -265,17 +265,21 @@ def write_plots(table: pd.DataFrame, trials_errors: dict, out_dir: Path) -> list
     """``plots/koksma_hlawka_<integrand>_d<d>_<sampler>[_<randomize>].png``: every
     trial's |error| (dots), the RMSE, D* and the bound V_HK D* against N (open markers:
     D* only bounded from above)."""
-    import matplotlib
+    # The object-oriented API on an Agg canvas: no pyplot, no global backend switch.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def subplots():
+        fig = Figure(figsize=(6.4, 4.6))
+        FigureCanvasAgg(fig)
+        return fig, fig.subplots()
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     keys = ["sampler", "randomize", "integrand", "d"]
     for key, grp in table.groupby(keys, sort=False):
         s, r, name, d = key
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        fig, ax = subplots()
         errs = trials_errors[key]
         for n, e in errs.items():
             ax.plot([n] * len(e), np.maximum(np.abs(e), 1e-300), ".", color="gray",
@@ -306,7 +310,6 @@ def write_plots(table: pd.DataFrame, trials_errors: dict, out_dir: Path) -> list
         path = out_dir / ("koksma_hlawka_" + "_".join(
             [name, f"d{d}", s] + ([r] if r != "none" else [])) + ".png")
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
 
