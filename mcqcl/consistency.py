@@ -50,7 +50,7 @@ import numpy as np
 import pandas as pd
 
 from . import expr as expr_lang
-from .errors import McqclError, StudyError
+from .errors import StudyError
 from .registry import Integrand
 
 __all__ = ["ESTIMATOR_TYPES", "ConsistentEstimator", "parse_estimator", "snis_theory",

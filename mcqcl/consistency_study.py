@@ -26,7 +26,14 @@ import pandas as pd
 
 from . import consistency as cs
 from .errors import StudyError, short
-from .lecture import check_keys, expect_list, expectations, n_values, pos_int, sampler_entry
+from .lecture import (
+    check_keys,
+    expect_list,
+    expectations,
+    n_values,
+    pos_int,
+    sampler_entry,
+)
 from .store import atomic_csv
 
 TOP_KEYS = ("name", "kind", "description", "seed", "trials", "n", "sampler", "fit",

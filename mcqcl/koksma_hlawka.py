@@ -221,7 +221,7 @@ def star_discrepancy_bound(points, *, max_cells: int = 1 << 24,
     from .quality import star_discrepancy, unit_points
 
     x = unit_points(points)
-    n, d = x.shape
+    d = x.shape[1]
     cells = math.prod(len(np.unique(x[:, j])) + 1 for j in range(d))
     if d == 1 or cells <= max_cells:
         return star_discrepancy(x, max_cells=max_cells)[0], "exact"

@@ -21,7 +21,14 @@ import pandas as pd
 from . import genz
 from . import koksma_hlawka as kh
 from .errors import McqclError, StudyError, short
-from .lecture import check_keys, expect_list, expectations, n_values, pos_int, sampler_entry
+from .lecture import (
+    check_keys,
+    expect_list,
+    expectations,
+    n_values,
+    pos_int,
+    sampler_entry,
+)
 from .store import atomic_csv
 
 TOP_KEYS = ("name", "kind", "description", "seed", "trials", "n", "dims", "samplers",

@@ -168,9 +168,9 @@ def run(study, out=None, *, device=None, force: bool = False, quiet: bool = Fals
         raise _err("name", "missing; study name; results go to results/<name>/")
     check_name(data["name"])
     if kind == "bias_variance":
-        from .consistency_study import parse, execute
+        from .consistency_study import execute, parse
     else:
-        from .koksma_hlawka_study import parse, execute
+        from .koksma_hlawka_study import execute, parse
     spec = parse(data)          # validates everything before anything is written
     resolved = json.loads(json.dumps(data, default=str))
     out = Path("results") / data["name"] if out is None else Path(out)
@@ -198,7 +198,8 @@ def run(study, out=None, *, device=None, force: bool = False, quiet: bool = Fals
                     seconds=round(time.perf_counter() - t0, 3))
         store.atomic_write_text(work / "run.json", json.dumps(info, indent=2, default=str))
     except BaseException as exc:
-        info.update(end=_now(), status="failed", error=short(str(exc), 2000))
+        info.update(end=_now(), status="interrupted" if isinstance(exc, KeyboardInterrupt)
+                    else "failed", error=short(str(exc) or type(exc).__name__, 2000))
         try:
             store.atomic_write_text(work / "run.json",
                                     json.dumps(info, indent=2, default=str))

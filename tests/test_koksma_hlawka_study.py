@@ -11,7 +11,8 @@ import yaml
 from scipy import special
 from scipy.stats import qmc
 
-from mcqcl import cli, koksma_hlawka as kh, lecture, quality
+from mcqcl import cli, lecture, quality
+from mcqcl import koksma_hlawka as kh
 from mcqcl.errors import McqclError, StudyError
 
 
