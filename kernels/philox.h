@@ -43,19 +43,26 @@ MCQ_INLINE mcq_philox4x32 mcq_philox4x32_10(mcq_philox4x32 c, uint k0, uint k1)
 }
 
 /* Two independent uniforms in [0, 1) with 53 random bits each for (index i, dimension
- * pair jp, trial): counter = (i_lo, i_hi, jp, trial), key = seed. */
-MCQ_INLINE void mcq_philox_uniform2(mcq_ulong i, uint jp, uint trial, ulong seed,
-                                mcq_real *u0, mcq_real *u1)
+ * pair jp, trial): counter = (i_lo, i_hi, jp, trial), key = seed. The trial may differ
+ * per lane (Metropolis chains, one trial per lane: metropolis.cl); its low 32 bits count. */
+MCQ_INLINE void mcq_philox_uniform2_lanes(mcq_ulong i, uint jp, mcq_ulong trial, ulong seed,
+                                          mcq_real *u0, mcq_real *u1)
 {
     const mcq_ulong lo32 = (mcq_ulong)0xffffffffUL;
     mcq_philox4x32_wide c;
     c.v0 = i;
     c.v1 = i >> 32;
     c.v2 = (mcq_ulong)jp;
-    c.v3 = (mcq_ulong)trial;
+    c.v3 = trial;
     c = mcq_philox4x32_10_wide(c, (uint)seed, (uint)(seed >> 32));
     *u0 = mcq_u64_to_unit(c.v0 << 32 | (c.v1 & lo32));
     *u1 = mcq_u64_to_unit(c.v2 << 32 | (c.v3 & lo32));
+}
+
+MCQ_INLINE void mcq_philox_uniform2(mcq_ulong i, uint jp, uint trial, ulong seed,
+                                mcq_real *u0, mcq_real *u1)
+{
+    mcq_philox_uniform2_lanes(i, jp, (mcq_ulong)trial, seed, u0, u1);
 }
 
 MCQ_INLINE mcq_real mcq_philox_uniform(mcq_ulong i, uint j, uint trial, ulong seed)

@@ -17,6 +17,7 @@ from .device import get_device
 from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
 from .integrands import resolve_integrand
 from .registry import SAMPLERS, Design, design_for, plan_passes  # noqa: F401 (api.plan_passes)
+from .metropolis import COLUMNS as CHAIN_COLUMNS
 from .weights import COLUMNS as WEIGHT_COLUMNS
 
 TRIAL_COLUMNS = results_schema.ESTIMATE_COLUMNS
@@ -398,7 +399,7 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
         est, sec, *extra = results[n_used]
         extra = extra[0] if extra else {}
         acc = extra.get("acceptance_rate", nan)
-        wcols = [extra.get(c, nan) for c in WEIGHT_COLUMNS]
+        wcols = [extra.get(c, nan) for c in WEIGHT_COLUMNS + CHAIN_COLUMNS]
         for t in range(trials):
             rows.append(results_schema.trial_row(
                 sampler=sampler, randomize=randomize, integrand=f.name, d=d, n=n_used,
@@ -406,7 +407,7 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
                 error=est[t] - f.exact, seconds=sec, estimator=f.estimator,
                 exact_kind=f.exact_kind, exact_se=float(getattr(f, "exact_se", 0.0)),
                 acceptance_rate=acc[t], build_seconds=build_seconds,
-                **{c: w[t] for c, w in zip(WEIGHT_COLUMNS, wcols)}))
+                **{c: w[t] for c, w in zip(WEIGHT_COLUMNS + CHAIN_COLUMNS, wcols)}))
     return results_schema.trial_frame(rows, TRIAL_COLUMNS)
 
 

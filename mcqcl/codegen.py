@@ -67,7 +67,7 @@ def kernels_version() -> str:
 
 @dataclass(frozen=True)
 class Variant:
-    kernel: str                      # "estimate" or "points"
+    kernel: str                      # "estimate", "metropolis" or "points"
     sampler: str
     randomize: str
     d: int | None = None             # compile-time dimension (estimate)
@@ -95,13 +95,13 @@ class Variant:
                 lines.append(f"#define MCQ_USER_HELPERS {self.integrand[4]}")
         seen: set[str] = set()
         body = [expand("mcq_common.h", seen), expand(SAMPLERS[self.sampler].header, seen)]
-        if self.kernel == "estimate":
+        if self.kernel in KERNEL_FILES:
             header, _, _, code, _ = self.integrand
             if code is not None:
                 body.append(f"/* ---- generated: {header} ---- */\n" + expand_text(code, seen))
             else:
                 body.append(expand(header, seen))
-            body.append(expand("estimate.cl", seen))
+            body.append(expand(KERNEL_FILES[self.kernel], seen))
         elif self.kernel == "points":
             body.append(expand("points.cl", seen))
         else:
@@ -121,9 +121,15 @@ class Variant:
         return (kernels_version(), self)
 
 
+KERNEL_FILES = {"estimate": "estimate.cl", "metropolis": "metropolis.cl"}
+"""The kernel file of an estimation variant: the fused estimator, or Metropolis chains
+(an integrand with a ``chain``, mcqcl/metropolis.py)."""
+
+
 def estimate_variant(sampler: str, randomize: str, integrand: Integrand, d: int,
                      lanes: int = 8) -> Variant:
-    return Variant("estimate", sampler, randomize, d, lanes, integrand.structural_key)
+    kernel = "estimate" if integrand.chain is None else "metropolis"
+    return Variant(kernel, sampler, randomize, d, lanes, integrand.structural_key)
 
 
 def points_variant(sampler: str, randomize: str) -> Variant:

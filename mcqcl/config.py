@@ -724,6 +724,13 @@ def plan_cells(study: Study) -> list[Cell]:
                                 f"trials; this cell has {trials}"
                                 + (" (a deterministic point set runs one)"
                                    if deterministic else ""))
+                        if f.chain is not None and (s["name"], s["randomize"]) != (
+                                "random", "none"):
+                            raise StudyError(
+                                f"{spath}: {epath} is a metropolis estimator, whose chains "
+                                f"run on the random sampler's streams: a study with "
+                                f"metropolis estimators takes samplers: [random] (got "
+                                f"{s['name']}/{s['randomize']}); compare QMC in another study")
                         D = f.dim or d
                         sampler.check_d(D, f"{spath} at d={D}")
                         if D > MAX_D:

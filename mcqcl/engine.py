@@ -186,8 +186,15 @@ def prepare(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: 
     if done is not None:
         return done
     require_fp64(dev)
+    check_chain_sampler(sampler, randomize, integrand)
     t0 = time.perf_counter()
     prg, used_lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    if integrand.chain is not None:
+        _chain_blocks(dev, prg, used_lanes, integrand, 1, 1, 0, 0, 0, 0)
+        seconds = time.perf_counter() - t0
+        dev.build_seconds[key] = seconds
+        dev.build_lanes[key] = used_lanes
+        return seconds
     s = SAMPLERS[sampler]
     # A valid design for the launch (a stratified or tensor sampler reads its table and
     # strata count), of which only point 0 is evaluated.
@@ -227,6 +234,8 @@ class BlockSlice:
     tails: dict | None = None
     """Weight diagnostics: N -> per trial (a list) the largest weights among this
     slice's samples below N, descending, at most :func:`mcqcl.weights.tail_count` (N)."""
+    trace: np.ndarray | None = None
+    """Metropolis chains: g at this slice's samples, (trials, samples), in chain order."""
 
     @property
     def trials(self) -> int:
@@ -279,6 +288,9 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     lanes = dev.build_lanes[program_key(sampler, randomize, integrand, d, lanes=lanes,
                                         local_size=local_size)]
     prg, lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
+    if integrand.chain is not None:
+        return _chain_blocks(dev, prg, lanes, integrand, n_total, trials, seed,
+                             block_first, q, trial_first, progress)
     return _sum_blocks(dev, prg, lanes, sampler, integrand, d, n_total, trials, seed,
                        block_first, q, strata_k, design_table, trial_first,
                        max_blocks_per_launch, local_size, progress, tail_powers, tail_ns)
@@ -388,6 +400,76 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                       prefix_host, seconds, K, tails)
 
 
+def check_chain_sampler(sampler: str, randomize: str, integrand: Integrand) -> None:
+    """Metropolis chains draw their steps from the ``random`` sampler's Philox streams
+    (the state is sequential; a QMC sequence driving a chain is another method)."""
+    if integrand.chain is not None and (sampler, randomize) != ("random", "none"):
+        raise McqclError(f"sampler: estimator {integrand.estimator} runs Metropolis chains "
+                         f"on the random sampler's streams; use sampler random (randomize "
+                         f"none), got {sampler}/{randomize}")
+
+
+def _chain_blocks(dev: Device, prg, lanes: int, integrand: Integrand, n_total: int,
+                  trials: int, seed: int, block_first: int, q: int, trial_first: int,
+                  progress=None) -> BlockSlice:
+    """The block-tree node of blocks [block_first, +2^q) of ``trials`` Metropolis chains
+    of n_total samples (kernels/metropolis.cl, one chain per lane): the same partials
+    and prefix rows as :func:`_sum_blocks`, so :func:`merge_slices` gives the N ladder,
+    and the trace of g over the slice's samples. One launch: a chain runs from its
+    start (burn-in included) to the slice's end, recording only the slice."""
+    chain = integrand.chain
+    K = integrand.channels
+    nb_total = pass_blocks(n_total)
+    size = 1 << q
+    nb = min(block_first + size, nb_total) - block_first
+    span = nb * BLOCK
+    groups = -(-trials // lanes)
+    ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
+    params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                       hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
+    partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=trials * K * nb * 16)
+    prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=trials * K * LOG2_BLOCK * 16)
+    trace = cl.Buffer(ctx, mf.WRITE_ONLY, size=groups * lanes * span * 8 if chain.trace else 8)
+    bad = cl.Buffer(ctx, mf.WRITE_ONLY, size=trials * 8)
+    t0 = time.perf_counter()
+    cl.Kernel(prg, "mcq_metropolis")(
+        queue, (groups,), (1,), np.uint64(n_total), np.uint64(chain.burn_in),
+        np.uint64(block_first), np.uint32(nb), np.uint32(trial_first), np.uint32(trials),
+        np.uint64(seed), np.uint32(chain.trace), params, partials, prefix, trace, bad)
+    host = np.empty((trials * K, nb, 2))
+    cl.enqueue_copy(queue, host, partials)
+    seconds = time.perf_counter() - t0
+    nbad = np.empty(trials)
+    cl.enqueue_copy(queue, nbad, bad)
+    if (nbad > 0).any():
+        t = int(np.argmax(nbad > 0))
+        raise McqclError(
+            f"{chain.path}.target: the density is negative or not finite at "
+            f"{int(nbad[t])} point(s) the chain of trial {trial_first + t} evaluated (or "
+            f"at its start); a target density must be >= 0 and finite on the domain")
+    if progress is not None:
+        progress(trials * min(span, n_total - block_first * BLOCK))
+    at_zero = block_first == 0
+    prefix_host = None
+    if at_zero:
+        prefix_host = np.empty((trials * K, LOG2_BLOCK, 2))
+        cl.enqueue_copy(queue, prefix_host, prefix)
+        prefix_host[..., 1] = np.where(np.isinf(prefix_host[..., 0]), 0.0, prefix_host[..., 1])
+    host[..., 1] = np.where(np.isinf(host[..., 0]), 0.0, host[..., 1])
+    if nb < size:
+        host = np.concatenate([host, np.zeros((trials * K, size - nb, 2))], axis=1)
+    levels = tree_levels(host)
+    edge = [lv[:, 0] for lv in levels] if at_zero else None
+    g_trace = None
+    if chain.trace:
+        raw = np.empty((groups, span, lanes))
+        cl.enqueue_copy(queue, raw, trace)
+        used = min(span, n_total - block_first * BLOCK)
+        g_trace = raw.transpose(0, 2, 1).reshape(groups * lanes, span)[:trials, :used]
+    return BlockSlice(n_total, block_first, q, trial_first, levels[-1][:, 0], edge,
+                      prefix_host, seconds, K, None, g_trace)
+
+
 def _tail_ns(n_total: int, powers: bool, wanted) -> list[int]:
     """The N of a pass that get the largest weights: n_total and the powers of two below
     it (``powers``), those in ``wanted`` if given."""
@@ -489,7 +571,15 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
 
 def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
     """The weight tails of a pass from its slices (those of one trial range): per N the
-    top :func:`mcqcl.weights.tail_count` (N) of the slices' tails, descending."""
+    top :func:`mcqcl.weights.tail_count` (N) of the slices' tails, descending; for
+    Metropolis chains the trace, N -> its first N samples (trials, N)."""
+    if slices and slices[0].trace is not None:
+        # a Metropolis chain's trace: N -> the first N samples (views)
+        whole = np.concatenate([s.trace for s in sorted(slices, key=lambda s: s.block_first)],
+                               axis=1)
+        n_total = slices[0].n_total
+        return {n: whole[:, :n] for n in
+                [n_total] + [1 << p for p in range(64) if (1 << p) < n_total]}
     if not slices or slices[0].tails is None:
         return None
     out: dict[int, list[np.ndarray]] = {}

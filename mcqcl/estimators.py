@@ -39,6 +39,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from . import expr as expr_lang
+from . import metropolis
 from . import weights
 from .errors import McqclError
 from .registry import Integrand, rougher
@@ -746,6 +747,39 @@ def _control_variate(base, spec, domain, xd, path):
     return dataclasses.replace(f, min_trials=2) if coef == "cross" else f
 
 
+def _metropolis(base, spec, domain, xd, path):
+    """A Metropolis-Hastings chain per trial (mcqcl/metropolis.py, kernels/metropolis.cl):
+    the estimate is the chain average of the integrand g under the target density."""
+    opts = metropolis.parse(spec, domain.name, xd, path)
+    metropolis.check_start(opts, domain.name, xd, path)
+    dens = _user_code(opts.target, f"{path}.target", expr_lang.point_scope(xd),
+                      "mcq_uexpr_mh_", "an expression in x[..]: the target density "
+                      "(unnormalized, >= 0 and finite)")
+    gen = _Gen(base, xd)
+    warps: tuple[str, ...] = ()
+    if opts.proposal == "independence":
+        wname, wcode = _warp(opts.warp, domain, xd, f"{path}.proposal")
+        gen.strategy(wcode)
+        uniforms, warps = wcode.uniforms + 1, (wname,)
+        label = f"metropolis:independence({wname})"
+    else:
+        uniforms = xd + 1
+        label = f"metropolis:rw(step={opts.step:g})"
+    if opts.burn_in:
+        label += f",burn_in={opts.burn_in}"
+    offset = len(gen.data)
+    gen.data.extend([opts.step, *opts.start])
+    body = metropolis.code(domain.name, uniforms, offset, dens.expr,
+                           independence=opts.proposal == "independence")
+    f = _compose(base, spec.get("name") or label, gen.source(body, (
+        f"{dens.helpers}\n" if dens.helpers else "")), gen.data, uniforms,
+        channels=metropolis.Chain.channels, finish=lambda sums, n: sums[:, 0] / n,
+        warps=warps)
+    chain = metropolis.Chain(opts.burn_in, opts.diagnostics, path)
+    return dataclasses.replace(f, chain=chain,
+                               diagnostics=lambda sums, n: {"acceptance_rate": sums[:, 1] / n})
+
+
 @dataclass(frozen=True)
 class EstimatorType:
     name: str
@@ -770,6 +804,10 @@ ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
                   "trial) or cross (from the other trials)"),
     EstimatorType("antithetic", ("name", "warp") + WARP_KEYS, _antithetic,
                   "mean of the samples at u and 1 - u"),
+    EstimatorType("metropolis", metropolis.KEYS, _metropolis,
+                  "Metropolis-Hastings chains (one per trial) with a target density; "
+                  "the chain average of the integrand (random walk or independence "
+                  "proposal, burn-in)"),
 ]}
 
 

@@ -413,6 +413,10 @@ class Integrand:
     """Whether the kernel also sums the weight diagnostics of :mod:`mcqcl.weights` (its
     generated code defines MCQ_WEIGHT_DIAG): :data:`mcqcl.weights.CHANNELS` more channels
     after the integrand's own, and the largest weights of every trial."""
+    chain: object | None = None
+    """A Metropolis estimator's :class:`mcqcl.metropolis.Chain` (burn-in, trace): the
+    engine runs kernels/metropolis.cl, one chain per trial, instead of the fused
+    estimator; None for every other integrand."""
 
     @property
     def total_channels(self) -> int:
@@ -428,12 +432,15 @@ class Integrand:
 
     def extras(self, sums: np.ndarray, n: int, tails=None) -> dict:
         """The diagnostic columns at N = n (empty for most integrands); ``tails``: the
-        largest weights per trial (:attr:`mcqcl.engine.PassResult.tails` at n)."""
+        largest weights per trial (:attr:`mcqcl.engine.PassResult.tails` at n), or a
+        Metropolis chain's trace (trials x n)."""
         out = {}
         if self.diagnostics is not None:
             out.update(self.diagnostics(self._own(sums), n))
         if self.weight_diag:
             out.update(weights.columns(np.asarray(sums)[:, self.channels:], n, tails))
+        if self.chain is not None:
+            out.update(self.chain.columns(self._own(sums), n, tails))
         return out
 
     def estimates(self, sums: np.ndarray, n: int) -> np.ndarray:

@@ -45,7 +45,8 @@ COLUMNS: tuple[Column, ...] = (
     Column("estimator", "str", "mc", "estimator label"),
     Column("exact_kind", "str", "exact", "exact (closed form) or estimated (reference run)"),
     Column("exact_se", "float64", 0.0, "standard error of an estimated reference"),
-    Column("acceptance_rate", "float64", math.nan, "rejection warps: accepted / drawn"),
+    Column("acceptance_rate", "float64", math.nan,
+           "rejection warps: accepted / drawn; metropolis: accepted / proposed moves"),
     Column("build_seconds", "float64", math.nan,
            "seconds the cell's program took to build and first-launch (not in seconds)"),
     Column("weight_ess", "float64", math.nan,
@@ -54,19 +55,25 @@ COLUMNS: tuple[Column, ...] = (
            "weighting estimators: the largest weight over the sum of the weights"),
     Column("weight_khat", "float64", math.nan,
            "weighting estimators: Pareto k-hat of the weights' upper tail (mcqcl.weights)"),
+    Column("chain_iat", "float64", math.nan,
+           "metropolis: integrated autocorrelation time of g along the chain (Sokal's "
+           "window, mcqcl.metropolis)"),
+    Column("chain_ess", "float64", math.nan, "metropolis: effective sample size N / chain_iat"),
+    Column("chain_batch_se", "float64", math.nan,
+           "metropolis: batch-means standard error of the chain average (sqrt(N) batches)"),
 )
 BY_NAME = {c.name: c for c in COLUMNS}
 
 ESTIMATE_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "n_requested", "trial",
                     "estimate", "exact", "error", "seconds", "estimator", "exact_kind",
                     "exact_se", "acceptance_rate", "build_seconds", "weight_ess",
-                    "weight_max_share", "weight_khat"]
+                    "weight_max_share", "weight_khat", "chain_iat", "chain_ess", "chain_batch_se"]
 """Column order of :func:`mcqcl.estimate`'s frame."""
 
 TRIALS_CSV_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "trial", "estimate",
                       "exact", "error", "seconds", "n_requested", "estimator", "exact_kind",
                       "exact_se", "acceptance_rate", "build_seconds", "weight_ess",
-                    "weight_max_share", "weight_khat"]
+                      "weight_max_share", "weight_khat", "chain_iat", "chain_ess", "chain_batch_se"]
 """Column order of ``trials.csv`` and ``cells/*.csv``."""
 
 TIMING_COLUMNS = ("seconds", "build_seconds")

@@ -100,7 +100,8 @@ def test_schema_rows_and_conform():
     assert list(got.columns) == results_schema.TRIALS_CSV_COLUMNS
     assert got["estimator"].iloc[0] == "mc" and np.isnan(got["build_seconds"].iloc[0])
     assert results_schema.TRIALS_CSV_COLUMNS[15:] == [   # appended in order, at the end
-        "build_seconds", "weight_ess", "weight_max_share", "weight_khat"]
+        "build_seconds", "weight_ess", "weight_max_share", "weight_khat", "chain_iat",
+        "chain_ess", "chain_batch_se"]
     assert results_schema.TRIALS_CSV_COLUMNS[:15] == [
         "sampler", "randomize", "integrand", "d", "n", "trial", "estimate", "exact", "error",
         "seconds", "n_requested", "estimator", "exact_kind", "exact_se", "acceptance_rate"]
