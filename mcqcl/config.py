@@ -59,7 +59,8 @@ TOP_KEYS = {
 ENTRY_OVERRIDES = ("dims", "trials", "n")
 SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES + ("allow_larger_n",)
 EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d", "estimator")
-EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
+EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status",
+                     "acceptance", "iat", "iat_inflation")
 DEFAULT_TRIALS = 16
 DEFAULT_TARGETS = [1e-2, 1e-3, 1e-4]
 EXECUTOR_TYPES = ("local", "dask")
@@ -445,16 +446,24 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
     path = f"expect[{i}]"
     if not isinstance(raw, dict):
         raise _err(path, f"expected a mapping, got {short(raw)}")
-    _check_keys(raw, EXPECT_SELECTORS + EXPECT_CONDITIONS + ("use",), path)
+    _check_keys(raw, EXPECT_SELECTORS + EXPECT_CONDITIONS + ("use", "baseline"), path)
     conds = [k for k in EXPECT_CONDITIONS if k in raw]
     if len(conds) != 1:
         raise _err(path, f"give exactly one of {', '.join(EXPECT_CONDITIONS)}")
     c = conds[0]
     v = raw[c]
-    if c == "slope":
+    if ("baseline" in raw) != (c == "iat_inflation"):
+        raise _err(f"{path}.baseline", "goes with iat_inflation (and iat_inflation needs "
+                   "it): the selectors of the one cell of independent sampling")
+    if c == "iat_inflation":
+        b = raw["baseline"]
+        if not (isinstance(b, dict) and b and set(b) <= set(EXPECT_SELECTORS)):
+            raise _err(f"{path}.baseline", f"expected a mapping of selectors (any of "
+                       f"{', '.join(EXPECT_SELECTORS)}), got {short(b)}")
+    if c in ("slope", "acceptance", "iat", "iat_inflation"):
         if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
                 and v[0] <= v[1]):
-            raise _err(f"{path}.slope", f"expected [low, high] with low <= high, got {short(v)}")
+            raise _err(f"{path}.{c}", f"expected [low, high] with low <= high, got {short(v)}")
     elif c == "heavy_tail":
         if not isinstance(v, bool):
             raise _err(f"{path}.heavy_tail", f"expected true or false, got {short(v)}")

@@ -542,6 +542,30 @@ def _weights(study: _Study, summary, slopes) -> list[str]:
     return [line, ""]
 
 
+def _chains(study: _Study, summary) -> list[str]:
+    """One line on the Metropolis chains: per chain cell at its largest N the acceptance
+    rate, the integrated autocorrelation time, the ESS and the batch-means SE beside the
+    RMSE over chains (summary.csv medians over trials)."""
+    if summary is None or "chain_iat" not in summary.columns:
+        return []
+    last: dict = {}
+    for _, r in summary.iterrows():
+        k = _cell_key(r)
+        if math.isfinite(_num(r.get("acceptance_rate"))) and math.isfinite(
+                _num(r.get("chain_iat"))) and (k not in last or _num(r["n"]) > _num(last[k]["n"])):
+            last[k] = r
+    if not last:
+        return []
+    cells = "; ".join(
+        f"{_label(r, True)}: acceptance {_g(r.get('acceptance_rate'))}, IAT "
+        f"{_g(r.get('chain_iat'))}, ESS {_g(r.get('chain_ess'))} of N = {int(_num(r['n']))}, "
+        f"batch-means SE {_g(r.get('chain_batch_se'))} (RMSE over chains {_g(r.get('rmse'))})"
+        for r in last.values())
+    return [f"**Metropolis chains** ({len(last)} cells; summary.csv medians over trials at "
+            f"the largest N; the RMSE of a chain is about that of independent draws times "
+            f"sqrt(IAT), docs/estimators.md): {cells}.", ""]
+
+
 def _accuracy(study: _Study, acc, summary, with_estimator: bool) -> list[str]:
     need = {"target_rmse", "seconds_needed", "integrand", "d"}
     if acc is None or acc.empty or not need <= set(acc.columns):
@@ -782,6 +806,7 @@ def build_report(out) -> str:
     lines += _convergence(out, study, slopes, r["summary"], r["verdicts"],
                           with_estimator, r["estimated"])
     lines += _weights(study, r["summary"], slopes)
+    lines += _chains(study, r["summary"])
     lines += _accuracy(study, r["accuracy"], r["summary"], with_estimator)
     lines += _variance(study, r["variance"], slopes, with_estimator)
     lines += _quality(out, r["quality_slopes"])

@@ -495,7 +495,8 @@ def test_summarize_robust_columns_added_after_the_old_ones():
 def test_fit_slopes_status_columns():
     s = fit_slopes(power_law_trials(-1.0, seed=13))
     r = s.iloc[0]
-    assert list(s.columns[-3:]) == ["status", "heavy_tail", "slope_median"]
+    assert list(s.columns[-5:]) == ["status", "heavy_tail", "slope_median",
+                                    "acceptance_rate", "chain_iat"]   # appended in order
     assert r["status"] == "ok" and r["note"] == "" and not r["heavy_tail"]
     assert r["slope_median"] == pytest.approx(-1.0, abs=0.06)
     # deterministic cells: one trial, no heavy-tail test, median = |error|

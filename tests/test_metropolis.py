@@ -298,3 +298,71 @@ def test_unbiased_and_rmse_inflated_by_the_autocorrelation_time(dev):
     assert abs(err.mean()) < 4 * se / math.sqrt(64)
     assert math.sqrt(np.mean(err ** 2)) == pytest.approx(se, rel=0.3)
     assert df["chain_batch_se"].median() == pytest.approx(se, rel=0.3)
+
+
+def test_study_refuses_other_samplers_and_checks_expectations():
+    from mcqcl.config import parse_study
+    from mcqcl.errors import StudyError
+
+    base = {"name": "m", "n": [64, 128], "samplers": ["random", {"name": "sobol",
+                                                                   "randomize": "owen"}],
+            "integrands": [dict(X2, name="x2", estimator=chain_spec())]}
+    with pytest.raises(StudyError, match=r"samplers\[1\]: integrands\[0\]\.estimators\[0\] "
+                                         r"is a metropolis estimator.*samplers: \[random\]"):
+        parse_study(base)
+    one = dict(base, samplers=["random"])
+    parse_study(dict(one, expect=[{"estimator": "x", "iat": [1, 5]}]))
+    for bad, key in [({"iat": [5, 1]}, r"expect\[0\]\.iat"),
+                     ({"acceptance": 0.5}, r"expect\[0\]\.acceptance"),
+                     ({"iat_inflation": [0.5, 2]}, r"expect\[0\]\.baseline"),
+                     ({"iat": [1, 2], "baseline": {"estimator": "a"}}, r"expect\[0\]\.baseline"),
+                     ({"iat_inflation": [0.5, 2], "baseline": {"foo": 1}},
+                      r"expect\[0\]\.baseline")]:
+        with pytest.raises(StudyError, match=key):
+            parse_study(dict(one, expect=[bad]))
+
+
+def test_chain_expectation_conditions():
+    import pandas as pd
+    from mcqcl.analysis import check_expectations
+
+    # RMSE = C N^-1/2: C = 2 for the chain, 1 for independent draws; IAT 4 -> inflation 1
+    slopes = pd.DataFrame([
+        {"sampler": "random", "randomize": "none", "integrand": "a", "d": 1,
+         "estimator": "chain", "slope": -0.5, "intercept": math.log(2.0), "ci_low": -0.6,
+         "ci_high": -0.4, "n_hi": 4096, "status": "ok", "acceptance_rate": 0.44,
+         "chain_iat": 4.0},
+        {"sampler": "random", "randomize": "none", "integrand": "b", "d": 1,
+         "estimator": "iid", "slope": -0.5, "intercept": 0.0, "ci_low": -0.6,
+         "ci_high": -0.4, "n_hi": 4096, "status": "ok", "acceptance_rate": np.nan,
+         "chain_iat": np.nan}])
+    chk = check_expectations(slopes, [
+        {"estimator": "chain", "acceptance": [0.4, 0.5]},
+        {"estimator": "chain", "acceptance": [0.5, 0.6]},
+        {"estimator": "chain", "iat": [3, 5]},
+        {"estimator": "iid", "iat": [0, 100]},
+        {"estimator": "chain", "iat_inflation": [0.9, 1.1], "baseline": {"estimator": "iid"}},
+        {"estimator": "chain", "iat_inflation": [1.5, 3], "baseline": {"estimator": "iid"}},
+        {"estimator": "chain", "iat_inflation": [0.9, 1.1], "baseline": {"estimator": "no"}},
+    ])
+    assert list(chk["passed"]) == [True, False, True, False, True, False, False]
+    assert "not a metropolis cell" in chk["note"][3]
+    assert "chain_iat 4: 1" in chk["note"][4]
+    assert "matches 0 cells" in chk["note"][6]
+
+
+@pytest.mark.slow
+def test_metropolis_study_holds_its_expectations(tmp_path):
+    """configs/metropolis.yaml (~1 min on 2 cores): slopes -1/2 for chains and direct
+    sampling, (RMSE ratio)^2 = IAT, the step-size trade-off; the report's line."""
+    from pathlib import Path
+
+    from mcqcl.check import check_results
+
+    path = Path(__file__).resolve().parent.parent / "configs" / "metropolis.yaml"
+    out = mcqcl.run_study(path, tmp_path / "mh", quiet=True, make_plots=False)
+    checks = check_results(out)
+    assert len(checks) == 16 and checks.passed.all(), checks[~checks.passed].to_string()
+    report = (out / "report.md").read_text()
+    line = next(ln for ln in report.splitlines() if ln.startswith("**Metropolis chains**"))
+    assert "rw step 0.25 (too small): acceptance 0.92" in line

@@ -30,6 +30,7 @@ import pandas as pd
 from scipy import stats
 
 from .. import weights
+from ..metropolis import COLUMNS as CHAIN_COLUMNS
 from ..weights import COLUMNS as WEIGHT_COLUMNS
 from .theory import theory_rate
 
@@ -88,12 +89,17 @@ _SUMMARY_COLUMNS = [
     "error_kurtosis", "tail_z", "heavy_tail",
     # importance-weight diagnostics (medians over the trials; NaN if unweighted)
     *WEIGHT_COLUMNS,
+    # Metropolis chains (medians over the trials; NaN for other estimators, and the
+    # acceptance rate of a rejection warp)
+    "acceptance_rate", *CHAIN_COLUMNS,
 ]
 _SLOPE_COLUMNS = [
     "slope", "intercept", "ci_low", "ci_high", "r2", "n_lo", "n_hi",
     "n_points", "method", "note",
     # added; earlier columns unchanged
     "status", "heavy_tail", "slope_median",
+    # Metropolis chains: medians over the trials at the window's largest N (else NaN)
+    "acceptance_rate", "chain_iat",
 ]
 _ACCURACY_COLUMNS = [
     "target_rmse", "n_needed", "seconds_needed", "extrapolated", "note",
@@ -312,7 +318,7 @@ def summarize(trials: pd.DataFrame, cell_keys: Sequence[str] | None = None) -> p
     flag = pd.array(tail_z > _tail_z_threshold(), dtype="boolean")
     flag[~testable] = pd.NA
     out["heavy_tail"] = flag
-    for col in WEIGHT_COLUMNS:
+    for col in (*WEIGHT_COLUMNS, "acceptance_rate", *CHAIN_COLUMNS):
         vals = df[col].to_numpy(dtype=float) if col in df else np.full(len(df), np.nan)
         out[col] = (pd.Series(vals, index=df.index).groupby(codes).median()
                     .reindex(range(counts.size)).to_numpy(dtype=float))
@@ -465,7 +471,8 @@ def fit_slopes(
         row.update(slope=np.nan, intercept=np.nan, ci_low=np.nan, ci_high=np.nan,
                    r2=np.nan, n_lo=np.nan, n_hi=np.nan, n_points=0,
                    method="insufficient", note="", status="insufficient",
-                   heavy_tail=pd.NA, slope_median=np.nan)
+                   heavy_tail=pd.NA, slope_median=np.nan, acceptance_rate=np.nan,
+                   chain_iat=np.nan)
         rows.append(_fit_cell(row, sub, key, n_boot=n_boot, seed=seed, q_lo=q_lo,
                               q_hi=q_hi))
 
@@ -485,6 +492,11 @@ def _fit_cell(row: dict, sub, key: tuple, *, n_boot: int, seed: int, q_lo: float
     if sub is None or len(sub) == 0:
         row["note"] = "no N in window"
         return row
+    top = sub[sub["n"] == sub["n"].max()]
+    for col in ("acceptance_rate", "chain_iat"):
+        if col in top:
+            v = top[col].to_numpy(dtype=float)
+            row[col] = float(np.nanmedian(v)) if np.isfinite(v).any() else np.nan
     nn = sub["n"].to_numpy()
     err = sub["error"].to_numpy(dtype=float)
     order = np.argsort(nn, kind="stable")
@@ -925,7 +937,12 @@ def accuracy_vs_time(
 # ----------------------------------------------------------------------------
 # check_expectations
 # ----------------------------------------------------------------------------
-_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status")
+_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status", "acceptance",
+               "iat", "iat_inflation")
+_RANGES = ("slope", "acceptance", "iat", "iat_inflation")
+"""Conditions given as [lo, hi]."""
+_CHAIN_VALUE = {"acceptance": "acceptance_rate", "iat": "chain_iat"}
+"""Metropolis conditions on a slopes column (the median at the window's largest N)."""
 _SELECTORS = tuple(CELL_KEYS)
 
 
@@ -947,7 +964,8 @@ def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple
     if not isinstance(e, dict):
         raise ValueError(f"expectation {i}: must be a dict, got {type(e).__name__}")
     for k in e:
-        if k not in allowed_selectors and k not in _CONDITIONS and k != "use":
+        if (k not in allowed_selectors and k not in _CONDITIONS and k != "use"
+                and not (k == "baseline" and "iat_inflation" in e)):
             raise ValueError(f"expectation {i}: unknown key {k!r}")
     conds = [k for k in _CONDITIONS if k in e]
     if len(conds) == 0:
@@ -958,14 +976,19 @@ def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple
                          f"{', '.join(repr(c) for c in conds)}")
     c = conds[0]
     v = e[c]
-    if c == "slope":
+    if c in _RANGES:
         try:
             lo, hi = (float(x) for x in v)
         except (TypeError, ValueError):
-            raise ValueError(f"expectation {i}: 'slope' must be [lo, hi], got {v!r}") from None
+            raise ValueError(f"expectation {i}: {c!r} must be [lo, hi], got {v!r}") from None
         if not lo <= hi:
-            raise ValueError(f"expectation {i}: 'slope' needs lo <= hi, got {v!r}")
+            raise ValueError(f"expectation {i}: {c!r} needs lo <= hi, got {v!r}")
         v = (lo, hi)
+        if c == "iat_inflation" and not (isinstance(e.get("baseline"), dict) and e[
+                "baseline"] and set(e["baseline"]) <= allowed_selectors):
+            raise ValueError(f"expectation {i}: 'iat_inflation' needs 'baseline', a "
+                             f"mapping of selectors ({', '.join(sorted(allowed_selectors))}) "
+                             f"naming the one cell of independent sampling to compare with")
     elif c == "heavy_tail":
         if not isinstance(v, (bool, np.bool_)):
             raise ValueError(f"expectation {i}: 'heavy_tail' must be true or false, got {v!r}")
@@ -993,6 +1016,47 @@ def _validate_expectation(i: int, e: dict, allowed_selectors: set[str]) -> tuple
 
 def _fmt(x: float) -> str:
     return f"{x:g}"
+
+
+def _matching(slopes: pd.DataFrame, sel: dict) -> np.ndarray:
+    """The rows of ``slopes`` equal to every selector of ``sel``."""
+    mask = np.ones(len(slopes), dtype=bool)
+    for k, v in sel.items():
+        if k not in slopes.columns:
+            mask[:] = False
+            break
+        col = slopes[k]
+        if pd.api.types.is_numeric_dtype(col) and not isinstance(v, (int, float)):
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                pass
+        elif not pd.api.types.is_numeric_dtype(col):
+            col, v = col.astype(str), str(v)
+        mask &= (col == v).to_numpy()
+    return mask
+
+
+def _iat_inflation(cell, slopes: pd.DataFrame, baseline: dict) -> tuple[float, str]:
+    """(RMSE_cell / RMSE_baseline)^2 / chain_iat at the cell's largest fitted N, each
+    RMSE from its cell's fitted line: 1 when a chain's error is that of independent
+    sampling (the baseline: direct draws from the target) inflated by sqrt(IAT)."""
+    base = slopes[_matching(slopes, baseline)]
+    if len(base) != 1:
+        return np.nan, f"baseline matches {len(base)} cells, expected one"
+    b = base.iloc[0]
+    n = float(cell.get("n_hi", np.nan))
+    iat = float(cell.get("chain_iat", np.nan))
+
+    def rmse(r):
+        return math.exp(float(r["intercept"]) + float(r["slope"]) * math.log(n))
+    if not (np.isfinite(n) and np.isfinite(iat) and np.isfinite(float(b["slope"]))
+            and np.isfinite(float(cell.get("slope", np.nan)))):
+        return np.nan, "no fitted RMSE or chain_iat (not a fitted metropolis cell?)"
+    ratio = rmse(cell) / rmse(b)
+    got = ratio * ratio / iat
+    return got, (f"RMSE {rmse(cell):.4g} vs baseline {rmse(b):.4g} at N = {int(n)}, "
+                 f"ratio^2 {ratio * ratio:.4g}, chain_iat {iat:.4g}: {got:.4g}")
 
 
 def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame:
@@ -1046,25 +1110,17 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
             cdesc = f"slope > {_fmt(val)}"
         elif cond == "heavy_tail":
             cdesc = f"heavy_tail is {str(val).lower()}"
+        elif cond in _CHAIN_VALUE:
+            cdesc = f"{_CHAIN_VALUE[cond]} in [{_fmt(val[0])}, {_fmt(val[1])}]"
+        elif cond == "iat_inflation":
+            cdesc = (f"(RMSE / baseline RMSE)^2 / chain_iat in [{_fmt(val[0])}, "
+                     f"{_fmt(val[1])}]")
         else:
             cdesc = f"status {' or '.join(val)}"
-        if use_ci and cond not in ("heavy_tail", "status"):
+        if use_ci and cond not in ("heavy_tail", "status", "acceptance", "iat",
+                                   "iat_inflation"):
             cdesc += " (whole CI)"
-        mask = np.ones(len(slopes), dtype=bool)
-        for k, v in sel.items():
-            if k not in slopes.columns:
-                mask[:] = False
-                break
-            col = slopes[k]
-            if pd.api.types.is_numeric_dtype(col) and not isinstance(v, (int, float)):
-                try:
-                    v = float(v)
-                except (TypeError, ValueError):
-                    pass
-            elif not pd.api.types.is_numeric_dtype(col):
-                col, v = col.astype(str), str(v)
-            mask &= (col == v).to_numpy()
-        matched = slopes[mask]
+        matched = slopes[_matching(slopes, sel)]
         if len(matched) == 0:
             row = {"expectation": i, "selector": sel_desc}
             row.update({k: (sel.get(k, np.nan)) for k in keys})
@@ -1088,6 +1144,14 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
                 passed = isinstance(got, str) and got in val
                 if not passed:
                     note = f"status is {got}"
+            elif cond in _CHAIN_VALUE or cond == "iat_inflation":
+                got, note = ((float(cell.get(_CHAIN_VALUE[cond], np.nan)), "")
+                             if cond in _CHAIN_VALUE else
+                             _iat_inflation(cell, slopes, e["baseline"]))
+                passed = bool(np.isfinite(got) and val[0] <= got <= val[1])
+                if not note:
+                    note = (f"{_CHAIN_VALUE.get(cond, 'inflation')} = {got:.4g}"
+                            if np.isfinite(got) else "not a metropolis cell")
             elif use_ci:
                 a, b = lo_ci, hi_ci
                 if not (np.isfinite(a) and np.isfinite(b)):
@@ -1096,7 +1160,7 @@ def check_expectations(slopes: pd.DataFrame, expect: list[dict]) -> pd.DataFrame
                 a = b = s
                 if not np.isfinite(s):
                     note = "slope is NaN"
-            if cond in ("heavy_tail", "status"):
+            if cond in ("heavy_tail", "status", "acceptance", "iat", "iat_inflation"):
                 pass
             elif note:
                 passed = False
