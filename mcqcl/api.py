@@ -12,7 +12,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import engine, limits, results_schema
+from . import engine, limits, metropolis, results_schema
 from .device import get_device
 from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
 from .integrands import resolve_integrand
@@ -267,7 +267,8 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     wanted = {u.n for u in used.values()}
     for _, design in passes:  # before anything is allocated
         limits.check_pass_memory(design.n, trials, f.channels, len(ns) * trials,
-                                 "n, trials", max_memory)
+                                 "n, trials", max_memory,
+                                 per_sample=metropolis.trace_host_bytes(spec.get("estimator")))
     build = engine.prepare(dev, sampler, randomize, f, D, lanes=lanes, local_size=local_size)
     results: dict[int, tuple[np.ndarray, float]] = {}
     for _, design in passes:

@@ -7,6 +7,7 @@ block-tree arrays) and the per-trial rows of the tables.
 """
 from __future__ import annotations
 
+from . import metropolis
 from .codegen import LOG2_BLOCK
 from .errors import McqclValueError
 
@@ -22,14 +23,17 @@ LAUNCH_BYTES = 64 << 20
 
 
 def pass_host_bytes(n_total: int, trials: int, channels: int = 1,
-                    max_blocks_per_launch: int = MAX_BLOCKS_PER_LAUNCH) -> int:
+                    max_blocks_per_launch: int = MAX_BLOCKS_PER_LAUNCH,
+                    per_sample: int = 0) -> int:
     """Host bytes :func:`mcqcl.engine.run_blocks` allocates for a whole pass: the launch
-    roots and their tree, block 0's prefix record and tree edge, per trial and channel."""
+    roots and their tree, block 0's prefix record and tree edge, per trial and channel;
+    and ``per_sample`` bytes per sample and trial (a Metropolis chain's trace,
+    :data:`mcqcl.metropolis.TRACE_HOST_BYTES`)."""
     blocks = max(1, -(-n_total // (1 << LOG2_BLOCK)))
     size = 1 << max(0, (blocks - 1).bit_length())
     m = min(max_blocks_per_launch, size)
     per_row = 16 * (3 * (size // m) + LOG2_BLOCK + m.bit_length() + 2 * size.bit_length())
-    return trials * channels * per_row + LAUNCH_BYTES
+    return trials * channels * per_row + LAUNCH_BYTES + trials * n_total * per_sample
 
 
 def gib(nbytes: float) -> str:
@@ -37,11 +41,12 @@ def gib(nbytes: float) -> str:
 
 
 def check_pass_memory(n_pass: int, trials: int, channels: int, rows: int, where: str,
-                      max_memory: int | None = None, how: str = "max_memory=") -> None:
+                      max_memory: int | None = None, how: str = "max_memory=",
+                      per_sample: int = 0) -> None:
     """McqclValueError when a pass of ``n_pass`` points x ``trials`` (and ``rows`` table
     rows) would need more host memory than ``max_memory`` bytes."""
     limit = DEFAULT_MAX_MEMORY if max_memory is None else max_memory
-    need = pass_host_bytes(n_pass, trials, channels) + rows * ROW_BYTES
+    need = pass_host_bytes(n_pass, trials, channels, per_sample=per_sample) + rows * ROW_BYTES
     if need > limit:
         raise McqclValueError(
             f"{where}: N = {n_pass} with {trials} trials needs about {gib(need)} of host "
@@ -77,4 +82,5 @@ def check_study(study, *, max_samples: int | None = None,
         for n_pass in passes:
             check_pass_memory(n_pass, c.trials, c.channels, rows,
                               f"cell {c.sampler}/{c.randomize} x {c.integrand} at d={c.d}",
-                              max_memory, "--max-memory GIB (run_study(max_memory=...))")
+                              max_memory, "--max-memory GIB (run_study(max_memory=...))",
+                              metropolis.trace_host_bytes(c.integrand_spec.get("estimator")))

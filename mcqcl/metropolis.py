@@ -35,6 +35,9 @@ PROPOSALS = ("random_walk", "independence")
 KEYS = ("name", "target", "proposal", "burn_in", "start", "diagnostics")
 SOKAL_C = 5.0
 """Sokal's window constant: the window M is the smallest with M >= c tau(M)."""
+RELIABLE_LENGTH = 50.0
+"""A chain of fewer than this many autocorrelation times gives no IAT (NaN): emcee's
+``tol``, below which its estimate is reported unreliable."""
 
 RANDOM_WALK_DOMAINS = ("cube", "real_line", "half_line", "disk")
 """Flat domains, where x + step z stays a point of the space (the target is 0 outside
@@ -204,18 +207,30 @@ def autocorrelation(trace: np.ndarray) -> np.ndarray:
         return acov / acov[:, :1]
 
 
-def integrated_time(trace: np.ndarray, c: float = SOKAL_C) -> tuple[np.ndarray, np.ndarray]:
+def integrated_time(trace: np.ndarray, c: float = SOKAL_C,
+                    reliable: float = RELIABLE_LENGTH) -> tuple[np.ndarray, np.ndarray]:
     """Sokal's adaptive-window estimate of the integrated autocorrelation time of each
     row of ``trace``: tau(M) = 1 + 2 sum_{k=1}^{M} rho_k with the smallest window M such
     that M >= c tau(M) (c = 5; Sokal, *Monte Carlo methods in statistical mechanics*,
-    1997, sec. 3; the rule of emcee's ``integrated_time``), or M = n - 1 when no window
-    satisfies it (a chain too short for its correlation: the estimate is then a lower
-    bound). Returns (tau, M) per row; NaN where a row is constant."""
-    rho = autocorrelation(trace)
-    taus = 2.0 * np.cumsum(rho, axis=1) - 1.0
-    ok = np.arange(rho.shape[1])[None, :] >= c * taus
-    window = np.where(ok.any(axis=1), ok.argmax(axis=1), rho.shape[1] - 1)
-    tau = taus[np.arange(len(taus)), window]
+    1997, sec. 3; the rule of emcee's ``integrated_time``). A window always exists
+    (with the sample mean, tau(n - 1) = 0), but a chain shorter than ``reliable`` x tau
+    (50, emcee's ``tol``) cannot estimate its own correlation: tau is NaN there, and
+    where a row is constant. Returns (tau, M) per row.
+
+    Each row is transformed on its own, so a chain's value does not depend on which
+    other chains share the call (NumPy's FFT of a batch of rows may round differently
+    from one row's), and trial ranges or Dask units give the same numbers."""
+    x = np.atleast_2d(np.asarray(trace, dtype=np.float64))
+    n = x.shape[1]
+    tau = np.full(len(x), np.nan)
+    window = np.zeros(len(x), dtype=np.int64)
+    lags = np.arange(n)
+    for i, row in enumerate(x):
+        taus = 2.0 * np.cumsum(autocorrelation(row[None, :])[0]) - 1.0
+        window[i] = int(np.argmax(lags >= c * taus))
+        t = taus[window[i]]
+        if n >= reliable * t:
+            tau[i] = t
     return tau, window
 
 
@@ -229,11 +244,25 @@ def batch_means_se(trace: np.ndarray) -> np.ndarray:
     a = n // b
     if a < 2:
         return np.full(len(x), np.nan)
-    means = x[:, :a * b].reshape(len(x), a, b).mean(axis=2)
-    return np.sqrt(means.var(axis=1, ddof=1) / a)
+    # row by row, as integrated_time: a chain's value is the same whatever the batch
+    return np.array([math.sqrt(row[:a * b].reshape(a, b).mean(axis=1).var(ddof=1) / a)
+                     for row in x])
 
 
 COLUMNS = ("chain_iat", "chain_ess", "chain_batch_se")
+TRACE_HOST_BYTES = 24
+"""Host bytes per sample and chain while a pass's trace is read back and analysed: the
+read-back buffer and the chain-ordered copy (8 each) and the columns' working arrays
+(one chain's FFT at a time on top)."""
+
+
+def trace_host_bytes(estimator) -> int:
+    """:data:`TRACE_HOST_BYTES` for a metropolis estimator spec with its trace on, else 0
+    (the memory limits of mcqcl.limits)."""
+    if isinstance(estimator, Mapping) and estimator.get("type") == "metropolis" and \
+            estimator.get("diagnostics", True) is not False:
+        return TRACE_HOST_BYTES
+    return 0
 
 
 @dataclass(frozen=True)

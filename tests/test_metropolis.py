@@ -128,7 +128,7 @@ def test_bit_identical_across_lanes_slices_and_trial_ranges(dev):
 
 
 def test_estimate_frame_columns_and_diagnostics_off(dev):
-    kw = dict(d=1, n=[256, 1024], trials=4, seed=3, device=dev)
+    kw = dict(d=1, n=[1024, 4096], trials=4, seed=3, device=dev)
     on = mcqcl.estimate(X2, "random", estimator=chain_spec(step=2.0), **kw)
     off = mcqcl.estimate(X2, "random", estimator=chain_spec(step=2.0, diagnostics=False), **kw)
     np.testing.assert_array_equal(on["estimate"], off["estimate"])
@@ -234,6 +234,10 @@ def test_integrated_time_against_direct_and_ar1(dev):
     true_se = math.sqrt(19.0 / (1 - phi * phi) / n)
     assert np.mean(bm) == pytest.approx(true_se, rel=0.15)
     assert np.isnan(metropolis.integrated_time(np.ones((1, 64)))[0][0])
+    # a chain shorter than 50 autocorrelation times: no estimate
+    short = x[:, :400]
+    assert np.isnan(metropolis.integrated_time(short)[0]).mean() > 0.5
+    assert np.isnan(metropolis.integrated_time(short, reliable=0)[0]).sum() == 0
     assert np.isnan(metropolis.batch_means_se(np.ones((1, 1)))[0])
 
 
@@ -366,3 +370,33 @@ def test_metropolis_study_holds_its_expectations(tmp_path):
     report = (out / "report.md").read_text()
     line = next(ln for ln in report.splitlines() if ln.startswith("**Metropolis chains**"))
     assert "rw step 0.25 (too small): acceptance 0.92" in line
+
+
+def test_split_cells_equal_run_cell(dev):
+    """The Dask executor's units (trial ranges, block slices that replay their chains)
+    give a metropolis cell's trials.csv rows bit for bit, diagnostics included."""
+    from mcqcl import executor
+    from mcqcl.config import parse_study
+    from mcqcl.results_schema import TIMING_COLUMNS
+    import pandas as pd
+
+    data = {"name": "m", "seed": 4, "trials": 3, "n": {"powers_of_two": [0, 14]},
+            "samplers": ["random"],
+            "integrands": [dict(X2, name="x2", estimator=chain_spec(step=1.5, burn_in=50))]}
+    cell, = parse_study(data).cells
+    ref = executor.run_cell(cell, 4, dev)
+    assert ref["chain_iat"].notna().sum() > 0
+    for unit_samples in (4096, 3 * 4096):
+        units = executor.plan_units(cell, unit_samples)
+        assert len(units) > 1
+        pieces = [(u.pass_index, executor.run_unit(u, 4, None)[0]) for u in units]
+        got = executor.assemble_cell(cell, pieces[::-1])
+        cols = [c for c in ref.columns if c not in TIMING_COLUMNS]
+        pd.testing.assert_frame_equal(ref[cols], got[cols], check_exact=True)
+
+
+def test_trace_counts_in_the_memory_limit(dev):
+    from mcqcl.errors import McqclValueError
+    with pytest.raises(McqclValueError, match="host memory"):
+        mcqcl.estimate(X2, "random", d=1, n=1 << 22, trials=64, device=dev,
+                       estimator=chain_spec(), max_memory=1 << 30)
