@@ -446,7 +446,8 @@ def _chain_blocks(dev: Device, prg, lanes: int, integrand: Integrand, n_total: i
         raise McqclError(
             f"{chain.path}.target: the density is negative or not finite at "
             f"{int(nbad[t])} point(s) the chain of trial {trial_first + t} evaluated (or "
-            f"at its start); a target density must be >= 0 and finite on the domain")
+            f"not positive at its start); a target density must be >= 0 and finite on the "
+            f"domain, and > 0 at the start")
     if progress is not None:
         progress(trials * min(span, n_total - block_first * BLOCK))
     at_zero = block_first == 0

@@ -400,3 +400,24 @@ def test_trace_counts_in_the_memory_limit(dev):
     with pytest.raises(McqclValueError, match="host memory"):
         mcqcl.estimate(X2, "random", d=1, n=1 << 22, trials=64, device=dev,
                        estimator=chain_spec(), max_memory=1 << 30)
+
+
+def test_raw_opencl_target_only_as_trusted_code(dev):
+    from mcqcl.config import parse_study
+    from mcqcl.errors import StudyError
+
+    est = chain_spec(step=2.0, target={"opencl": "exp(-0.5 * x[0] * x[0])"})
+    study = {"name": "m", "n": [1024], "samplers": ["random"], "trials": 2,
+             "integrands": [dict(X2, name="x2", estimator=est)]}
+    with pytest.raises(StudyError, match="trusted"):
+        parse_study(study)
+    parse_study(study, trusted_code=True)
+    raw = mcqcl.estimate(X2, "random", d=1, n=1024, trials=2, seed=1, device=dev, estimator=est)
+    ours = mcqcl.estimate(X2, "random", d=1, n=1024, trials=2, seed=1, device=dev,
+                          estimator=chain_spec(step=2.0))
+    np.testing.assert_array_equal(raw["acceptance_rate"], ours["acceptance_rate"])
+    np.testing.assert_allclose(raw["estimate"], ours["estimate"], rtol=1e-12)
+    # the kernel checks a raw target at the start (the host cannot evaluate it)
+    bad = chain_spec(target={"opencl": "x[0] - 1.0"})
+    with pytest.raises(McqclError, match="negative or not finite"):
+        mcqcl.estimate(X2, "random", d=1, n=16, device=dev, estimator=bad)
