@@ -12,6 +12,9 @@
  * [block_first, block_first + n_blocks) (a slice) replays the chain from its start to get
  * there: the same states, bit for bit, at the cost of the steps before the slice.
  *
+ * Sample k is the state after burn_in + k * thin steps; the thin steps after it are
+ * counted in the accepted-moves channel (acceptance rate = accepted / (N thin)).
+ *
  * Random numbers: step s of the chain of trial t reads the uniforms of point s of the
  * `random` sampler in dimension MCQ_MH_U for trial t (Philox4x32-10, philox.h), so
  * mcqcl.points("random", ...) gives a NumPy reference the same random numbers.
@@ -88,6 +91,7 @@ MCQ_INLINE void mcq_mh_store(__global double *out, const mcq_real v, const uint 
 __kernel void mcq_metropolis(
     const ulong n_total,           /* samples per chain after the burn-in (the pass's N) */
     const ulong burn_in,           /* steps before the first sample */
+    const uint thin,               /* steps per sample (1: every state is a sample) */
     const ulong block_first,       /* first block of samples this launch records */
     const uint n_blocks,           /* blocks recorded per chain */
     const uint trial_first,        /* the chain (trial) of lane 0 of work-item 0 */
@@ -121,7 +125,7 @@ __kernel void mcq_metropolis(
     ulong k_end = (block_first + n_blocks) << MCQ_LOG2_BLOCK;
     if (k_end > n_total) k_end = n_total;
     /* the burn-in and, for a slice, the samples before it: the same steps, unrecorded */
-    for (ulong s = 0; s < burn_in + k_first; ++s)
+    for (ulong s = 0; s < burn_in + k_first * thin; ++s)
         (void)mcq_mh_step(s, trial, seed, step, x, &px, &qx, &nbad, params);
 
     const size_t span = (size_t)n_blocks << MCQ_LOG2_BLOCK;   /* trace row length */
@@ -143,8 +147,10 @@ __kernel void mcq_metropolis(
                 MCQ_CAT(vstore, MCQ_W)(gv, at, tr);
 #endif
             }
-            mcq_neumaier_add(&s1, &c1, mcq_mh_step(burn_in + kb + k, trial, seed, step, x,
-                                                   &px, &qx, &nbad, params));
+            const ulong s = burn_in + (kb + k) * thin;
+            for (uint r = 0; r < thin; ++r)
+                mcq_neumaier_add(&s1, &c1, mcq_mh_step(s + r, trial, seed, step, x, &px,
+                                                       &qx, &nbad, params));
             const uint count = k + 1;
             if (kb == 0 && count < MCQ_BLOCK && (count & (count - 1)) == 0) {
                 const uint p = 31 - clz(count);

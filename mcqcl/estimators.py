@@ -767,6 +767,8 @@ def _metropolis(base, spec, domain, xd, path):
         label = f"metropolis:rw(step={opts.step:g})"
     if opts.burn_in:
         label += f",burn_in={opts.burn_in}"
+    if opts.thin != 1:
+        label += f",thin={opts.thin}"
     offset = len(gen.data)
     gen.data.extend([opts.step, *opts.start])
     body = metropolis.code(domain.name, uniforms, offset, dens.expr,
@@ -775,9 +777,8 @@ def _metropolis(base, spec, domain, xd, path):
         f"{dens.helpers}\n" if dens.helpers else "")), gen.data, uniforms,
         channels=metropolis.Chain.channels, finish=lambda sums, n: sums[:, 0] / n,
         warps=warps)
-    chain = metropolis.Chain(opts.burn_in, opts.diagnostics, path)
-    return dataclasses.replace(f, chain=chain,
-                               diagnostics=lambda sums, n: {"acceptance_rate": sums[:, 1] / n})
+    chain = metropolis.Chain(opts.burn_in, opts.thin, opts.diagnostics, path)
+    return dataclasses.replace(f, chain=chain)
 
 
 @dataclass(frozen=True)

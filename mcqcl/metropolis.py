@@ -32,7 +32,7 @@ from . import expr as expr_lang
 from .errors import McqclError
 
 PROPOSALS = ("random_walk", "independence")
-KEYS = ("name", "target", "proposal", "burn_in", "start", "diagnostics")
+KEYS = ("name", "target", "proposal", "burn_in", "thin", "start", "diagnostics")
 SOKAL_C = 5.0
 """Sokal's window constant: the window M is the smallest with M >= c tau(M)."""
 RELIABLE_LENGTH = 50.0
@@ -65,6 +65,7 @@ class Options:
     step: float              # random walk: the standard deviation of a step
     warp: dict | None        # independence: the warp's spec (warp and its parameters)
     burn_in: int
+    thin: int
     start: tuple[float, ...]
     diagnostics: bool
 
@@ -113,6 +114,10 @@ def parse(spec: Mapping, domain: str, xd: int, path: str) -> Options:
     if isinstance(b, bool) or not isinstance(b, numbers.Integral) or not 0 <= b < 1 << 40:
         raise _bad(f"{path}.burn_in", f"expected an integer >= 0 (steps discarded before "
                    f"the first sample), got {str(b)[:40]!r}")
+    thin = spec.get("thin", 1)
+    if isinstance(thin, bool) or not isinstance(thin, numbers.Integral) or not 1 <= thin <= 1 << 20:
+        raise _bad(f"{path}.thin", f"expected an integer >= 1 (steps per sample; 1, the "
+                   f"default, keeps every state), got {str(thin)[:40]!r}")
     start = spec.get("start", None)
     if start is None:
         if domain in _START:
@@ -130,7 +135,7 @@ def parse(spec: Mapping, domain: str, xd: int, path: str) -> Options:
     if not isinstance(diag, bool):
         raise _bad(f"{path}.diagnostics", f"expected true or false (the chain's trace for "
                    f"chain_iat, chain_ess and chain_batch_se), got {str(diag)[:40]!r}")
-    return Options(spec["target"], kind, step, warp, int(b),
+    return Options(spec["target"], kind, step, warp, int(b), int(thin),
                    tuple(float(v) for v in start), diag)
 
 
@@ -270,6 +275,7 @@ class Chain:
     """What the engine and the host need of a metropolis cell beyond its code."""
 
     burn_in: int
+    thin: int              # steps per sample
     trace: bool            # record the trace (the diagnostics)
     path: str              # the estimator's YAML key, for messages
     channels: int = 2      # g and the accepted moves (kernels/metropolis.cl MCQ_MH_K)
@@ -279,7 +285,7 @@ class Chain:
         trace's first n samples ``chain_iat`` (Sokal), ``chain_ess`` = n / chain_iat and
         ``chain_batch_se`` (NaN without a trace)."""
         sums = np.asarray(sums, dtype=np.float64)
-        out = {"acceptance_rate": sums[:, 1] / n}
+        out = {"acceptance_rate": sums[:, 1] / (n * self.thin)}
         if traces is None or not self.trace:
             return out
         tr = np.asarray(traces, dtype=np.float64)[:, :n]

@@ -31,16 +31,17 @@ def run(dev, spec, d, n, trials, seed=1, **kw):
     return f, engine.run_blocks(dev, "random", "none", f, f.dim, n, trials, seed, **kw)
 
 
-def reference_chain(density, g, start, propose, U, burn_in, n, seed, trial, inside=None):
+def reference_chain(density, g, start, propose, U, burn_in, n, seed, trial, inside=None,
+                    thin=1):
     """The same chain in NumPy (scipy's ndtri for the kernel's AS241: the states agree to
     rounding, the accept decisions exactly): step s reads point s of the random sampler (U)
     for the trial; accept iff u pi(x) q(y) < pi(y) q(x). Returns (g trace, accepted)."""
-    u = mcqcl.points("random", burn_in + n, U, seed=seed, trial=trial)
+    u = mcqcl.points("random", burn_in + n * thin, U, seed=seed, trial=trial)
     x = np.array(start, dtype=np.float64)
     px, qx = density(x), propose(x, None)[1]
     trace, acc = [], 0
-    for s in range(burn_in + n):
-        if s >= burn_in:
+    for s in range(burn_in + n * thin):
+        if s >= burn_in and (s - burn_in) % thin == 0:
             trace.append(g(x))
         y, qy = propose(x, u[s])
         ok = inside is None or inside(y)
@@ -60,15 +61,16 @@ def rw(step, xd):
     return propose
 
 
-@pytest.mark.parametrize("lanes", [1, 16])
-def test_chain_equals_numpy_reference_random_walk(dev, lanes):
-    spec = dict(X2, estimator=chain_spec(step=1.7, burn_in=37))
+@pytest.mark.parametrize("lanes, thin", [(1, 1), (16, 1), (4, 3)])
+def test_chain_equals_numpy_reference_random_walk(dev, lanes, thin):
+    spec = dict(X2, estimator=chain_spec(step=1.7, burn_in=37, thin=thin))
     n, trials = 300, 3
     f, sl = run(dev, spec, 1, n, trials, seed=5, lanes=lanes)
     sums = engine.merge_slices([sl])[n]
     for t in range(trials):
         tr, acc = reference_chain(lambda x: math.exp(-0.5 * x[0] * x[0]),
-                                  lambda x: x[0] * x[0], [0.0], rw(1.7, 1), 2, 37, n, 5, t)
+                                  lambda x: x[0] * x[0], [0.0], rw(1.7, 1), 2, 37, n, 5, t,
+                                  thin=thin)
         np.testing.assert_allclose(sl.trace[t], tr, rtol=1e-12, atol=1e-13)
         assert sums[t, 1] == acc
         assert sums[t, 0] == pytest.approx(tr.sum(), rel=1e-12)
@@ -246,6 +248,7 @@ def test_integrated_time_against_direct_and_ar1(dev):
     ({"proposal": {"type": "random_walk", "step": -1}}, "estimator.proposal.step", "> 0"),
     ({"burn_in": -1}, "estimator.burn_in", "integer >= 0"),
     ({"burn_in": 2.5}, "estimator.burn_in", "integer >= 0"),
+    ({"thin": 0}, "estimator.thin", "integer >= 1"),
     ({"proposal": {"type": "gibbs"}}, "estimator.proposal", "random_walk, independence"),
     ({"proposal": {"type": "independence"}}, "estimator.proposal.warp", "required"),
     ({"proposal": {"type": "independence", "warp": "cone"}}, "estimator.proposal.warp",
