@@ -6,7 +6,8 @@
 #    the integrated autocorrelation time (chain_iat in trials.csv / summary.csv);
 #  - the step size trades acceptance against correlation: a small step is almost always
 #    accepted but crawls (IAT large), a large one is almost always rejected (IAT large
-#    again), in between (about 2.4 here) the IAT is smallest;
+#    again), in between (about 2.4 here) the IAT is smallest (plots/chains_x2_chain_d1.png:
+#    IAT against the acceptance rate, five steps from 0.25 to 25);
 #  - direct sampling: importance sampling of x^2 pi(x) / sqrt(2 pi) with the normal
 #    warp, once with q = pi itself (independent draws from the target: the baseline the
 #    inflation is measured against) and once with a wider q (std 1.5).
@@ -28,7 +29,11 @@ integrands:
       - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
          proposal: {type: random_walk, step: 0.25}, name: "rw step 0.25 (too small)"}
       - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
+         proposal: {type: random_walk, step: 0.6}, name: "rw step 0.6"}
+      - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
          proposal: {type: random_walk, step: 2.4}, name: "rw step 2.4"}
+      - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
+         proposal: {type: random_walk, step: 8.0}, name: "rw step 8"}
       - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
          proposal: {type: random_walk, step: 25.0}, name: "rw step 25 (too large)"}
       - {type: metropolis, target: "exp(-0.5 * x[0] * x[0])", burn_in: 1000,
@@ -44,7 +49,9 @@ integrands:
 expect:
   # RMSE ~ N^-1/2 for the chains and for direct sampling alike
   - {estimator: "rw step 0.25 (too small)", slope: [-0.6, -0.4]}
+  - {estimator: "rw step 0.6", slope: [-0.6, -0.4]}
   - {estimator: "rw step 2.4", slope: [-0.6, -0.4]}
+  - {estimator: "rw step 8", slope: [-0.6, -0.4]}
   - {estimator: "rw step 25 (too large)", slope: [-0.6, -0.4]}
   - {estimator: "independence normal(1.5)", slope: [-0.6, -0.4]}
   - {estimator: "iid from pi", slope: [-0.6, -0.4]}
@@ -52,7 +59,9 @@ expect:
   # the constant: (RMSE / RMSE of independent draws)^2 = IAT, i.e. the chain's error is
   # that of independent sampling inflated by sqrt(IAT) (about 1 within the trials' noise)
   - {estimator: "rw step 0.25 (too small)", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
+  - {estimator: "rw step 0.6", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
   - {estimator: "rw step 2.4", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
+  - {estimator: "rw step 8", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
   - {estimator: "rw step 25 (too large)", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
   - {estimator: "independence normal(1.5)", iat_inflation: [0.7, 1.4], baseline: {estimator: "iid from pi"}}
   # the step-size trade-off: (2/pi) arctan(2/step) = 0.92, 0.44, 0.051 accepted; the IAT

@@ -397,6 +397,41 @@ def work_precision_plot(
     return fig
 
 
+def chain_plot(summary: pd.DataFrame, *, integrand, d, path=None,
+               title: str | None = None) -> Figure | None:
+    """The step-size trade-off of Metropolis chains: each chain cell of one integrand
+    and dimension at its largest N as a point (acceptance rate, integrated
+    autocorrelation time), labelled with its estimator; None when the integrand has no
+    chain cell (summary.csv ``acceptance_rate``, ``chain_iat``)."""
+    if summary is None or "chain_iat" not in summary.columns:
+        return None
+    sub = _select(summary, integrand, d)
+    sub = sub[np.isfinite(sub["chain_iat"].to_numpy(dtype=float))
+              & np.isfinite(sub["acceptance_rate"].to_numpy(dtype=float))]
+    if sub.empty:
+        return None
+    keys = [k for k in ("sampler", "randomize", "estimator") if k in sub.columns]
+    last = sub.sort_values("n").groupby(keys, sort=False).tail(1).sort_values("acceptance_rate")
+    fig, ax = _new_figure()
+    a = last["acceptance_rate"].to_numpy(dtype=float)
+    t = last["chain_iat"].to_numpy(dtype=float)
+    ax.plot(a, t, marker="o", linestyle="none", color="0.3")
+    for x, y, name in zip(a, t, last["estimator"].astype(str)):
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    ax.set_yscale("log")
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("acceptance rate")
+    ax.set_ylabel("integrated autocorrelation time (Sokal)")
+    n = int(last["n"].max())
+    ax.set_title(title if title is not None else
+                 f"{integrand}, d = {fmt_d(d)}: Metropolis chains at N = {n} (medians "
+                 f"over trials)\nthe RMSE is independent sampling's times sqrt(IAT)")
+    ax.grid(True, which="both", color="0.9", linewidth=0.6)
+    fig.tight_layout()
+    save_figure(fig, path)
+    return fig
+
+
 def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) -> Figure:
     """Scatter plot of two coordinates of a point set in the unit square.
 
@@ -471,7 +506,9 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
     -------
     list of pathlib.Path
         Paths written: ``convergence_{integrand}_d{d}.png`` and
-        ``work_precision_{integrand}_d{d}.png`` per (integrand, d), with
+        ``work_precision_{integrand}_d{d}.png`` per (integrand, d) (and
+        ``chains_{integrand}_d{d}.png``, :func:`chain_plot`, where it has Metropolis
+        chains), with
         the integrand name reduced to ``[A-Za-z0-9_-]`` (others become
         ``_``).
     """
@@ -502,4 +539,7 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         written.append(p)
         if on_plot is not None:
             on_plot(len(written), 2 * len(combos))
+        p = outdir / f"chains_{stem}.png"
+        if chain_plot(summary, integrand=integrand, d=d, path=p) is not None:
+            written.append(p)
     return written

@@ -367,9 +367,11 @@ def test_metropolis_study_holds_its_expectations(tmp_path):
     from mcqcl.check import check_results
 
     path = Path(__file__).resolve().parent.parent / "configs" / "metropolis.yaml"
-    out = mcqcl.run_study(path, tmp_path / "mh", quiet=True, make_plots=False)
+    out = mcqcl.run_study(path, tmp_path / "mh", quiet=True, make_plots=True)
+    assert (out / "plots" / "chains_x2_chain_d1.png").is_file()
+    assert not (out / "plots" / "chains_x2_direct_d1.png").exists()
     checks = check_results(out)
-    assert len(checks) == 16 and checks.passed.all(), checks[~checks.passed].to_string()
+    assert len(checks) == 20 and checks.passed.all(), checks[~checks.passed].to_string()
     report = (out / "report.md").read_text()
     line = next(ln for ln in report.splitlines() if ln.startswith("**Metropolis chains**"))
     assert "rw step 0.25 (too small): acceptance 0.92" in line
@@ -424,3 +426,20 @@ def test_raw_opencl_target_only_as_trusted_code(dev):
     bad = chain_spec(target={"opencl": "x[0] - 1.0"})
     with pytest.raises(McqclError, match="negative or not finite"):
         mcqcl.estimate(X2, "random", d=1, n=16, device=dev, estimator=bad)
+
+
+def test_chain_plot(tmp_path):
+    import pandas as pd
+    from mcqcl import plots
+
+    rows = [{"sampler": "random", "randomize": "none", "integrand": "a", "d": 1, "n": n,
+             "estimator": e, "rmse": 0.1, "acceptance_rate": acc, "chain_iat": iat}
+            for e, acc, iat in [("small", 0.9, 40.0), ("mid", 0.44, 4.6), ("big", 0.05, 37.0)]
+            for n in (64, 1024)]
+    rows.append(dict(rows[0], estimator="is", acceptance_rate=np.nan, chain_iat=np.nan))
+    summary = pd.DataFrame(rows)
+    fig = plots.chain_plot(summary, integrand="a", d=1, path=tmp_path / "c.png")
+    assert (tmp_path / "c.png").is_file()
+    labels = sorted(t.get_text() for t in fig.axes[0].texts)
+    assert labels == ["big", "mid", "small"]
+    assert plots.chain_plot(summary[summary.estimator == "is"], integrand="a", d=1) is None
