@@ -355,7 +355,8 @@ def _plots(res: dict) -> str:
     for integrand, d in groups:
         stem = f"{rp.safe_name(integrand)}_d{rp.safe_name(d)}"
         figs = []
-        for kind, what in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds")):
+        for kind, what in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds"),
+                           ("chains", "IAT vs acceptance rate")):
             p = out / "plots" / f"{kind}_{stem}.png"
             if p.is_file():
                 figs.append(_image(p, f"{integrand}, d = {d}: {what}"))

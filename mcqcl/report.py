@@ -463,7 +463,8 @@ def _convergence(out: Path, study: _Study, slopes, summary, verdicts,
                               "N max", "rel. RMSE", "note"], rows,
                              ["l", "l", "l", "l", "l", "r", "r", "l"]), ""]
         stem = f"{safe_name(integrand)}_d{safe_name(d)}"
-        for kind, alt in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds")):
+        for kind, alt in (("convergence", "RMSE vs N"), ("work_precision", "RMSE vs seconds"),
+                          ("chains", "IAT vs acceptance rate")):
             rel_path = f"plots/{kind}_{stem}.png"
             if (out / rel_path).is_file():
                 lines.append(f"![{_md(integrand)}, d = {d}: {alt}]({rel_path})")
