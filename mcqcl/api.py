@@ -349,6 +349,12 @@ def warn_singular(rows: pd.DataFrame, f, sampler: str, randomize: str, D: int, d
         return
     n_bad = int(bad["n"].min())
     trial = int(bad[bad["n"] == n_bad]["trial"].iloc[0])
+    if f.chain is not None:
+        warnings.warn(f"{f.name}: the chain average at N = {n_bad} (trial {trial}) with "
+                      f"estimator {f.estimator} is not finite: the integrand is not finite "
+                      f"at a state of the chain (where the target density is positive)",
+                      SingularWarning, stacklevel=3)
+        return
     where = ""
     if SAMPLERS[sampler].extensible and n_bad & (n_bad - 1) == 0:
         res = engine.run_pass(dev, sampler, randomize, f, D, n_bad, 1, seed,

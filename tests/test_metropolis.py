@@ -443,3 +443,11 @@ def test_chain_plot(tmp_path):
     labels = sorted(t.get_text() for t in fig.axes[0].texts)
     assert labels == ["big", "mid", "small"]
     assert plots.chain_plot(summary[summary.estimator == "is"], integrand="a", d=1) is None
+
+
+def test_non_finite_integrand_on_the_chain_warns(dev):
+    est = chain_spec(step=1.0)
+    with pytest.warns(mcqcl.SingularWarning, match="not finite at a state of the chain"):
+        df = mcqcl.estimate({"expr": "log(x[0])", "exact": 0.0, "domain": "real_line"},
+                            "random", d=1, n=64, device=dev, estimator=est)
+    assert not np.isfinite(df["estimate"]).all()
