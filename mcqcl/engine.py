@@ -434,8 +434,9 @@ def _chain_blocks(dev: Device, prg, lanes: int, integrand: Integrand, n_total: i
     t0 = time.perf_counter()
     cl.Kernel(prg, "mcq_metropolis")(
         queue, (groups,), (1,), np.uint64(n_total), np.uint64(chain.burn_in),
-        np.uint32(chain.thin), np.uint64(block_first), np.uint32(nb), np.uint32(trial_first), np.uint32(trials),
-        np.uint64(seed), np.uint32(chain.trace), params, partials, prefix, trace, bad)
+        np.uint32(chain.thin), np.uint64(block_first), np.uint32(nb), np.uint32(trial_first),
+        np.uint32(trials), np.uint64(seed), np.uint32(chain.trace), params, partials, prefix,
+        trace, bad)
     host = np.empty((trials * K, nb, 2))
     cl.enqueue_copy(queue, host, partials)
     seconds = time.perf_counter() - t0
