@@ -103,5 +103,13 @@ def test_every_kernel_file_compiles_alone(dev):
                                     "bsdf": {"type": "lambert", "albedo": 0.5},
                                     "lights": [{"type": "environment", "radiance": 1.0}]})
             src = scene.render_source("random", "none", sc, "bsdf")
+        if path.name == "metropolis.cl":
+            # the chain kernel needs a target and a proposal: the smallest estimator
+            from mcqcl.integrands import resolve_integrand
+
+            f = resolve_integrand({"expr": "x[0]", "exact": 0.0, "domain": "real_line",
+                                   "estimator": {"type": "metropolis",
+                                                 "target": "exp(-x[0] * x[0])"}}, 1)
+            src = codegen.estimate_variant("random", "none", f, f.dim, 1).source()
         src += "__kernel void mcq_probe(__global double *o) { o[0] = 0.0; }\n"
         cl.Program(dev.context, src).build(options=codegen.BUILD_OPTIONS + [f"-I{kdir}"])
