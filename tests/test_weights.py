@@ -320,7 +320,8 @@ def test_slopes_status_unreliable_weights_when_most_trials_exceed_0_7():
 def test_summary_has_the_median_weight_columns():
     df = _trials([0.9, 0.8, 1.2, 0.3])
     summ = analysis.summarize(df)
-    assert list(summ.columns[-3:]) == list(weights.COLUMNS)
+    assert list(summ.columns[-7:]) == [*weights.COLUMNS, "acceptance_rate", "chain_iat",
+                                       "chain_ess", "chain_batch_se"]   # appended in order
     assert (summ.weight_khat == np.median([0.9, 0.8, 1.2, 0.3])).all()
     assert (summ.weight_ess == 0.5).all()
     plain = analysis.summarize(df.drop(columns=list(weights.COLUMNS)))
