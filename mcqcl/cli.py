@@ -27,10 +27,11 @@ def _positive(kind, what: str):
 
 
 def _cmd_run(args) -> int:
-    from .config import load_study
-    from .runner import run_study
+    from .progress import CLOCK, StudyProgress
 
-    from .progress import StudyProgress
+    with CLOCK.timed("import"):
+        from .config import load_study
+        from .runner import run_study
 
     from .lecture import file_kind
 
@@ -40,7 +41,8 @@ def _cmd_run(args) -> int:
     # validates before anything is written (designs of the rules, scene references)
     planning.phase("planning the study")
     try:
-        study = load_study(args.study, trusted_code=args.trusted_code)
+        with CLOCK.timed("plan"):
+            study = load_study(args.study, trusted_code=args.trusted_code)
     except BaseException:
         planning.abandon()
         raise
@@ -64,7 +66,8 @@ def _cmd_run(args) -> int:
                     max_samples=args.max_samples, max_memory=memory)
     from .check import check_results, format_checks
 
-    checks = check_results(out)
+    with CLOCK.timed("report"):
+        checks = check_results(out)
     if not args.quiet:
         print(f"results: {out}")
         if not checks.empty:

@@ -11,9 +11,49 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 
 LOG_INTERVAL = 2.0
 """Seconds between the lines of a counted phase when stderr is not a terminal."""
+
+
+class PhaseClock:
+    """Wall seconds a run spends in each kind of work (``build``, ``device``,
+    ``analysis``, ``plots``, ``report``, ``io``, ...), exclusive: a phase entered inside
+    another pauses the outer one, so the times add up to the time spent under any phase.
+    Two ``perf_counter`` calls per phase: cheap enough to be always on.
+    ``benchmarks/bench_study.py`` reads :data:`CLOCK` after a run."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, float] = {}
+        self._stack: list[list] = []   # [name, start of its current stretch]
+
+    def reset(self) -> None:
+        self.times.clear()
+        self._stack.clear()
+
+    def add(self, name: str, seconds: float) -> None:
+        self.times[name] = self.times.get(name, 0.0) + seconds
+
+    @contextmanager
+    def timed(self, name: str):
+        now = time.perf_counter()
+        if self._stack:                      # pause the enclosing phase
+            outer = self._stack[-1]
+            self.add(outer[0], now - outer[1])
+        self._stack.append([name, now])
+        try:
+            yield
+        finally:
+            now = time.perf_counter()
+            _, start = self._stack.pop()
+            self.add(name, now - start)
+            if self._stack:                  # the enclosing phase resumes
+                self._stack[-1][1] = now
+
+
+CLOCK = PhaseClock()
+"""The process's phase clock (:class:`PhaseClock`), filled by :mod:`mcqcl.runner`."""
 
 
 class StudyProgress:
@@ -95,4 +135,4 @@ class StudyProgress:
         self._phase, self._open_line = None, False
 
 
-__all__ = ["StudyProgress", "LOG_INTERVAL"]
+__all__ = ["StudyProgress", "LOG_INTERVAL", "PhaseClock", "CLOCK"]

@@ -29,7 +29,7 @@ from .config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_st
                      parse_study)
 from .errors import McqclBuildError, McqclTypeError, McqclValueError, short
 from .executor import make_executor, plan_references
-from .progress import StudyProgress
+from .progress import CLOCK, StudyProgress
 from .integrands import resolve_integrand
 from .store import atomic_csv, atomic_write_text
 from .tolerance import study_tolerance
@@ -202,15 +202,16 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
     variance = estimators.variance_table(
         trials, seed=study.seed,
         on_group=lambda k, n: progress.step("variance table", k, n))
-    if not variance.empty:
-        atomic_csv(out / "variance.csv", variance)
-    if not cross.empty:
-        atomic_csv(out / "crossover.csv", cross)
-    atomic_csv(out / "summary.csv", summary)
-    atomic_csv(out / "slopes.csv", slopes)
-    atomic_csv(out / "accuracy_time.csv", acc)
-    if study.expect:   # evaluated once: mcqcl check and the reports read this file
-        atomic_csv(out / CHECKS_FILE, checks)
+    with CLOCK.timed("io"):
+        if not variance.empty:
+            atomic_csv(out / "variance.csv", variance)
+        if not cross.empty:
+            atomic_csv(out / "crossover.csv", cross)
+        atomic_csv(out / "summary.csv", summary)
+        atomic_csv(out / "slopes.csv", slopes)
+        atomic_csv(out / "accuracy_time.csv", acc)
+        if study.expect:   # evaluated once: mcqcl check and the reports read this file
+            atomic_csv(out / CHECKS_FILE, checks)
     return {"summary": summary, "slopes": slopes, "accuracy": acc, "checks": checks}
 
 
@@ -268,7 +269,8 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
         if value is not None and (isinstance(value, bool) or not isinstance(
                 value, numbers.Real) or not value >= 1 or value == float("inf")):
             raise McqclValueError(f"{flag}: expected a positive number, got {short(value)}")
-    limits.check_study(study, max_samples=max_samples, max_memory=max_memory)
+    with CLOCK.timed("plan"):
+        limits.check_study(study, max_samples=max_samples, max_memory=max_memory)
     if out is None:
         out = Path("results") / study.name
     elif not isinstance(out, (str, os.PathLike)):
@@ -278,7 +280,8 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
     spec = executor_spec(study, scheduler)
     # Connect (or start the cluster) before anything is written: a missing Dask or an
     # unreachable scheduler leaves no trace.
-    executor = make_executor(spec, device)
+    with CLOCK.timed("setup"):
+        executor = make_executor(spec, device)
     try:
         # Every program is built (and first launched) before the output directory is
         # touched: a kernel that does not compile leaves no trace, and no cell's
@@ -286,14 +289,17 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
         cells_dir = target.work / "cells"
         pending = [c for c in study.cells if not (
             target.mode == "resume" and (cells_dir / f"{c.cell_id}.csv").exists())]
-        builds = build_programs(pending, executor.build_device(), quiet)
-        run_references(pending, executor, quiet)
+        with CLOCK.timed("build"):
+            builds = build_programs(pending, executor.build_device(), quiet)
+        with CLOCK.timed("device"):   # estimated scene references: device passes
+            run_references(pending, executor, quiet)
         try:
             _run(study, target, executor, quiet, make_plots, builds)
         except BaseException:
             target.abandon()
             raise
-        target.finish()
+        with CLOCK.timed("io"):
+            target.finish()
         return target.out
     finally:
         executor.close()
@@ -329,13 +335,14 @@ def _run(study: Study, target, executor, quiet: bool, make_plots: bool,
            "cells": len(study.cells), "build": builds[1], "study": study.resolved(),
            "study_sha256": store.study_hash(study.resolved())}
     try:
-        atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
-        wanted = {c.cell_id for c in study.cells}
-        for stale in cells_dir.glob("*.csv"):
-            if not resume or stale.stem not in wanted:
-                store.remove_cell(cells_dir, stale.stem)
-        if study.source:
-            atomic_write_text(out / "study.yaml", study.source)
+        with CLOCK.timed("io"):
+            atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+            wanted = {c.cell_id for c in study.cells}
+            for stale in cells_dir.glob("*.csv"):
+                if not resume or stale.stem not in wanted:
+                    store.remove_cell(cells_dir, stale.stem)
+            if study.source:
+                atomic_write_text(out / "study.yaml", study.source)
         return _run_cells(study, out, executor, quiet, make_plots, resume, run, builds[0])
     except KeyboardInterrupt as exc:
         _mark(out, run, "interrupted", exc)
@@ -352,8 +359,10 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
     todo: list[Cell] = []
     for cell in study.cells:
         if resume:
-            got = store.read_cell(cells_dir, cell.cell_id, limits.expected_passes(cell)[1],
-                                  TRIAL_COLUMNS, cell_keys(cell))
+            with CLOCK.timed("io"):
+                got = store.read_cell(cells_dir, cell.cell_id,
+                                      limits.expected_passes(cell)[1], TRIAL_COLUMNS,
+                                      cell_keys(cell))
             if got is not None:
                 frames[cell.cell_id] = got
                 continue
@@ -368,24 +377,32 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
     # quadratic in the cells); it is rewritten in plan order at the end. cells/ holds
     # the atomic copy that --resume reads.
     trials_path = out / "trials.csv"
-    if frames:
-        atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
-    else:
-        atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
+    with CLOCK.timed("io"):
+        if frames:
+            atomic_csv(trials_path, combined().reindex(columns=TRIAL_COLUMNS))
+        else:
+            atomic_write_text(trials_path, ",".join(TRIAL_COLUMNS) + "\n")
     progress = StudyProgress(quiet)
     bar = progress.samples_bar(sum(c.samples for c in todo), len(study.cells))
     done = len(study.cells) - len(todo)
     t_start = time.perf_counter()
     try:
-        for cell, df in executor.run(todo, study.seed,
-                                     bar.update if bar is not None else lambda n: None):
+        results = iter(executor.run(todo, study.seed,
+                                    bar.update if bar is not None else lambda n: None))
+        while True:
+            with CLOCK.timed("device"):   # the device passes (and the host work in them)
+                item = next(results, None)
+            if item is None:
+                break
+            cell, df = item
             if cell.cell_id in build_of:   # measured on this host before the run
                 df["build_seconds"] = build_of[cell.cell_id]
-            store.write_cell(cells_dir, cell.cell_id, df)
-            frames[cell.cell_id] = df
-            with open(trials_path, "a") as fh:
-                df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,
-                                                         float_format="%.17g")
+            with CLOCK.timed("io"):
+                store.write_cell(cells_dir, cell.cell_id, df)
+                frames[cell.cell_id] = df
+                with open(trials_path, "a") as fh:
+                    df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,
+                                                             float_format="%.17g")
             done += 1
             if bar is not None:
                 bar.set_description(f"cells {done}/{len(study.cells)}")
@@ -394,28 +411,34 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
             bar.close()
     devices = executor.devices()
     executor.close()  # free the workers before the analysis
-    trials = combined()
-    atomic_csv(out / "trials.csv", trials)
+    with CLOCK.timed("io"):
+        trials = combined()
+        atomic_csv(out / "trials.csv", trials)
     progress.phase("summary")
-    results = analyse(out, study, trials, progress)
+    with CLOCK.timed("analysis"):
+        results = analyse(out, study, trials, progress)
     if make_plots:
-        plots.write_study_plots(results["summary"], results["slopes"], out / "plots",
-                                integrand_params={g["name"]: plots.integrand_params(g)
-                                                  for g in study.integrands},
-                                on_plot=lambda k, total: progress.step("plots", k, total))
+        with CLOCK.timed("plots"):
+            plots.write_study_plots(
+                results["summary"], results["slopes"], out / "plots",
+                integrand_params={g["name"]: plots.integrand_params(g)
+                                  for g in study.integrands},
+                on_plot=lambda k, total: progress.step("plots", k, total))
     if study.metrics:  # quality.csv, quality_slopes.csv, plots/discrepancy_*.png
         from .metrics import study_quality
 
         progress.phase("point-set quality")
         dev = getattr(executor, "dev", getattr(executor, "device", None))
-        study_quality(study, out, device=dev, make_plots=make_plots)
+        with CLOCK.timed("quality"):
+            study_quality(study, out, device=dev, make_plots=make_plots)
     if study.tolerances:  # tolerance.csv, tolerance_summary.csv (mcqcl.tolerance)
         progress.phase("integration to a tolerance")
-        study_tolerance(study, out, device=getattr(executor, "dev",
-                                                   getattr(executor, "device", None)),
-                        make_plots=make_plots,
-                        on_run=lambda k, n: progress.step("integration to a tolerance",
-                                                          k, n))
+        with CLOCK.timed("tolerance"):
+            study_tolerance(study, out, device=getattr(executor, "dev",
+                                                       getattr(executor, "device", None)),
+                            make_plots=make_plots,
+                            on_run=lambda k, n: progress.step("integration to a tolerance",
+                                                              k, n))
     progress.phase("report")
     run.update(end=_now(), status="complete",
                seconds=round(time.perf_counter() - t_start, 3))
@@ -423,16 +446,18 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
         run["device"] = devices[0]
     if len(devices) > 1:
         run["devices"] = devices
-    atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
+    with CLOCK.timed("io"):
+        atomic_write_text(out / "run.json", json.dumps(run, indent=2, default=str))
     # report.md and report.html, from the files above: a failure here must not cost
     # the results
-    from .htmlreport import write_html_report
-    from .report import write_report
+    with CLOCK.timed("report"):
+        from .htmlreport import write_html_report
+        from .report import write_report
 
-    for name, write in (("report.md", write_report), ("report.html", write_html_report)):
-        try:
-            write(out)
-        except Exception as exc:
-            print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
+        for name, write in (("report.md", write_report), ("report.html", write_html_report)):
+            try:
+                write(out)
+            except Exception as exc:
+                print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
     progress.close()
     return out
