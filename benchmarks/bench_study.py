@@ -51,8 +51,12 @@ from mcqcl.progress import CLOCK
 t1 = time.perf_counter()
 rc = main(["run", sys.argv[1], "--out", sys.argv[2], "--quiet"])
 t2 = time.perf_counter()
-json.dump({"rc": rc, "cli_import": t1 - t0, "main": t2 - t1, "times": CLOCK.times},
-          open(sys.argv[3], "w"))
+import resource
+ru = resource.getrusage(resource.RUSAGE_SELF)
+rc_ = resource.getrusage(resource.RUSAGE_CHILDREN)   # the plot worker processes
+json.dump({"rc": rc, "cli_import": t1 - t0, "main": t2 - t1, "times": CLOCK.times,
+           "cpu": CLOCK.cpu, "cpu_total": ru.ru_utime + ru.ru_stime,
+           "cpu_workers": rc_.ru_utime + rc_.ru_stime}, open(sys.argv[3], "w"))
 """
 
 
@@ -80,7 +84,11 @@ def run_one(config: Path, out: Path, env: dict) -> dict:
     phases["other"] = max(0.0, child["main"] - sum(child["times"].values()))
     for k, v in extra.items():
         phases["other"] += v
-    return {"wall": wall, "phases": phases}
+    cpu = {p: child["cpu"].get(p, 0.0) for p in PHASES if p not in ("import", "other")}
+    cpu["import"] = child["cpu"].get("import", 0.0)
+    cpu["other"] = sum(v for k, v in child["cpu"].items() if k not in cpu)
+    return {"wall": wall, "phases": phases, "cpu": cpu, "cpu_total": child["cpu_total"],
+            "cpu_workers": child["cpu_workers"]}
 
 
 def _row(name: str, r: dict) -> str:
@@ -128,6 +136,16 @@ def main(argv=None) -> int:
                 print(_row(f"{config.stem}/{mode}", r), flush=True)
         finally:
             shutil.rmtree(cache, ignore_errors=True)
+    print()
+    print("CPU seconds of the child process per phase (all its threads; import: the "
+          "runner's imports only; total: the whole process; workers: its plot worker "
+          "processes)")
+    print(f"{'config/mode':<17} {'total':>7} " + " ".join(f"{p:>7}" for p in PHASES)
+          + f" {'workers':>7}")
+    for key, r in results.items():
+        print(f"{key:<17} {r['cpu_total']:7.2f} "
+              + " ".join(f"{r['cpu'][p]:7.2f}" for p in PHASES)
+              + f" {r['cpu_workers']:7.2f}")
     print()
     print("goals:")
     for key, r in results.items():

@@ -9,19 +9,27 @@ It uses the object-oriented :class:`matplotlib.figure.Figure` API with an
 Agg canvas attached to each figure, and never imports ``matplotlib.pyplot``:
 importing it changes no global matplotlib state (backend, figure manager),
 never opens a window, and a figure is freed as soon as it is no longer
-referenced (nothing to close).
+referenced (nothing to close). matplotlib is imported on first use, so importing this
+module (for :func:`safe_name`, say) costs nothing.
+
+A study's plots are rendered by :func:`start_study_plots` in worker processes, while the
+caller goes on (the runner computes the rest of its tables meanwhile), and collected with
+:meth:`PlotJob.wait`; :func:`write_study_plots` is the same in one call.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:   # matplotlib is imported where a figure is made
+    from matplotlib.figure import Figure
 
 __all__ = [
     "integrand_params",
@@ -29,6 +37,9 @@ __all__ = [
     "work_precision_plot",
     "point_set_plot",
     "write_study_plots",
+    "start_study_plots",
+    "PlotJob",
+    "plot_workers",
 ]
 
 #: Line keys within one (integrand, d) panel, used when present.
@@ -43,8 +54,14 @@ _DPI = 120
 # helpers
 # ----------------------------------------------------------------------------
 def _new_figure(figsize=(7.0, 5.0)) -> tuple[Figure, object]:
-    """A figure with an Agg canvas and one axes."""
-    fig = Figure(figsize=figsize)
+    """A figure with an Agg canvas and one axes, at the dpi it is saved at: the layout
+    (tight_layout) and the saved drawing then measure every text at one dpi, and
+    matplotlib's text caches (the mathtext of the log axes' tick labels, the text
+    extents of the canvas's renderer) serve both."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=_DPI)
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot()
 
@@ -483,9 +500,130 @@ def point_set_plot(points, *, path=None, title: str | None = None, dims=(0, 1)) 
     return fig
 
 
+def _study_jobs(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir: Path,
+                integrand_params: dict | None) -> list[tuple]:
+    """The figures of :func:`write_study_plots`, in its order, as picklable jobs
+    ``(kind, path, kwargs)`` that carry only their own (integrand, d) rows."""
+    keys = [k for k in ("integrand", "d") if k in summary.columns]
+    combos = summary[keys].drop_duplicates().sort_values(keys) if keys else pd.DataFrame([{}])
+    jobs = []
+    for _, combo in combos.iterrows():
+        integrand = combo.get("integrand", "all")
+        d = combo.get("d", "all")
+        stem = f"{safe_name(integrand)}_d{safe_name(fmt_d(d))}"
+        params = (integrand_params or {}).get(integrand) or None
+        rows = _select(summary, integrand, d)
+        srows = _select(slopes, integrand, d) if slopes is not None else None
+        title = None
+        if "exact_kind" in summary.columns and (rows["exact_kind"] == "estimated").any():
+            title = _title(integrand, d, params, rows) + "\n(error vs an estimated reference)"
+        jobs.append(("convergence", outdir / f"convergence_{stem}.png",
+                     dict(summary=rows, slopes=srows, integrand=integrand, d=d, title=title,
+                          params=params)))
+        jobs.append(("work_precision", outdir / f"work_precision_{stem}.png",
+                     dict(summary=rows, integrand=integrand, d=d, params=params)))
+        if "chain_iat" in rows.columns and rows["chain_iat"].notna().any():
+            jobs.append(("chains", outdir / f"chains_{stem}.png",
+                         dict(summary=rows, integrand=integrand, d=d)))
+    return jobs
+
+
+def _render(job: tuple) -> Path:
+    """Draw and save one job of :func:`_study_jobs` (in a worker process or here)."""
+    kind, path, kwargs = job
+    plot = {"convergence": convergence_plot, "work_precision": work_precision_plot,
+            "chains": chain_plot}[kind]
+    if plot(path=path, **kwargs) is None:   # chain_plot: no chain cell with both numbers
+        return None
+    return path
+
+
+def plot_workers(n_plots: int) -> int:
+    """Worker processes for ``n_plots`` figures: ``MCQCL_PLOT_WORKERS`` when set (0: draw
+    in this process), else one per CPU up to 4, none for fewer than 4 figures (starting a
+    process costs about what two figures do)."""
+    env = os.environ.get("MCQCL_PLOT_WORKERS", "").strip()
+    if env:
+        try:
+            return max(0, min(int(env), n_plots))
+        except ValueError:
+            from .errors import McqclValueError
+
+            raise McqclValueError(f"MCQCL_PLOT_WORKERS: expected a whole number of "
+                                  f"worker processes (0: none), got {env!r}") from None
+    if n_plots < 4:
+        return 0
+    return max(0, min(4, os.cpu_count() or 1, n_plots // 2))
+
+
+class PlotJob:
+    """Figures being rendered (:func:`start_study_plots`); :meth:`wait` collects them."""
+
+    def __init__(self, jobs: list[tuple], workers: int):
+        self.jobs = jobs
+        self._pool = None
+        self._futures = []
+        if workers > 0 and jobs:
+            import concurrent.futures as cf
+            import multiprocessing
+
+            try:
+                # spawn: a fresh interpreter, never a fork of a process with an OpenCL
+                # runtime's threads in it
+                self._pool = cf.ProcessPoolExecutor(
+                    max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+                self._futures = [self._pool.submit(_render, j) for j in jobs]
+            except (OSError, RuntimeError, ImportError):   # no processes here: draw inline
+                self._shutdown()
+                self._futures = []
+
+    def _shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def wait(self, on_plot=None) -> list[Path]:
+        """The paths written, in :func:`write_study_plots`'s order, once all are;
+        ``on_plot(written, total)`` after each. A figure's error is raised here."""
+        total = len(self.jobs)
+        written: list[Path] = []
+        try:
+            if not self._futures:
+                for job in self.jobs:
+                    written.append(_render(job))
+                    if on_plot is not None:
+                        on_plot(len(written), total)
+                return [p for p in written if p is not None]
+            for fut in self._futures:
+                written.append(fut.result())
+                if on_plot is not None:
+                    on_plot(len(written), total)
+            return [p for p in written if p is not None]
+        finally:
+            self._shutdown()
+
+    def cancel(self) -> None:
+        """Stop rendering (figures not started are not drawn)."""
+        self._shutdown()
+
+
+def start_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
+                      integrand_params: dict | None = None,
+                      workers: int | None = None) -> PlotJob:
+    """Start rendering :func:`write_study_plots`'s figures in ``workers`` processes
+    (default :func:`plot_workers`; 0: they are drawn in this process by
+    :meth:`PlotJob.wait`) and return at once. The files are the same either way."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    if summary is None or len(summary) == 0:
+        return PlotJob([], 0)
+    jobs = _study_jobs(summary, slopes, outdir, integrand_params)
+    return PlotJob(jobs, plot_workers(len(jobs)) if workers is None else workers)
+
+
 def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
                       integrand_params: dict | None = None,
-                      on_plot=None) -> list[Path]:
+                      on_plot=None, workers: int | None = 0) -> list[Path]:
     """Write the convergence and work-precision plots of every (integrand, d).
 
     Parameters
@@ -501,6 +639,9 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         (:func:`integrand_params` of the study's entries).
     on_plot : callable, optional
         Called as ``on_plot(written, total)`` after each file (a progress line).
+    workers : int or None
+        Worker processes to render in (default 0: in this process; None:
+        :func:`plot_workers`). The files are the same.
 
     Returns
     -------
@@ -512,34 +653,6 @@ def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir
         the integrand name reduced to ``[A-Za-z0-9_-]`` (others become
         ``_``).
     """
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    if summary is None or len(summary) == 0:
-        return written
-    keys = [k for k in ("integrand", "d") if k in summary.columns]
-    combos = summary[keys].drop_duplicates().sort_values(keys) if keys else pd.DataFrame([{}])
-    for _, combo in combos.iterrows():
-        integrand = combo.get("integrand", "all")
-        d = combo.get("d", "all")
-        stem = f"{safe_name(integrand)}_d{safe_name(fmt_d(d))}"
-        p = outdir / f"convergence_{stem}.png"
-        params = (integrand_params or {}).get(integrand) or None
-        rows = _select(summary, integrand, d)
-        title = None
-        if "exact_kind" in summary.columns and (rows["exact_kind"] == "estimated").any():
-            title = _title(integrand, d, params, rows) + "\n(error vs an estimated reference)"
-        convergence_plot(summary, slopes, integrand=integrand, d=d, path=p, title=title,
-                         params=params)
-        written.append(p)
-        if on_plot is not None:
-            on_plot(len(written), 2 * len(combos))
-        p = outdir / f"work_precision_{stem}.png"
-        work_precision_plot(summary, integrand=integrand, d=d, path=p, params=params)
-        written.append(p)
-        if on_plot is not None:
-            on_plot(len(written), 2 * len(combos))
-        p = outdir / f"chains_{stem}.png"
-        if chain_plot(summary, integrand=integrand, d=d, path=p) is not None:
-            written.append(p)
-    return written
+    job = start_study_plots(summary, slopes, outdir, integrand_params=integrand_params,
+                            workers=workers)
+    return job.wait(on_plot)

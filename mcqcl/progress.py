@@ -21,35 +21,40 @@ class PhaseClock:
     """Wall seconds a run spends in each kind of work (``build``, ``device``,
     ``analysis``, ``plots``, ``report``, ``io``, ...), exclusive: a phase entered inside
     another pauses the outer one, so the times add up to the time spent under any phase.
-    Two ``perf_counter`` calls per phase: cheap enough to be always on.
-    ``benchmarks/bench_study.py`` reads :data:`CLOCK` after a run."""
+    ``cpu`` holds the same for this process's CPU seconds (all its threads: the OpenCL
+    runtime's too), which a loaded machine inflates less than wall time. Four clock
+    reads per phase: cheap enough to be always on. ``benchmarks/bench_study.py`` reads
+    :data:`CLOCK` after a run."""
 
     def __init__(self) -> None:
         self.times: dict[str, float] = {}
-        self._stack: list[list] = []   # [name, start of its current stretch]
+        self.cpu: dict[str, float] = {}
+        self._stack: list[list] = []   # [name, wall start, cpu start] of its stretch
 
     def reset(self) -> None:
         self.times.clear()
+        self.cpu.clear()
         self._stack.clear()
 
-    def add(self, name: str, seconds: float) -> None:
+    def add(self, name: str, seconds: float, cpu: float = 0.0) -> None:
         self.times[name] = self.times.get(name, 0.0) + seconds
+        self.cpu[name] = self.cpu.get(name, 0.0) + cpu
 
     @contextmanager
     def timed(self, name: str):
-        now = time.perf_counter()
+        now, cpu = time.perf_counter(), time.process_time()
         if self._stack:                      # pause the enclosing phase
             outer = self._stack[-1]
-            self.add(outer[0], now - outer[1])
-        self._stack.append([name, now])
+            self.add(outer[0], now - outer[1], cpu - outer[2])
+        self._stack.append([name, now, cpu])
         try:
             yield
         finally:
-            now = time.perf_counter()
-            _, start = self._stack.pop()
-            self.add(name, now - start)
+            now, cpu = time.perf_counter(), time.process_time()
+            _, start, cpu_start = self._stack.pop()
+            self.add(name, now - start, cpu - cpu_start)
             if self._stack:                  # the enclosing phase resumes
-                self._stack[-1][1] = now
+                self._stack[-1][1], self._stack[-1][2] = now, cpu
 
 
 CLOCK = PhaseClock()

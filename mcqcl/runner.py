@@ -139,9 +139,12 @@ def _local_slopes(cell, summary: pd.DataFrame) -> str:
 
 
 def analyse(out: Path, study: Study, trials: pd.DataFrame,
-            progress: StudyProgress | None = None) -> dict[str, pd.DataFrame]:
-    """Write summary.csv, slopes.csv, accuracy_time.csv and plots/ from the trials
-    (``progress``: the phases' lines)."""
+            progress: StudyProgress | None = None,
+            on_tables=None) -> dict[str, pd.DataFrame]:
+    """Write summary.csv, slopes.csv, accuracy_time.csv (and crossover.csv, variance.csv,
+    checks) from the trials (``progress``: the phases' lines). ``on_tables(summary,
+    slopes)``, when given, is called as soon as those two are final, before the rest is
+    computed (the runner starts the plots there)."""
     progress = progress or StudyProgress(quiet=True)
     if "estimator" not in trials.columns:   # cells written before estimators existed
         trials = trials.assign(estimator="mc")
@@ -196,6 +199,8 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
         trials = trials.assign(build_seconds=np.nan)
     build = trials.groupby(KEYS, dropna=False)[["build_seconds"]].first().reset_index()
     summary = summary.merge(build, on=KEYS, how="left")
+    if on_tables is not None:
+        on_tables(summary, slopes)
     acc = analysis.accuracy_vs_time(summary, slopes, targets=study.targets, cell_keys=KEYS,
                                    relative_targets=study.relative_targets)
     cross = analysis.crossover(summary, slopes, cell_keys=KEYS)
@@ -415,15 +420,26 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
         trials = combined()
         atomic_csv(out / "trials.csv", trials)
     progress.phase("summary")
-    with CLOCK.timed("analysis"):
-        results = analyse(out, study, trials, progress)
-    if make_plots:
+    jobs = []
+
+    def start_plots(summary, slopes):
+        # rendered in worker processes while the rest of the tables are computed
         with CLOCK.timed("plots"):
-            plots.write_study_plots(
-                results["summary"], results["slopes"], out / "plots",
+            jobs.append(plots.start_study_plots(
+                summary, slopes, out / "plots",
                 integrand_params={g["name"]: plots.integrand_params(g)
-                                  for g in study.integrands},
-                on_plot=lambda k, total: progress.step("plots", k, total))
+                                  for g in study.integrands}))
+
+    try:
+        with CLOCK.timed("analysis"):
+            analyse(out, study, trials, progress,
+                    on_tables=start_plots if make_plots else None)
+        if jobs:
+            with CLOCK.timed("plots"):
+                jobs[0].wait(on_plot=lambda k, total: progress.step("plots", k, total))
+    finally:
+        if jobs:
+            jobs[0].cancel()
     if study.metrics:  # quality.csv, quality_slopes.csv, plots/discrepancy_*.png
         from .metrics import study_quality
 

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from mcqcl import analysis, plots
+from mcqcl.errors import McqclValueError
 
 # (sampler, randomize, error exponent p)
 CELLS = [("random", "none", -0.5), ("sobol", "owen", -1.5)]
@@ -231,4 +232,37 @@ def test_sanitize():
 def test_import_leaves_pyplot_alone():
     code = ("import sys, mcqcl.plots; "
             "assert 'matplotlib.pyplot' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_study_plots_in_worker_processes_are_the_same_files(study, tmp_path):
+    # start_study_plots renders in spawned worker processes while the caller goes on;
+    # the PNGs are byte for byte those drawn in this process
+    _, summary, slopes = study
+    inline = plots.write_study_plots(summary, slopes, tmp_path / "inline", workers=0)
+    job = plots.start_study_plots(summary, slopes, tmp_path / "pool", workers=2)
+    seen = []
+    pooled = job.wait(on_plot=lambda k, n: seen.append((k, n)))
+    assert [p.name for p in pooled] == [p.name for p in inline]
+    assert seen == [(k, len(inline)) for k in range(1, len(inline) + 1)]
+    for a, b in zip(inline, pooled):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_plot_workers(monkeypatch):
+    monkeypatch.delenv("MCQCL_PLOT_WORKERS", raising=False)
+    assert plots.plot_workers(2) == 0          # too few figures to pay for a process
+    assert 1 <= plots.plot_workers(40) <= 4
+    monkeypatch.setenv("MCQCL_PLOT_WORKERS", "0")
+    assert plots.plot_workers(40) == 0
+    monkeypatch.setenv("MCQCL_PLOT_WORKERS", "3")
+    assert plots.plot_workers(40) == 3 and plots.plot_workers(2) == 2
+    monkeypatch.setenv("MCQCL_PLOT_WORKERS", "many")
+    with pytest.raises(McqclValueError, match="MCQCL_PLOT_WORKERS"):
+        plots.plot_workers(40)
+
+
+def test_importing_plots_does_not_import_matplotlib():
+    code = ("import sys, mcqcl.plots, mcqcl.report; "
+            "assert 'matplotlib' not in sys.modules, 'matplotlib imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
