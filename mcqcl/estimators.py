@@ -875,37 +875,59 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
     rng = np.random.default_rng([seed, 0x5a11])
     alpha = (1.0 - confidence) / 2.0
     rows = []
-    groups = trials.groupby(["integrand", "d", "n"], sort=True)
-    for done, ((integrand, d, n), grp) in enumerate(groups):
+    # One grouping of the rows by (integrand, d, n, sampler, randomize, estimator), in
+    # sorted order (the (integrand, d, n) groups in order, their cells in order within),
+    # and the columns as arrays: no pandas work per cell. The bootstrap draws are the
+    # same, in the same order, as cell-by-cell grouping makes them.
+    cell_by = ["integrand", "d", "n", "sampler", "randomize", "estimator"]
+    grouped = trials.groupby(cell_by, sort=True)
+    number = grouped.ngroup().to_numpy()
+    keep = number >= 0                      # rows with a missing key are in no group
+    order = np.argsort(number, kind="stable")
+    order = order[keep[order]]
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(number[keep],
+                                                        minlength=grouped.ngroups))])
+    cols = {c: trials[c].to_numpy()[order] for c in ("estimate", "error", "trial")}
+    seconds = trials["seconds"].to_numpy(dtype=np.float64)[order]
+    outer: dict[tuple, dict] = {}           # (integrand, d, n) -> {cell key: row slice}
+    for i, key in enumerate(grouped.size().index):
+        outer.setdefault(tuple(key[:3]), {})[tuple(key[3:])] = slice(bounds[i],
+                                                                      bounds[i + 1])
+
+    def cell_arrays(sl):
+        t = cols["trial"][sl]
+        by_trial = np.argsort(t, kind="stable")
+        return (t[by_trial], cols["estimate"][sl][by_trial].astype(np.float64),
+                cols["error"][sl][by_trial].astype(np.float64),
+                pd.Series(seconds[sl][by_trial]).mean())   # pandas' NaN-skipping mean
+
+    n_groups = len(outer)
+    for done, ((integrand, d, n), slices) in enumerate(outer.items()):
         if on_group is not None:
-            on_group(done, groups.ngroups)
-        cells = {k: g.sort_values("trial") for k, g in
-                 grp.groupby(["sampler", "randomize", "estimator"], sort=True)}
-        for key, g in cells.items():
+            on_group(done, n_groups)
+        cells = {k: cell_arrays(sl) for k, sl in slices.items()}
+        for key, (ta, est, err, sec) in cells.items():
             base_key = PLAIN_MC if PLAIN_MC in cells else (key[0], key[1], "mc")
             base = cells.get(base_key)
-            est = g["estimate"].to_numpy(dtype=np.float64)
             T = len(est)
             var = float(np.var(est, ddof=1)) if T >= 2 else float("nan")
-            err = g["error"].to_numpy(dtype=np.float64)
             with np.errstate(over="ignore"):
                 rmse = (float(np.sqrt(np.mean(err * err))) if np.isfinite(err).all()
                         else float("nan"))
-            sec = float(g["seconds"].mean())
+            sec = float(sec)
             eff = 1.0 / (var * sec) if var > 0 and sec > 0 else (
                 float("inf") if var == 0 else float("nan"))
             ratio = lo = hi = eff_ratio = float("nan")
-            if base is not None and T >= 2 and len(base) >= 2:
-                b = base["estimate"].to_numpy(dtype=np.float64)
+            if base is not None and T >= 2 and len(base[1]) >= 2:
+                tb, b, _, bsec = base
                 vb = float(np.var(b, ddof=1))
                 if vb > 0:
                     ratio = var / vb
-                    bsec = float(base["seconds"].mean())
+                    bsec = float(bsec)
                     if var > 0 and sec > 0 and bsec > 0:
                         eff_ratio = (vb * bsec) / (var * sec)
                     elif var == 0:
                         eff_ratio = float("inf")
-                    ta, tb = g["trial"].to_numpy(), base["trial"].to_numpy()
                     if np.array_equal(ta, tb):
                         idx = rng.integers(0, T, size=(n_boot, T))
                         va = np.var(est[idx], axis=1, ddof=1)
@@ -923,7 +945,7 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
                          "/".join(base_key) if base is not None else "", ratio, lo, hi,
                          eff_ratio])
     if on_group is not None:
-        on_group(groups.ngroups, groups.ngroups)
+        on_group(n_groups, n_groups)
     out = pd.DataFrame(rows, columns=VARIANCE_COLUMNS)
     # Only where there is something to compare with.
     return out if (out["baseline"] != "").any() else pd.DataFrame(columns=VARIANCE_COLUMNS)
