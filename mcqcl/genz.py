@@ -42,7 +42,9 @@ import warnings
 from fractions import Fraction
 
 import numpy as np
-from scipy import integrate, special
+
+# scipy (integrate, special) is imported where an exact value needs it: importing it
+# costs ~1 s, which every 'mcqcl' command (--help, list) paid through the registry.
 
 __all__ = ["FAMILIES", "PARAMS", "SMOOTHNESS", "broadcast_params", "exact", "evaluate"]
 
@@ -271,6 +273,8 @@ def _corner_peak_quad(a: np.ndarray) -> float:
         pts.append(t)
         t *= 2.0
     pts.append(t_hi)
+    from scipy import integrate
+
     pieces = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", integrate.IntegrationWarning)
@@ -366,6 +370,8 @@ def exact(name: str, a: np.ndarray, u: np.ndarray) -> float:
         return _corner_peak_quad(a)
 
     if name == "genz_gaussian":
+        from scipy import special
+
         vals = np.ones(d)
         nz = a != 0.0
         an, un = a[nz], u[nz]

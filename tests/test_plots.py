@@ -266,3 +266,17 @@ def test_importing_plots_does_not_import_matplotlib():
     code = ("import sys, mcqcl.plots, mcqcl.report; "
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_cli_help_and_list_import_neither_matplotlib_nor_scipy():
+    code = ("import sys, io, contextlib\n"
+            "from mcqcl.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    main(['list'])\n"
+            "    try:\n"
+            "        main(['--help'])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "heavy = [m for m in ('matplotlib', 'scipy') if m in sys.modules]\n"
+            "assert not heavy, heavy\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
