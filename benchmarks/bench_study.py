@@ -106,6 +106,8 @@ def main(argv=None) -> int:
                     choices=["cold", "warm"])
     ap.add_argument("--json", help="write the measurements to this file")
     ap.add_argument("--keep", help="keep each run's results under this directory")
+    ap.add_argument("--cache", help="for --modes warm alone: the kernel cache to use as it "
+                    "is, 'default' for PoCL's own (no unmeasured run to fill a new one)")
     args = ap.parse_args(argv)
     results: dict[str, dict] = {}
     header = (f"{'config/mode':<17} {'wall':>7} " + " ".join(f"{p:>7}" for p in PHASES)
@@ -115,14 +117,21 @@ def main(argv=None) -> int:
     print(header)
     for name in args.configs:
         config = Path(name) if name.endswith((".yaml", ".yml")) else ROOT / "configs" / f"{name}.yaml"
+        given = args.cache is not None and args.modes == ["warm"]
         cache = Path(tempfile.mkdtemp(prefix="bench_study_cache_"))
         try:
             env = dict(os.environ, POCL_CACHE_DIR=str(cache / "pocl"),
                        MCQCL_CACHE_DIR=str(cache / "mcqcl"),
                        PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
             (cache / "pocl").mkdir()
+            if given and args.cache == "default":
+                env.pop("POCL_CACHE_DIR")
+                env.pop("MCQCL_CACHE_DIR")
+            elif given:
+                env.update(POCL_CACHE_DIR=str(Path(args.cache) / "pocl"),
+                           MCQCL_CACHE_DIR=str(Path(args.cache) / "mcqcl"))
             modes = list(args.modes)
-            if modes == ["warm"]:      # fill the cache first, unmeasured
+            if modes == ["warm"] and not given:   # fill the cache first, unmeasured
                 with tempfile.TemporaryDirectory() as tmp:
                     run_one(config, Path(tmp) / "out", env)
             for mode in sorted(modes, key=["cold", "warm"].index):

@@ -31,6 +31,7 @@ class Device:
     def __post_init__(self) -> None:
         self._programs: dict = {}
         self._lock = threading.Lock()
+        self._building: dict = {}   # key -> the lock of its build (one build per key)
         self.build_seconds: dict = {}
         """Seconds each prepared program took to build and first-launch, by
         :func:`mcqcl.engine.program_key` (filled by :func:`mcqcl.engine.prepare`)."""
@@ -53,12 +54,22 @@ class Device:
                 "compute_units": d.max_compute_units, "fp64": has_fp64(d)}
 
     def program(self, key, source: str, options: list[str]) -> cl.Program:
-        """The built program for a variant ``key``, building it on first use."""
+        """The built program for a variant ``key``, building it on first use. Threads
+        may build different variants at once (the OpenCL compiler runs without the GIL);
+        a variant is built once."""
         with self._lock:
             prg = self._programs.get(key)
+            if prg is not None:
+                return prg
+            building = self._building.setdefault(key, threading.Lock())
+        with building:
+            with self._lock:
+                prg = self._programs.get(key)
             if prg is None:
                 prg = _build(self.context, source, options)
-                self._programs[key] = prg
+                with self._lock:
+                    self._programs[key] = prg
+                    self._building.pop(key, None)
             return prg
 
 

@@ -50,11 +50,31 @@ def cell_keys(cell: Cell) -> dict:
             "integrand": cell.integrand, "d": cell.d, "estimator": cell.estimator}
 
 
+def build_workers(n_programs: int) -> int:
+    """Threads that build programs at once: ``MCQCL_BUILD_THREADS`` when set (1: one at
+    a time), else one per CPU up to 8."""
+    env = os.environ.get("MCQCL_BUILD_THREADS", "").strip()
+    if env:
+        try:
+            value = int(env)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise McqclValueError(f"MCQCL_BUILD_THREADS: expected a whole number of "
+                                  f"threads >= 1, got {short(env)}")
+        return min(value, max(1, n_programs))
+    return max(1, min(8, os.cpu_count() or 1, n_programs))
+
+
 def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:
     """Build and first-launch every distinct program the cells need, before anything
-    runs (or is written): a kernel that does not compile fails here. Reports "building
-    kernels i/n" on stderr unless ``quiet``. Returns (cell_id -> the build seconds of its
-    program, {"programs": n, "seconds": total over distinct programs})."""
+    runs (or is written): a kernel that does not compile fails here. Independent
+    programs are built by :func:`build_workers` threads at once (PoCL compiles without
+    the GIL); a build error is reported for the first failing program in plan order.
+    Reports "building kernels i/n" on stderr unless ``quiet``. Returns (cell_id -> the
+    build seconds of its program, {"programs": n, "seconds": total over distinct
+    programs}); with several threads a program's seconds are the wall time of its own
+    build while others ran beside it."""
     by_key: dict[tuple, list] = {}
     for cell in cells:
         f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)  # structure only
@@ -63,22 +83,39 @@ def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, d
     per_cell: dict[str, float] = {}
     total, n = 0.0, len(by_key)
     progress = StudyProgress(quiet)
-    for i, users in enumerate(by_key.values(), 1):
-        progress.step("building kernels", i, n)
+    groups = list(by_key.values())
+
+    def build(users):
         cell, f = users[0]
-        try:
-            sec = engine.prepare(dev, cell.sampler, cell.randomize, f, cell.sampler_d)
-        except McqclBuildError as exc:
-            progress.abandon()
-            raise McqclBuildError(
-                f"cell {cell.sampler}/{cell.randomize}, integrand {cell.integrand!r}, "
-                f"d = {cell.d}, estimator {cell.estimator!r}: {exc}") from None
-        except BaseException:
-            progress.abandon()
-            raise
-        total += sec
-        for c, _ in users:
-            per_cell[c.cell_id] = sec
+        return engine.prepare(dev, cell.sampler, cell.randomize, f, cell.sampler_d)
+
+    workers = build_workers(n)
+    pool = None
+    if workers > 1 and n > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mcqcl-build")
+        futures = [pool.submit(build, users) for users in groups]
+    try:
+        for i, users in enumerate(groups, 1):
+            cell, _ = users[0]
+            try:
+                sec = futures[i - 1].result() if pool is not None else build(users)
+            except McqclBuildError as exc:
+                progress.abandon()
+                raise McqclBuildError(
+                    f"cell {cell.sampler}/{cell.randomize}, integrand {cell.integrand!r}, "
+                    f"d = {cell.d}, estimator {cell.estimator!r}: {exc}") from None
+            except BaseException:
+                progress.abandon()
+                raise
+            progress.step("building kernels", i, n)
+            total += sec
+            for c, _ in users:
+                per_cell[c.cell_id] = sec
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     progress.close()
     return per_cell, {"programs": n, "seconds": round(total, 6)}
 
