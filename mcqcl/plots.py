@@ -594,8 +594,13 @@ class PlotJob:
                     if on_plot is not None:
                         on_plot(len(written), total)
                 return [p for p in written if p is not None]
-            for fut in self._futures:
-                written.append(fut.result())
+            from concurrent.futures.process import BrokenProcessPool
+
+            for job, fut in zip(self.jobs, self._futures):
+                try:
+                    written.append(fut.result())
+                except BrokenProcessPool:   # a worker died (killed, out of memory): here
+                    written.append(_render(job))
                 if on_plot is not None:
                     on_plot(len(written), total)
             return [p for p in written if p is not None]
