@@ -99,6 +99,7 @@ def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, d
     try:
         for i, users in enumerate(groups, 1):
             cell, _ = users[0]
+            progress.step("building kernels", i, n)
             try:
                 sec = futures[i - 1].result() if pool is not None else build(users)
             except McqclBuildError as exc:
@@ -109,7 +110,6 @@ def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, d
             except BaseException:
                 progress.abandon()
                 raise
-            progress.step("building kernels", i, n)
             total += sec
             for c, _ in users:
                 per_cell[c.cell_id] = sec
