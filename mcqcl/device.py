@@ -37,6 +37,9 @@ class Device:
         :func:`mcqcl.engine.program_key` (filled by :func:`mcqcl.engine.prepare`)."""
         self.build_lanes: dict = {}
         """The lane count each prepared program was built with (1: a scalar fallback)."""
+        self.builds = 0
+        """Programs this device has built (misses of :meth:`program`'s cache): numbers
+        that reach kernels as arguments share a program, so this counts structures."""
 
     @property
     def device(self) -> cl.Device:
@@ -70,6 +73,7 @@ class Device:
                 with self._lock:
                     self._programs[key] = prg
                     self._building.pop(key, None)
+                    self.builds += 1
             return prg
 
 
