@@ -75,14 +75,6 @@ def domain_of(name, path: str = "domain") -> Domain:
     return DOMAINS[name]
 
 
-def _lit(x: float) -> str:
-    """An exact OpenCL C double literal."""
-    x = float(x)
-    if not math.isfinite(x):
-        raise McqclError(f"parameter {x!r} is not finite")
-    return f"({x.hex()})"
-
-
 def _num(spec: Mapping, key: str, path: str, default=None, *, low=None, low_open=True,
          high=None):
     v = spec.get(key, default)
@@ -117,8 +109,11 @@ def _user_code(value, path: str, scope: expr_lang.Scope, prefix: str,
 @dataclass(frozen=True)
 class WarpCode:
     """C statements of one strategy. ``sample``: from ``u`` (uniforms) write ``y`` and set
-    ``p`` (the density of y); ``pdf``: from ``y`` set ``p``. ``data``: doubles appended to
-    the parameter buffer, at offset ``@`` in the code (replaced when the offset is known)."""
+    ``p`` (the density of y); ``pdf``: from ``y`` set ``p``. ``data``: the strategy's
+    numbers (parameters, tables), which the code reads as ``wp[0]``, ``wp[1]``, ...: they
+    go to the kernel's parameter buffer, not into the source, so strategies that differ
+    only in them share one program. Integers that shape the code (coordinates,
+    candidates, bins) are written in the source."""
 
     sample: str
     pdf: str
@@ -148,12 +143,12 @@ def _cube_uniform(spec, xd, path):
 
 
 def _cube_power(spec, xd, path):
-    a = _lit(_num(spec, "exponent", path, low=-1.0))
+    a = _num(spec, "exponent", path, low=-1.0)
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ "
-        f"y[j] = mcq_sample_power(u[j], {a}); p *= mcq_power_pdf(y[j], {a}); }}",
-        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_power_pdf(y[j], {a});",
-        xd)
+        f"y[j] = mcq_sample_power(u[j], wp[0]); p *= mcq_power_pdf(y[j], wp[0]); }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_power_pdf(y[j], wp[0]);",
+        xd, (a,))
 
 
 def _cube_tabulated(spec, xd, path):
@@ -172,9 +167,9 @@ def _cube_tabulated(spec, xd, path):
     k = len(w)
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_real pj; "
-        f"y[j] = mcq_sample_tabulated(u[j], prm + @, {k}u, &pj); p *= pj; }}",
+        f"y[j] = mcq_sample_tabulated(u[j], wp, {k}u, &pj); p *= pj; }}",
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) "
-        f"p *= mcq_tabulated_pdf(y[j], prm + @, {k}u);", xd, tuple(cdf))
+        f"p *= mcq_tabulated_pdf(y[j], wp, {k}u);", xd, tuple(float(c) for c in cdf))
 
 
 def _disk(name):
@@ -186,21 +181,21 @@ def _disk(name):
     return build
 
 
-def _direction(sample: str, pdf: str):
+def _direction(sample: str, pdf: str, data: tuple = ()):
     def build(spec, xd, path):
         return WarpCode(
             f"const mcq_vec3 w = {sample}; y[0] = w.x; y[1] = w.y; y[2] = w.z; "
-            f"p = {pdf.format(c='w.z')};", f"p = {pdf.format(c='y[2]')};", 2)
+            f"p = {pdf.format(c='w.z')};", f"p = {pdf.format(c='y[2]')};", 2, data)
     return build
 
 
 def _cone(spec, xd, path):
-    c = _lit(_num(spec, "cos_theta_max", path, low=-1.0, low_open=False, high=1.0))
-    if float.fromhex(c.strip("()")) >= 1.0:
+    c = _num(spec, "cos_theta_max", path, low=-1.0, low_open=False, high=1.0)
+    if c >= 1.0:
         raise McqclError(f"{path}.cos_theta_max: expected a number < 1 (a cone of "
                          f"positive solid angle)")
-    return _direction(f"mcq_sample_uniform_cone(u[0], u[1], {c})",
-                      f"mcq_uniform_cone_pdf({{c}}, {c})")(spec, xd, path)
+    return _direction("mcq_sample_uniform_cone(u[0], u[1], wp[0])",
+                      "mcq_uniform_cone_pdf({c}, wp[0])", (c,))(spec, xd, path)
 
 
 def _disk_rejection(spec, xd, path):
@@ -222,10 +217,10 @@ def _disk_rejection(spec, xd, path):
 
 
 def _exponential(spec, xd, path):
-    a = _lit(_num(spec, "rate", path, 1.0, low=0.0))
-    return WarpCode(f"y[0] = mcq_sample_exponential(u[0], {a}); "
-                    f"p = mcq_exponential_pdf(y[0], {a});",
-                    f"p = mcq_exponential_pdf(y[0], {a});", 1)
+    a = _num(spec, "rate", path, 1.0, low=0.0)
+    return WarpCode("y[0] = mcq_sample_exponential(u[0], wp[0]); "
+                    "p = mcq_exponential_pdf(y[0], wp[0]);",
+                    "p = mcq_exponential_pdf(y[0], wp[0]);", 1, (a,))
 
 
 def _rejection(spec, xd, path):
@@ -244,7 +239,6 @@ def _rejection(spec, xd, path):
                          f"(1 - 1/bound)^candidates = {q:.1e} of the points falls back to "
                          f"an unaccepted candidate (a bias); raise candidates or lower the "
                          f"bound so that it is at most 1e-6")
-    ml = _lit(m)
     prelude = (f"/* rejection pdf of strategy @J (user density, <= {m:g} on [0, 1]) */\n"
                + (f"{dens.helpers}\n" if dens.helpers else "") +
                f"MCQ_INLINE mcq_real mcq_est_rej_pdf_@J(const mcq_real x)\n"
@@ -253,12 +247,12 @@ def _rejection(spec, xd, path):
     per = 2 * int(k)
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_long draws; "
-        f"y[j] = mcq_est_reject_@J(u + {per} * j, {int(k)}u, {ml}, &draws); "
+        f"y[j] = mcq_est_reject_@J(u + {per} * j, {int(k)}u, wp[0], &draws); "
         f"p *= mcq_est_rej_pdf_@J(y[j]); }}",
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_est_rej_pdf_@J(y[j]);",
-        per * xd, prelude=prelude,
+        per * xd, (m,), prelude=prelude,
         draws=f"for (int j = 0; j < {xd}; ++j) {{ mcq_long dr; "
-              f"(void)mcq_est_reject_@J(u + {per} * j, {int(k)}u, {ml}, &dr); "
+              f"(void)mcq_est_reject_@J(u + {per} * j, {int(k)}u, wp[0], &dr); "
               "nd += mcq_convert_real_long(dr); }", accepts=xd)
 
 
@@ -287,12 +281,13 @@ def _change_of_variables(spec, xd, path):
 
 
 def _normal(spec, xd, path):
-    mu = _lit(_num(spec, "mean", path, 0.0))
+    mu = _num(spec, "mean", path, 0.0)
     sd = _num(spec, "std", path, 1.0, low=0.0)
-    s, inv = _lit(sd), _lit(1.0 / sd)
-    return WarpCode(f"y[0] = {mu} + {s} * mcq_sample_normal(u[0]); "
-                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});",
-                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});", 1)
+    # wp: mean, std, 1 / std
+    return WarpCode("y[0] = wp[0] + wp[1] * mcq_sample_normal(u[0]); "
+                    "p = wp[2] * mcq_normal_pdf((y[0] - wp[0]) * wp[2]);",
+                    "p = wp[2] * mcq_normal_pdf((y[0] - wp[0]) * wp[2]);", 1,
+                    (mu, sd, 1.0 / sd))
 
 
 WARPS: Mapping[str, Warp] = {w.name: w for w in [
@@ -392,23 +387,41 @@ class _Gen:
         self.funcs: list[str] = []
         self.strategies = 0
 
+    def param(self, x: float) -> str:
+        """C reading the number ``x`` from the parameter buffer (where it is appended):
+        a kernel argument, not source text."""
+        x = float(x)
+        if not math.isfinite(x):
+            raise McqclError(f"parameter {x!r} is not finite")
+        self.data.append(x)
+        return f"prm[{len(self.data) - 1}]"
+
     def strategy(self, code: WarpCode) -> int:
+        """Emit strategy j's ``mcq_est_sample_j``, ``mcq_est_pdf_j`` (and, for a rejection
+        warp, ``mcq_est_draws_j``); its numbers go to the parameter buffer, read as wp[.]."""
         j = self.strategies
         self.strategies += 1
-        off = str(len(self.data))
-        self.data.extend(code.data)
-        s, p = (c.replace("@J", str(j)).replace("@", off) for c in (code.sample, code.pdf))
+        wp = (f"    __global const double *wp = prm + {len(self.data)};\n" if code.data
+              else "")
+        self.data.extend(float(x) for x in code.data)
+        s, p, dr = (c.replace("@J", str(j)) for c in (code.sample, code.pdf, code.draws))
         if code.prelude:
             self.funcs.append(code.prelude.replace("@J", str(j)))
         self.funcs.append(
             f"/* strategy {j}: y and its density from {code.uniforms} uniforms */\n"
             f"MCQ_INLINE mcq_real mcq_est_sample_{j}(const mcq_real *u, mcq_real *y, "
-            f"__global const double *prm)\n{{\n    mcq_real p;\n    {{ {s} }}\n"
+            f"__global const double *prm)\n{{\n{wp}    mcq_real p;\n    {{ {s} }}\n"
             f"    return p;\n}}\n")
         self.funcs.append(
             f"MCQ_INLINE mcq_real mcq_est_pdf_{j}(const mcq_real *y, "
-            f"__global const double *prm)\n{{\n    mcq_real p;\n    {{ {p} }}\n"
+            f"__global const double *prm)\n{{\n{wp}    mcq_real p;\n    {{ {p} }}\n"
             f"    return p;\n}}\n")
+        if dr:
+            self.funcs.append(
+                f"/* strategy {j}: the rejection candidates a point used */\n"
+                f"MCQ_INLINE mcq_real mcq_est_draws_{j}(const mcq_real *u, "
+                f"__global const double *prm)\n{{\n{wp}    mcq_real nd = (mcq_real)0.0;\n"
+                f"    {dr}\n    return nd;\n}}\n")
         return j
 
     def source(self, body: str, extra: str = "") -> str:
@@ -499,15 +512,12 @@ def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
                         warps=(wname,), weight_diag=diag)
     # A rejection warp: a second channel sums the candidates each point used, so the
     # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
-    draws = code.draws.replace("@J", str(j))
     body = _single_value(gen, j) + (
-        "MCQ_INLINE mcq_real mcq_est_draws_(const mcq_real *u, __global const double *prm)\n"
-        f"{{\n    mcq_real nd = (mcq_real)0.0;\n    {draws}\n    return nd;\n}}\n"
         "#define MCQ_K 2\n"
         "/* channels: the sample, and the rejection candidates it used */\n"
         "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
         "__global const double *prm, mcq_real *out)\n"
-        "{\n    out[0] = mcq_est_value_(u, prm);\n    out[1] = mcq_est_draws_(u, prm);\n}\n")
+        f"{{\n    out[0] = mcq_est_value_(u, prm);\n    out[1] = mcq_est_draws_{j}(u, prm);\n}}\n")
     accepts = code.accepts
 
     def finish(sums: np.ndarray, n: int) -> np.ndarray:
@@ -544,16 +554,17 @@ HEURISTICS = ("balance", "power")
 MIS_MODES = ("multi_sample", "one_sample")
 
 
-def _mis_terms(gen: _Gen, S: int, counts: list[float], beta: float) -> str:
+def _mis_terms(gen: _Gen, S: int, beta: float) -> str:
     """C: the MIS factor w_j / (c_j p_j) at y from the weighted densities q_k = c_k p_k.
 
     With m = max_k q_k and t_k = q_k / m: balance 1 / (m sum t_k); power beta
     t_j^(beta - 1) / (m sum t_k^beta). m = 0 or inf gives 0."""
     pw = ("t{k}" if beta == 1 else "t{k} * t{k}" if beta == 2 else
-          f"pow(t{{k}}, (mcq_real){_lit(beta)})")
+          f"pow(t{{k}}, (mcq_real){gen.param(beta)})")
     pw1 = ("(mcq_real)1.0" if beta == 1 else "tj" if beta == 2 else
-           f"pow(tj, (mcq_real){_lit(beta - 1)})")
-    lines = ["MCQ_INLINE mcq_real mcq_est_mis_(const mcq_real *q, const mcq_real qj)", "{",
+           f"pow(tj, (mcq_real){gen.param(beta - 1)})")
+    lines = ["MCQ_INLINE mcq_real mcq_est_mis_(const mcq_real *q, const mcq_real qj, "
+             "__global const double *prm)", "{",
              "    mcq_real m = q[0];"]
     lines += [f"    m = mcq_select_real(m, q[{k}], (mcq_mask)(q[{k}] > m));" for k in range(1, S)]
     lines += ["    const mcq_mask ok = (mcq_mask)(m > 0.0) & (mcq_mask)(m <= MCQ_DBL_MAX);",
@@ -605,11 +616,12 @@ def _mis(base, spec, domain, xd, path):
     total = sum(counts)
     fracs = [c / total for c in counts]
     weights = counts if mode == "multi_sample" else fracs
-    helper = _mis_terms(gen, S, weights, beta)
+    helper = _mis_terms(gen, S, beta)
+    wq = [gen.param(w) for w in weights]     # q_k = c_k p_k
 
     def densities(j: int, pj: str) -> str:
         return "".join(
-            f"    q[{k}] = {_lit(weights[k])} * "
+            f"    q[{k}] = {wq[k]} * "
             + (f"{pj};\n" if k == j else f"mcq_est_pdf_{k}(y, prm);\n") for k in range(S))
 
     if mode == "multi_sample":
@@ -621,23 +633,24 @@ def _mis(base, spec, domain, xd, path):
             for _ in range(n):
                 body.append(f"    {{ const mcq_real pj = mcq_est_sample_{j}(u + {off}, y, prm);")
                 body.append(densities(j, "pj").rstrip("\n"))
-                body.append(f"      acc += mcq_target_(y, prm) * mcq_est_mis_(q, q[{j}]); }}")
+                body.append(f"      acc += mcq_target_(y, prm) * mcq_est_mis_(q, q[{j}], prm); }}")
                 off += code.uniforms
         body += ["    return acc;", "}", ""]
     else:
         Umax = max(c.uniforms for c in codes)
         U = Umax + 1
         cum = np.cumsum(fracs)
+        # strategy j takes pick in [cum[j-1], cum[j]): the bounds are parameters
+        lows = ["0.0"] + [gen.param(float(c)) for c in cum[:-1]]
         body = ["/* one-sample MIS: u[%d] picks strategy j with probability c_j */" % Umax,
                 "MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)",
                 "{", f"    mcq_real q[{S}], y[MCQ_XD], ys[MCQ_XD], pj = (mcq_real)0.0, qj;",
                 f"    const mcq_real pick = u[{Umax}];",
                 "    for (int i = 0; i < MCQ_XD; ++i) y[i] = (mcq_real)0.0;"]
         for j in range(S):
-            lo = 0.0 if j == 0 else float(cum[j - 1])
-            cond = (f"(mcq_mask)(pick >= {_lit(lo)})" if j else "(mcq_mask)(pick >= 0.0)")
+            cond = f"(mcq_mask)(pick >= {lows[j]})"
             if j < S - 1:
-                cond += f" & (mcq_mask)(pick < {_lit(float(cum[j]))})"
+                cond += f" & (mcq_mask)(pick < {lows[j + 1]})"
             body += [f"    {{ const mcq_real ps = mcq_est_sample_{j}(u, ys, prm);",
                      f"      const mcq_mask take = {cond};",
                      "      for (int i = 0; i < MCQ_XD; ++i) y[i] = mcq_select_real(y[i], ys[i], take);",
@@ -646,14 +659,13 @@ def _mis(base, spec, domain, xd, path):
         # are evaluated at y.
         body += ["    qj = (mcq_real)0.0;"]
         for k in range(S):
-            lo = 0.0 if k == 0 else float(cum[k - 1])
-            cond = f"(mcq_mask)(pick >= {_lit(lo)})"
+            cond = f"(mcq_mask)(pick >= {lows[k]})"
             if k < S - 1:
-                cond += f" & (mcq_mask)(pick < {_lit(float(cum[k]))})"
+                cond += f" & (mcq_mask)(pick < {lows[k + 1]})"
             body += [f"    {{ const mcq_mask mine = {cond};",
-                     f"      q[{k}] = {_lit(weights[k])} * mcq_select_real(mcq_est_pdf_{k}(y, prm), pj, mine);",
+                     f"      q[{k}] = {wq[k]} * mcq_select_real(mcq_est_pdf_{k}(y, prm), pj, mine);",
                      f"      qj = mcq_select_real(qj, q[{k}], mine); }}"]
-        body += ["    return mcq_target_(y, prm) * mcq_est_mis_(q, qj);", "}", ""]
+        body += ["    return mcq_target_(y, prm) * mcq_est_mis_(q, qj, prm);", "}", ""]
     shown_beta = "" if heuristic == "balance" or beta == 2 else f"{beta:g}"
     label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
@@ -728,10 +740,10 @@ def _control_variate(base, spec, domain, xd, path):
     head = ("    mcq_real y[MCQ_XD];\n"
             f"    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
             "    const mcq_real a = mcq_est_div_(mcq_target_(y, prm), p);\n"
-            f"    const mcq_real b = mcq_est_div_(mcq_cv_g_(y), p) - {_lit(G)};\n")
+            f"    const mcq_real b = mcq_est_div_(mcq_cv_g_(y), p) - {gen.param(G)};\n")
     if fixed is not None:
         body = ("MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
-                f"{{\n{head}    return a - {_lit(fixed)} * b;\n}}\n")
+                f"{{\n{head}    return a - {gen.param(fixed)} * b;\n}}\n")
         label = spec.get("name") or f"cv:{fixed:g}"
         return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
                         warps=(wname,), smoothness=gc.smoothness)
