@@ -15,8 +15,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
 from . import tables
+from .csource import CSource
+from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
 
 LOG2_BLOCK = 12
 """log2 of the summation block: every block of 4096 consecutive indices is summed in one
@@ -47,7 +48,7 @@ def expand(name: str, seen: set[str] | None = None) -> str:
     if name in seen:
         return ""
     seen.add(name)
-    return f"/* ---- {name} ---- */\n" + expand_text(_read(name), seen)
+    return CSource().comment(f"---- {name} ----").snippet(expand_text(_read(name), seen)).text()
 
 
 def expand_text(text: str, seen: set[str] | None = None) -> str:
@@ -86,27 +87,34 @@ class Variant:
             out[self.integrand[1]] = "1"
         return out
 
-    def source(self) -> str:
-        lines = [f"/* mcqcl variant: {self.describe()} */"]
-        lines += [f"#define {k} {v}" for k, v in self.defines().items()]
+    def prelude(self) -> CSource:
+        """The variant's description and defines, before the kernel files."""
+        src = CSource().comment(f"mcqcl variant: {self.describe()}")
+        for k, v in self.defines().items():
+            src.define(k, v)
         if self.integrand is not None and self.integrand[2] is not None:
-            lines.append(f"#define MCQ_USER_EXPR ({self.integrand[2]})")
+            src.define("MCQ_USER_EXPR", f"({self.integrand[2]})")
             if self.integrand[4]:  # one generated line (mcqcl.expr): reductions
-                lines.append(f"#define MCQ_USER_HELPERS {self.integrand[4]}")
+                src.define("MCQ_USER_HELPERS", self.integrand[4])
+        return src
+
+    def source(self) -> str:
+        src = self.prelude()
         seen: set[str] = set()
-        body = [expand("mcq_common.h", seen), expand(SAMPLERS[self.sampler].header, seen)]
+        src.snippet(expand("mcq_common.h", seen))
+        src.snippet(expand(SAMPLERS[self.sampler].header, seen))
         if self.kernel in KERNEL_FILES:
             header, _, _, code, _ = self.integrand
             if code is not None:
-                body.append(f"/* ---- generated: {header} ---- */\n" + expand_text(code, seen))
+                src.comment(f"---- generated: {header} ----").snippet(expand_text(code, seen))
             else:
-                body.append(expand(header, seen))
-            body.append(expand(KERNEL_FILES[self.kernel], seen))
+                src.snippet(expand(header, seen))
+            src.snippet(expand(KERNEL_FILES[self.kernel], seen))
         elif self.kernel == "points":
-            body.append(expand("points.cl", seen))
+            src.snippet(expand("points.cl", seen))
         else:
             raise ValueError(self.kernel)
-        return "\n".join(lines) + "\n" + "\n".join(body)
+        return src.text()
 
     def describe(self) -> str:
         """The variant in one line (generated integrand code by its hash)."""

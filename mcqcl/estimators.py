@@ -41,6 +41,7 @@ import numpy as np
 from . import expr as expr_lang
 from . import metropolis
 from . import weights
+from .csource import CSource, Params
 from .errors import McqclError
 from .registry import Integrand, rougher
 
@@ -107,19 +108,36 @@ def _user_code(value, path: str, scope: expr_lang.Scope, prefix: str,
 
 # ---- warps -------------------------------------------------------------------------------
 @dataclass(frozen=True)
+class Strategy:
+    """What a warp's builder writes its code with: the strategy's index ``j``, the C that
+    reads its numbers (:meth:`param`, :meth:`table`: the kernel's parameter buffer, so
+    strategies that differ only in a number share one program) and names for the
+    definitions it adds (:meth:`name`, unique per strategy in the program)."""
+
+    j: int
+    params: Params
+
+    def param(self, x: float) -> str:
+        return self.params.value(x)
+
+    def table(self, values) -> str:
+        return self.params.table(values)
+
+    def name(self, base: str) -> str:
+        return f"mcq_s{self.j}_{base}"
+
+
+@dataclass(frozen=True)
 class WarpCode:
     """C statements of one strategy. ``sample``: from ``u`` (uniforms) write ``y`` and set
-    ``p`` (the density of y); ``pdf``: from ``y`` set ``p``. ``data``: the strategy's
-    numbers (parameters, tables), which the code reads as ``wp[0]``, ``wp[1]``, ...: they
-    go to the kernel's parameter buffer, not into the source, so strategies that differ
-    only in them share one program. Integers that shape the code (coordinates,
-    candidates, bins) are written in the source."""
+    ``p`` (the density of y); ``pdf``: from ``y`` set ``p``. Numbers are read from the
+    parameter buffer (:meth:`Strategy.param`); integers that shape the code (coordinates,
+    candidates, bins) are written in it."""
 
     sample: str
     pdf: str
     uniforms: int
-    data: tuple = ()
-    prelude: str = ""     # top-level definitions; "@J" becomes the strategy's index
+    prelude: str = ""     # top-level definitions (named with Strategy.name)
     draws: str = ""       # rejection warps: statements adding the candidates used to `nd`
     accepts: int = 0      # ... and the accepted draws per point (coordinates sampled)
 
@@ -129,7 +147,7 @@ class Warp:
     name: str
     domains: tuple[str, ...]
     params: Mapping[str, str]
-    build: Callable[[dict, int, str], WarpCode]   # (spec, coords, path) -> code
+    build: Callable[[dict, int, str, Strategy], WarpCode]  # (spec, coords, path, s)
     description: str
     smoothness: str = "smooth"
     """What the warp does to the function of the uniforms (theory, see
@@ -137,21 +155,21 @@ class Warp:
     set's structure is lost), ``discontinuous`` where the density has an edge (a cone)."""
 
 
-def _cube_uniform(spec, xd, path):
+def _cube_uniform(spec, xd, path, s):
     return WarpCode(f"for (int j = 0; j < {xd}; ++j) y[j] = u[j]; p = (mcq_real)1.0;",
                     "p = (mcq_real)1.0;", xd)
 
 
-def _cube_power(spec, xd, path):
-    a = _num(spec, "exponent", path, low=-1.0)
+def _cube_power(spec, xd, path, s):
+    a = s.param(_num(spec, "exponent", path, low=-1.0))
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ "
-        f"y[j] = mcq_sample_power(u[j], wp[0]); p *= mcq_power_pdf(y[j], wp[0]); }}",
-        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_power_pdf(y[j], wp[0]);",
-        xd, (a,))
+        f"y[j] = mcq_sample_power(u[j], {a}); p *= mcq_power_pdf(y[j], {a}); }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_power_pdf(y[j], {a});",
+        xd)
 
 
-def _cube_tabulated(spec, xd, path):
+def _cube_tabulated(spec, xd, path, s):
     w = spec.get("weights")
     if not isinstance(w, list) or not w or not all(
             isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
@@ -165,15 +183,16 @@ def _cube_tabulated(spec, xd, path):
     cdf = np.concatenate([[0.0], np.cumsum(wa) / wa.sum()])
     cdf[-1] = 1.0
     k = len(w)
+    t = s.table(cdf)
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_real pj; "
-        f"y[j] = mcq_sample_tabulated(u[j], wp, {k}u, &pj); p *= pj; }}",
+        f"y[j] = mcq_sample_tabulated(u[j], {t}, {k}u, &pj); p *= pj; }}",
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) "
-        f"p *= mcq_tabulated_pdf(y[j], wp, {k}u);", xd, tuple(float(c) for c in cdf))
+        f"p *= mcq_tabulated_pdf(y[j], {t}, {k}u);", xd)
 
 
 def _disk(name):
-    def build(spec, xd, path):
+    def build(spec, xd, path, s):
         return WarpCode(
             f"const mcq_vec2 v = mcq_sample_{name}(u[0], u[1]); y[0] = v.x; y[1] = v.y; "
             f"p = mcq_{name}_pdf(v);",
@@ -181,24 +200,25 @@ def _disk(name):
     return build
 
 
-def _direction(sample: str, pdf: str, data: tuple = ()):
-    def build(spec, xd, path):
+def _direction(sample: str, pdf: str):
+    def build(spec, xd, path, s):
         return WarpCode(
             f"const mcq_vec3 w = {sample}; y[0] = w.x; y[1] = w.y; y[2] = w.z; "
-            f"p = {pdf.format(c='w.z')};", f"p = {pdf.format(c='y[2]')};", 2, data)
+            f"p = {pdf.format(c='w.z')};", f"p = {pdf.format(c='y[2]')};", 2)
     return build
 
 
-def _cone(spec, xd, path):
+def _cone(spec, xd, path, s):
     c = _num(spec, "cos_theta_max", path, low=-1.0, low_open=False, high=1.0)
     if c >= 1.0:
         raise McqclError(f"{path}.cos_theta_max: expected a number < 1 (a cone of "
                          f"positive solid angle)")
-    return _direction("mcq_sample_uniform_cone(u[0], u[1], wp[0])",
-                      "mcq_uniform_cone_pdf({c}, wp[0])", (c,))(spec, xd, path)
+    c = s.param(c)
+    return _direction(f"mcq_sample_uniform_cone(u[0], u[1], {c})",
+                      f"mcq_uniform_cone_pdf({{c}}, {c})")(spec, xd, path, s)
 
 
-def _disk_rejection(spec, xd, path):
+def _disk_rejection(spec, xd, path, s):
     # When every candidate is rejected, warps.h maps the last pair by the concentric map;
     # that pair is conditioned on lying outside the disk, so those points are not uniform:
     # a bias on a fraction (1 - pi/4)^k of the points, 2e-11 at the default k = 16. Fewer
@@ -216,16 +236,16 @@ def _disk_rejection(spec, xd, path):
               "nd += mcq_convert_real_long(dr); }", accepts=1)
 
 
-def _exponential(spec, xd, path):
-    a = _num(spec, "rate", path, 1.0, low=0.0)
-    return WarpCode("y[0] = mcq_sample_exponential(u[0], wp[0]); "
-                    "p = mcq_exponential_pdf(y[0], wp[0]);",
-                    "p = mcq_exponential_pdf(y[0], wp[0]);", 1, (a,))
+def _exponential(spec, xd, path, s):
+    a = s.param(_num(spec, "rate", path, 1.0, low=0.0))
+    return WarpCode(f"y[0] = mcq_sample_exponential(u[0], {a}); "
+                    f"p = mcq_exponential_pdf(y[0], {a});",
+                    f"p = mcq_exponential_pdf(y[0], {a});", 1)
 
 
-def _rejection(spec, xd, path):
+def _rejection(spec, xd, path, s):
     dens = _user_code(spec.get("density"), f"{path}.density",
-                      expr_lang.Scope(scalars=("x",), d=xd), "mcq_uexpr_rej@J_",
+                      expr_lang.Scope(scalars=("x",), d=xd), s.name("uexpr_"),
                       "an expression in x (a scalar in [0, 1]): a pdf on [0, 1], "
                       "normalized, e.g. \"6.0 * x * (1.0 - x)\"")
     m = _num(spec, "bound", path, low=1.0, low_open=False)   # a pdf on [0, 1] reaches 1
@@ -239,24 +259,26 @@ def _rejection(spec, xd, path):
                          f"(1 - 1/bound)^candidates = {q:.1e} of the points falls back to "
                          f"an unaccepted candidate (a bias); raise candidates or lower the "
                          f"bound so that it is at most 1e-6")
-    prelude = (f"/* rejection pdf of strategy @J (user density, <= {m:g} on [0, 1]) */\n"
-               + (f"{dens.helpers}\n" if dens.helpers else "") +
-               f"MCQ_INLINE mcq_real mcq_est_rej_pdf_@J(const mcq_real x)\n"
-               f"{{\n    return (mcq_real)({dens.expr});\n}}\n"
-               f"MCQ_DEFINE_REJECT_SAMPLER(mcq_est_reject_@J, mcq_est_rej_pdf_@J)\n")
+    pdf, sample, bound = s.name("rej_pdf"), s.name("reject"), s.param(m)
+    prelude = CSource().comment(f"rejection pdf of strategy {s.j} (the user's density "
+                                f"on [0, 1], at most the bound)")
+    prelude.snippet(dens.helpers)
+    prelude.function(f"MCQ_INLINE mcq_real {pdf}(const mcq_real x)",
+                     f"return (mcq_real)({dens.expr});")
+    prelude.line(f"MCQ_DEFINE_REJECT_SAMPLER({sample}, {pdf})")
     per = 2 * int(k)
     return WarpCode(
         f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) {{ mcq_long draws; "
-        f"y[j] = mcq_est_reject_@J(u + {per} * j, {int(k)}u, wp[0], &draws); "
-        f"p *= mcq_est_rej_pdf_@J(y[j]); }}",
-        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= mcq_est_rej_pdf_@J(y[j]);",
-        per * xd, (m,), prelude=prelude,
+        f"y[j] = {sample}(u + {per} * j, {int(k)}u, {bound}, &draws); "
+        f"p *= {pdf}(y[j]); }}",
+        f"p = (mcq_real)1.0; for (int j = 0; j < {xd}; ++j) p *= {pdf}(y[j]);",
+        per * xd, prelude=prelude.text(),
         draws=f"for (int j = 0; j < {xd}; ++j) {{ mcq_long dr; "
-              f"(void)mcq_est_reject_@J(u + {per} * j, {int(k)}u, wp[0], &dr); "
+              f"(void){sample}(u + {per} * j, {int(k)}u, {bound}, &dr); "
               "nd += mcq_convert_real_long(dr); }", accepts=xd)
 
 
-def _change_of_variables(spec, xd, path):
+def _change_of_variables(spec, xd, path, s):
     uni = spec.get("uniforms", xd)
     if isinstance(uni, bool) or not isinstance(uni, numbers.Integral) or uni < 1:
         raise McqclError(f"{path}.uniforms: expected an integer >= 1, got {uni!r}")
@@ -268,10 +290,10 @@ def _change_of_variables(spec, xd, path):
                          f"u[{uni - 1}], one per coordinate x[0] .. x[{xd - 1}], got "
                          f"{type(m).__name__}" + (f" of {len(m)}" if isinstance(m, list) else ""))
     maps = [_user_code(e, f"{path}.map[{j}]", expr_lang.point_scope(uni, "u"),
-                       f"mcq_uexpr_cv@J_m{j}_", f"an expression in u[0] .. u[{uni - 1}]")
+                       s.name(f"uexpr_m{j}_"), f"an expression in u[0] .. u[{uni - 1}]")
             for j, e in enumerate(m)]
     pdf = _user_code(spec.get("density"), f"{path}.density", expr_lang.point_scope(xd),
-                     "mcq_uexpr_cv@J_p_", f"an expression in x[0] .. x[{xd - 1}]: the "
+                     s.name("uexpr_p_"), f"an expression in x[0] .. x[{xd - 1}]: the "
                      f"density of the mapped point (1 / |Jacobian|)")
     assign = " ".join(f"y[{j}] = (mcq_real)({c.expr});" for j, c in enumerate(maps))
     dens = f"{{ const mcq_real *x = y; p = (mcq_real)({pdf.expr}); }}"
@@ -280,14 +302,13 @@ def _change_of_variables(spec, xd, path):
                     prelude=f"{helpers}\n" if helpers else "")
 
 
-def _normal(spec, xd, path):
+def _normal(spec, xd, path, s):
     mu = _num(spec, "mean", path, 0.0)
     sd = _num(spec, "std", path, 1.0, low=0.0)
-    # wp: mean, std, 1 / std
-    return WarpCode("y[0] = wp[0] + wp[1] * mcq_sample_normal(u[0]); "
-                    "p = wp[2] * mcq_normal_pdf((y[0] - wp[0]) * wp[2]);",
-                    "p = wp[2] * mcq_normal_pdf((y[0] - wp[0]) * wp[2]);", 1,
-                    (mu, sd, 1.0 / sd))
+    mu, inv, sd = s.param(mu), s.param(1.0 / sd), s.param(sd)
+    return WarpCode(f"y[0] = {mu} + {sd} * mcq_sample_normal(u[0]); "
+                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});",
+                    f"p = {inv} * mcq_normal_pdf((y[0] - {mu}) * {inv});", 1)
 
 
 WARPS: Mapping[str, Warp] = {w.name: w for w in [
@@ -347,7 +368,7 @@ def warp_of_label(label: str) -> Warp | None:
     return WARPS.get(re.match(r"[a-z_]*", label).group())
 
 
-def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
+def _warp(spec, domain: Domain, xd: int, path: str, s: Strategy) -> tuple[str, WarpCode]:
     if isinstance(spec, str):
         spec = {"warp": spec}
     if not isinstance(spec, Mapping):
@@ -370,7 +391,7 @@ def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
     if unknown:
         raise McqclError(f"{path}: unknown key(s) {sorted(unknown)} for warp {name}; its "
                          f"parameters are {', '.join(w.params) or 'none'}")
-    code = w.build(dict(spec), xd, path)
+    code = w.build(dict(spec), xd, path, s)
     shown = [f"{k}={spec[k]:g}" if isinstance(spec[k], (int, float)) else
              f"k={len(spec[k])}" if k == "weights" else "..."
              for k in w.params if k in spec and k not in ("density", "uniforms")]
@@ -378,85 +399,84 @@ def _warp(spec, domain: Domain, xd: int, path: str) -> tuple[str, WarpCode]:
 
 
 # ---- code generation --------------------------------------------------------------------
+REAL_ARGS = "const mcq_real *u, __global const double *prm"
+"""The arguments of a function of the uniforms (and the parameter buffer)."""
+
+
 class _Gen:
-    """Collects a composed integrand's strategy functions and parameter data."""
+    """A composed integrand's code: its strategies' functions, in one :class:`CSource`,
+    and its numbers, in one :class:`~mcqcl.csource.Params` (after the base integrand's)."""
 
     def __init__(self, base: Integrand, xd: int):
         self.base, self.xd = base, xd
-        self.data: list[float] = list(np.asarray(base.params, dtype=np.float64))
-        self.funcs: list[str] = []
+        self.params = Params(np.asarray(base.params, dtype=np.float64))
+        self.funcs = CSource()
         self.strategies = 0
 
-    def param(self, x: float) -> str:
-        """C reading the number ``x`` from the parameter buffer (where it is appended):
-        a kernel argument, not source text."""
-        x = float(x)
-        if not math.isfinite(x):
-            raise McqclError(f"parameter {x!r} is not finite")
-        self.data.append(x)
-        return f"prm[{len(self.data) - 1}]"
+    @property
+    def data(self) -> list[float]:
+        return self.params.data
 
-    def strategy(self, code: WarpCode) -> int:
-        """Emit strategy j's ``mcq_est_sample_j``, ``mcq_est_pdf_j`` (and, for a rejection
-        warp, ``mcq_est_draws_j``); its numbers go to the parameter buffer, read as wp[.]."""
+    def param(self, x: float) -> str:
+        """C reading the number ``x`` from the parameter buffer: a kernel argument, not
+        source text."""
+        try:
+            return self.params.value(x)
+        except ValueError as exc:
+            raise McqclError(str(exc)) from None
+
+    def warp(self, spec, domain: Domain, path: str) -> tuple[str, int, WarpCode]:
+        """Strategy j from a warp spec: emits ``mcq_est_sample_j``, ``mcq_est_pdf_j`` (and,
+        for a rejection warp, ``mcq_est_draws_j``); returns (label, j, code)."""
         j = self.strategies
         self.strategies += 1
-        wp = (f"    __global const double *wp = prm + {len(self.data)};\n" if code.data
-              else "")
-        self.data.extend(float(x) for x in code.data)
-        s, p, dr = (c.replace("@J", str(j)) for c in (code.sample, code.pdf, code.draws))
-        if code.prelude:
-            self.funcs.append(code.prelude.replace("@J", str(j)))
-        self.funcs.append(
-            f"/* strategy {j}: y and its density from {code.uniforms} uniforms */\n"
-            f"MCQ_INLINE mcq_real mcq_est_sample_{j}(const mcq_real *u, mcq_real *y, "
-            f"__global const double *prm)\n{{\n{wp}    mcq_real p;\n    {{ {s} }}\n"
-            f"    return p;\n}}\n")
-        self.funcs.append(
-            f"MCQ_INLINE mcq_real mcq_est_pdf_{j}(const mcq_real *y, "
-            f"__global const double *prm)\n{{\n{wp}    mcq_real p;\n    {{ {p} }}\n"
-            f"    return p;\n}}\n")
-        if dr:
-            self.funcs.append(
-                f"/* strategy {j}: the rejection candidates a point used */\n"
-                f"MCQ_INLINE mcq_real mcq_est_draws_{j}(const mcq_real *u, "
-                f"__global const double *prm)\n{{\n{wp}    mcq_real nd = (mcq_real)0.0;\n"
-                f"    {dr}\n    return nd;\n}}\n")
-        return j
+        wname, code = _warp(spec, domain, self.xd, path, Strategy(j, self.params))
+        f = self.funcs
+        f.snippet(code.prelude)
+        f.comment(f"strategy {j}: y and its density from {code.uniforms} uniforms")
+        f.function(f"MCQ_INLINE mcq_real mcq_est_sample_{j}(const mcq_real *u, mcq_real *y, "
+                   "__global const double *prm)",
+                   "mcq_real p;", f"{{ {code.sample} }}", "return p;")
+        f.function(f"MCQ_INLINE mcq_real mcq_est_pdf_{j}(const mcq_real *y, "
+                   "__global const double *prm)",
+                   "mcq_real p;", f"{{ {code.pdf} }}", "return p;")
+        if code.draws:
+            f.comment(f"strategy {j}: the rejection candidates a point used")
+            f.function(f"MCQ_INLINE mcq_real mcq_est_draws_{j}({REAL_ARGS})",
+                       "mcq_real nd = (mcq_real)0.0;", code.draws, "return nd;")
+        return wname, j, code
 
-    def source(self, body: str, extra: str = "") -> str:
+    def source(self, body: CSource, extra: CSource | None = None) -> str:
         b = self.base
         if b.code is not None:
             raise McqclError("an estimator composes a plain integrand (a family or an "
                              "expression), not an already generated one")
-        return "\n".join([
-            '#include "warps.h"',
-            f"#define MCQ_XD {self.xd}",
-            "/* the target f(x) on its domain, under another name */",
-            "#define mcq_integrand mcq_target_",
-            f'#include "{b.header}"',
-            "#undef mcq_integrand",
-            "/* user expressions (g, map, density) and the MIS powers: pow without PoCL's",
-            " * vector bug for zero bases (mcq_common.h) */",
-            "MCQ_SAFE_POW_BEGIN", "#undef pow", "#undef powr",
-            "#define pow(a, b) mcq_user_pow(a, b)",
-            "#define powr(a, b) mcq_user_powr(a, b)",
-            _DIV, *self.funcs, extra, body])
+        src = CSource().include("warps.h").define("MCQ_XD", self.xd)
+        src.comment("the target f(x) on its domain, under another name")
+        src.define("mcq_integrand", "mcq_target_").include(b.header).undef("mcq_integrand")
+        src.comment("user expressions (g, map, density) and the MIS powers: pow without "
+                    "PoCL's vector bug for zero bases (mcq_common.h)")
+        src.line("MCQ_SAFE_POW_BEGIN").undef("pow", "powr")
+        src.define("pow(a, b)", "mcq_user_pow(a, b)").define("powr(a, b)", "mcq_user_powr(a, b)")
+        src.extend(_DIV).extend(self.funcs)
+        if extra is not None:
+            src.extend(extra)
+        return src.extend(body).text()
 
 
-_DIV = """/* f / p, and 0 where p is 0 or infinite (nothing can sample there: no inf, no NaN). */
-MCQ_INLINE mcq_real mcq_est_div_(const mcq_real f, const mcq_real p)
-{
-    const mcq_mask ok = (mcq_mask)(p > 0.0) & (mcq_mask)(p <= MCQ_DBL_MAX);
-    return mcq_select_real((mcq_real)0.0, f / mcq_select_real((mcq_real)1.0, p, ok), ok);
-}
-"""
+_DIV = CSource().comment("f / p, and 0 where p is 0 or infinite (nothing can sample there: "
+                         "no inf, no NaN).").function(
+    "MCQ_INLINE mcq_real mcq_est_div_(const mcq_real f, const mcq_real p)",
+    "const mcq_mask ok = (mcq_mask)(p > 0.0) & (mcq_mask)(p <= MCQ_DBL_MAX);",
+    "return mcq_select_real((mcq_real)0.0, f / mcq_select_real((mcq_real)1.0, p, ok), ok);")
 
 
-def _single_value(gen: _Gen, j: int, name: str = "mcq_est_value_") -> str:
-    return (f"MCQ_INLINE mcq_real {name}(const mcq_real *u, __global const double *prm)\n"
-            f"{{\n    mcq_real y[MCQ_XD];\n    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
-            f"    return mcq_est_div_(mcq_target_(y, prm), p);\n}}\n")
+def _single_value(src: CSource, j: int, name: str = "mcq_est_value_") -> CSource:
+    """Append ``name(u, prm)``: one sample f(y) / p of strategy j."""
+    return src.function(f"MCQ_INLINE mcq_real {name}({REAL_ARGS})",
+                        "mcq_real y[MCQ_XD];",
+                        f"const mcq_real p = mcq_est_sample_{j}(u, y, prm);",
+                        "return mcq_est_div_(mcq_target_(y, prm), p);")
 
 
 def _compose(base: Integrand, label: str, code: str, data: list[float], uniforms: int,
@@ -502,22 +522,19 @@ def _mc(base, spec, domain, xd, path):
 def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
     diag = weighted and _diagnostics(spec, path)
     gen = _Gen(base, xd)
-    wname, code = _warp({k: v for k, v in spec.items()
-                         if k not in ("type", "name", "diagnostics")}, domain, xd, path)
-    j = gen.strategy(code)
+    wname, j, code = gen.warp({k: v for k, v in spec.items()
+                               if k not in ("type", "name", "diagnostics")}, domain, path)
     label = spec.get("name") or default_label or f"is:{wname}"
     if not code.draws:
-        body = _single_value(gen, j, "mcq_integrand")
+        body = _single_value(CSource(), j, "mcq_integrand")
         return _compose(base, label, gen.source(body), gen.data, code.uniforms,
                         warps=(wname,), weight_diag=diag)
     # A rejection warp: a second channel sums the candidates each point used, so the
     # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
-    body = _single_value(gen, j) + (
-        "#define MCQ_K 2\n"
-        "/* channels: the sample, and the rejection candidates it used */\n"
-        "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
-        "__global const double *prm, mcq_real *out)\n"
-        f"{{\n    out[0] = mcq_est_value_(u, prm);\n    out[1] = mcq_est_draws_{j}(u, prm);\n}}\n")
+    body = _single_value(CSource(), j).define("MCQ_K", 2)
+    body.comment("channels: the sample, and the rejection candidates it used")
+    body.function(f"MCQ_INLINE void mcq_integrand_channels({REAL_ARGS}, mcq_real *out)",
+                  "out[0] = mcq_est_value_(u, prm);", f"out[1] = mcq_est_draws_{j}(u, prm);")
     accepts = code.accepts
 
     def finish(sums: np.ndarray, n: int) -> np.ndarray:
@@ -536,16 +553,15 @@ def _antithetic(base, spec, domain, xd, path):
     if domain.uniform is None and "warp" not in spec:
         raise McqclError(f"{path}.warp: the {domain.name} domain needs a proposal warp")
     gen = _Gen(base, xd)
-    wname, code = _warp({k: v for k, v in spec.items() if k not in ("type", "name")},
-                        domain, xd, path)
-    j = gen.strategy(code)
+    wname, j, code = gen.warp({k: v for k, v in spec.items() if k not in ("type", "name")},
+                              domain, path)
     U = code.uniforms
-    body = _single_value(gen, j) + (
-        "/* antithetic pair: u and 1 - u (clamped below one: u = 0 pairs with 1 - 2^-53) */\n"
-        "MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
-        f"{{\n    mcq_real v[{U}];\n    for (int j = 0; j < {U}; ++j) "
-        "v[j] = mcq_clamp_unit(1.0 - u[j]);\n"
-        "    return 0.5 * (mcq_est_value_(u, prm) + mcq_est_value_(v, prm));\n}\n")
+    body = _single_value(CSource(), j)
+    body.comment("antithetic pair: u and 1 - u (clamped below one: u = 0 pairs with 1 - 2^-53)")
+    body.function(f"MCQ_INLINE mcq_real mcq_integrand({REAL_ARGS})",
+                  f"mcq_real v[{U}];",
+                  f"for (int j = 0; j < {U}; ++j) v[j] = mcq_clamp_unit(1.0 - u[j]);",
+                  "return 0.5 * (mcq_est_value_(u, prm) + mcq_est_value_(v, prm));")
     label = spec.get("name") or ("antithetic" if "warp" not in spec else f"antithetic:{wname}")
     return _compose(base, label, gen.source(body), gen.data, U)
 
@@ -554,30 +570,32 @@ HEURISTICS = ("balance", "power")
 MIS_MODES = ("multi_sample", "one_sample")
 
 
-def _mis_terms(gen: _Gen, S: int, beta: float) -> str:
+def _mis_terms(gen: _Gen, S: int, beta: float) -> CSource:
     """C: the MIS factor w_j / (c_j p_j) at y from the weighted densities q_k = c_k p_k.
 
     With m = max_k q_k and t_k = q_k / m: balance 1 / (m sum t_k); power beta
-    t_j^(beta - 1) / (m sum t_k^beta). m = 0 or inf gives 0."""
+    t_j^(beta - 1) / (m sum t_k^beta). m = 0 or inf gives 0. beta = 1 and 2 are written
+    as products (no pow), other exponents are parameters."""
     pw = ("t{k}" if beta == 1 else "t{k} * t{k}" if beta == 2 else
           f"pow(t{{k}}, (mcq_real){gen.param(beta)})")
     pw1 = ("(mcq_real)1.0" if beta == 1 else "tj" if beta == 2 else
            f"pow(tj, (mcq_real){gen.param(beta - 1)})")
-    lines = ["MCQ_INLINE mcq_real mcq_est_mis_(const mcq_real *q, const mcq_real qj, "
-             "__global const double *prm)", "{",
-             "    mcq_real m = q[0];"]
-    lines += [f"    m = mcq_select_real(m, q[{k}], (mcq_mask)(q[{k}] > m));" for k in range(1, S)]
-    lines += ["    const mcq_mask ok = (mcq_mask)(m > 0.0) & (mcq_mask)(m <= MCQ_DBL_MAX);",
-              "    const mcq_real inv = 1.0 / mcq_select_real((mcq_real)1.0, m, ok);",
-              "    const mcq_real tj = qj * inv;", "    mcq_real den = (mcq_real)0.0;"]
-    for k in range(S):
-        lines.append(f"    {{ const mcq_real t{k} = q[{k}] * inv; den += {pw.format(k=k)}; }}")
-    lines += [f"    const mcq_real r = {pw1} * inv / mcq_select_real((mcq_real)1.0, den, ok);",
-              "    /* qj = 0 (its own density 0): no contribution; for beta < 1 the power",
-              "     * tj^(beta-1) would be inf and 0 * inf NaN */",
-              "    return mcq_select_real((mcq_real)0.0, r, ok & (mcq_mask)(qj > 0.0));",
-              "}", ""]
-    return "\n".join(lines)
+    src = CSource()
+    with src.block("MCQ_INLINE mcq_real mcq_est_mis_(const mcq_real *q, const mcq_real qj, "
+                   "__global const double *prm)"):
+        src.line("mcq_real m = q[0];")
+        src.lines(f"m = mcq_select_real(m, q[{k}], (mcq_mask)(q[{k}] > m));"
+                  for k in range(1, S))
+        src.line("const mcq_mask ok = (mcq_mask)(m > 0.0) & (mcq_mask)(m <= MCQ_DBL_MAX);",
+                 "const mcq_real inv = 1.0 / mcq_select_real((mcq_real)1.0, m, ok);",
+                 "const mcq_real tj = qj * inv;", "mcq_real den = (mcq_real)0.0;")
+        src.lines(f"{{ const mcq_real t{k} = q[{k}] * inv; den += {pw.format(k=k)}; }}"
+                  for k in range(S))
+        src.line(f"const mcq_real r = {pw1} * inv / mcq_select_real((mcq_real)1.0, den, ok);")
+        src.comment("qj = 0 (its own density 0): no contribution; for beta < 1 the power "
+                    "tj^(beta-1) would be inf and 0 * inf NaN")
+        src.line("return mcq_select_real((mcq_real)0.0, r, ok & (mcq_mask)(qj > 0.0));")
+    return src.line("")
 
 
 def _mis(base, spec, domain, xd, path):
@@ -606,8 +624,7 @@ def _mis(base, spec, domain, xd, path):
         c = st.get("count", 1)
         if isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1:
             raise McqclError(f"{sp}.count: expected an integer >= 1, got {c!r}")
-        wname, code = _warp(st, domain, xd, sp)
-        gen.strategy(code)
+        wname, _, code = gen.warp(st, domain, sp)
         codes.append(code)
         counts.append(int(c))
         names.append(wname if c == 1 else f"{wname}*{c}")
@@ -618,59 +635,61 @@ def _mis(base, spec, domain, xd, path):
     weights = counts if mode == "multi_sample" else fracs
     helper = _mis_terms(gen, S, beta)
     wq = [gen.param(w) for w in weights]     # q_k = c_k p_k
-
-    def densities(j: int, pj: str) -> str:
-        return "".join(
-            f"    q[{k}] = {wq[k]} * "
-            + (f"{pj};\n" if k == j else f"mcq_est_pdf_{k}(y, prm);\n") for k in range(S))
-
+    body = CSource()
     if mode == "multi_sample":
         U = sum(c.uniforms * n for c, n in zip(codes, counts))
-        body = ["MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)",
-                "{", f"    mcq_real acc = (mcq_real)0.0, q[{S}], y[MCQ_XD];"]
-        off = 0
-        for j, (code, n) in enumerate(zip(codes, counts)):
-            for _ in range(n):
-                body.append(f"    {{ const mcq_real pj = mcq_est_sample_{j}(u + {off}, y, prm);")
-                body.append(densities(j, "pj").rstrip("\n"))
-                body.append(f"      acc += mcq_target_(y, prm) * mcq_est_mis_(q, q[{j}], prm); }}")
-                off += code.uniforms
-        body += ["    return acc;", "}", ""]
+        with body.block(f"MCQ_INLINE mcq_real mcq_integrand({REAL_ARGS})"):
+            body.line(f"mcq_real acc = (mcq_real)0.0, q[{S}], y[MCQ_XD];")
+            off = 0
+            for j, (code, n) in enumerate(zip(codes, counts)):
+                for _ in range(n):
+                    with body.block():
+                        body.line(f"const mcq_real pj = mcq_est_sample_{j}(u + {off}, y, prm);")
+                        body.lines(f"q[{k}] = {wq[k]} * "
+                                   + ("pj;" if k == j else f"mcq_est_pdf_{k}(y, prm);")
+                                   for k in range(S))
+                        body.line(f"acc += mcq_target_(y, prm) * mcq_est_mis_(q, q[{j}], prm);")
+                    off += code.uniforms
+            body.line("return acc;")
     else:
         Umax = max(c.uniforms for c in codes)
         U = Umax + 1
         cum = np.cumsum(fracs)
         # strategy j takes pick in [cum[j-1], cum[j]): the bounds are parameters
         lows = ["0.0"] + [gen.param(float(c)) for c in cum[:-1]]
-        body = ["/* one-sample MIS: u[%d] picks strategy j with probability c_j */" % Umax,
-                "MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)",
-                "{", f"    mcq_real q[{S}], y[MCQ_XD], ys[MCQ_XD], pj = (mcq_real)0.0, qj;",
-                f"    const mcq_real pick = u[{Umax}];",
-                "    for (int i = 0; i < MCQ_XD; ++i) y[i] = (mcq_real)0.0;"]
-        for j in range(S):
+
+        def picked(j: int) -> str:
             cond = f"(mcq_mask)(pick >= {lows[j]})"
-            if j < S - 1:
-                cond += f" & (mcq_mask)(pick < {lows[j + 1]})"
-            body += [f"    {{ const mcq_real ps = mcq_est_sample_{j}(u, ys, prm);",
-                     f"      const mcq_mask take = {cond};",
-                     "      for (int i = 0; i < MCQ_XD; ++i) y[i] = mcq_select_real(y[i], ys[i], take);",
-                     "      pj = mcq_select_real(pj, ps, take); }"]
-        # The chosen strategy's density at y is the one its sampler returned; the others
-        # are evaluated at y.
-        body += ["    qj = (mcq_real)0.0;"]
-        for k in range(S):
-            cond = f"(mcq_mask)(pick >= {lows[k]})"
-            if k < S - 1:
-                cond += f" & (mcq_mask)(pick < {lows[k + 1]})"
-            body += [f"    {{ const mcq_mask mine = {cond};",
-                     f"      q[{k}] = {wq[k]} * mcq_select_real(mcq_est_pdf_{k}(y, prm), pj, mine);",
-                     f"      qj = mcq_select_real(qj, q[{k}], mine); }}"]
-        body += ["    return mcq_target_(y, prm) * mcq_est_mis_(q, qj, prm);", "}", ""]
+            return cond + (f" & (mcq_mask)(pick < {lows[j + 1]})" if j < S - 1 else "")
+
+        body.comment(f"one-sample MIS: u[{Umax}] picks strategy j with probability c_j")
+        with body.block(f"MCQ_INLINE mcq_real mcq_integrand({REAL_ARGS})"):
+            body.line(f"mcq_real q[{S}], y[MCQ_XD], ys[MCQ_XD], pj = (mcq_real)0.0, qj;",
+                      f"const mcq_real pick = u[{Umax}];",
+                      "for (int i = 0; i < MCQ_XD; ++i) y[i] = (mcq_real)0.0;")
+            for j in range(S):
+                with body.block():
+                    body.line(f"const mcq_real ps = mcq_est_sample_{j}(u, ys, prm);",
+                              f"const mcq_mask take = {picked(j)};",
+                              "for (int i = 0; i < MCQ_XD; ++i) "
+                              "y[i] = mcq_select_real(y[i], ys[i], take);",
+                              "pj = mcq_select_real(pj, ps, take);")
+            # The chosen strategy's density at y is the one its sampler returned; the
+            # others are evaluated at y.
+            body.line("qj = (mcq_real)0.0;")
+            for k in range(S):
+                with body.block():
+                    body.line(f"const mcq_mask mine = {picked(k)};",
+                              f"q[{k}] = {wq[k]} * mcq_select_real(mcq_est_pdf_{k}(y, prm), "
+                              "pj, mine);",
+                              f"qj = mcq_select_real(qj, q[{k}], mine);")
+            body.line("return mcq_target_(y, prm) * mcq_est_mis_(q, qj, prm);")
+    body.line("")
     shown_beta = "" if heuristic == "balance" or beta == 2 else f"{beta:g}"
     label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
                                  + "+".join(names))
-    return _compose(base, label, gen.source("\n".join(body), helper), gen.data, U,
+    return _compose(base, label, gen.source(body, helper), gen.data, U,
                     warps=tuple(warp_names),
                     smoothness="discontinuous" if mode == "one_sample" else "smooth",
                     weight_diag=_diagnostics(spec, path))
@@ -731,27 +750,26 @@ def _control_variate(base, spec, domain, xd, path):
     if domain.uniform is None and "warp" not in spec:
         raise McqclError(f"{path}.warp: the {domain.name} domain needs a proposal warp")
     gen = _Gen(base, xd)
-    wname, code = _warp({k: v for k, v in spec.items()
-                         if k not in ("type", "name", "g", "coefficient")}, domain, xd, path)
-    j = gen.strategy(code)
-    gfun = ((f"{gc.helpers}\n" if gc.helpers else "") +
-            "MCQ_INLINE mcq_real mcq_cv_g_(const mcq_real *x)\n"
-            f"{{\n    const int d = MCQ_XD;\n    (void)d;\n    return (mcq_real)({gc.expr});\n}}\n")
-    head = ("    mcq_real y[MCQ_XD];\n"
-            f"    const mcq_real p = mcq_est_sample_{j}(u, y, prm);\n"
-            "    const mcq_real a = mcq_est_div_(mcq_target_(y, prm), p);\n"
-            f"    const mcq_real b = mcq_est_div_(mcq_cv_g_(y), p) - {gen.param(G)};\n")
+    wname, j, code = gen.warp({k: v for k, v in spec.items()
+                               if k not in ("type", "name", "g", "coefficient")}, domain, path)
+    gfun = CSource().snippet(gc.helpers).function(
+        "MCQ_INLINE mcq_real mcq_cv_g_(const mcq_real *x)",
+        "const int d = MCQ_XD;", "(void)d;", f"return (mcq_real)({gc.expr});")
+    head = ("mcq_real y[MCQ_XD];",
+            f"const mcq_real p = mcq_est_sample_{j}(u, y, prm);",
+            "const mcq_real a = mcq_est_div_(mcq_target_(y, prm), p);",
+            f"const mcq_real b = mcq_est_div_(mcq_cv_g_(y), p) - {gen.param(G)};")
+    body = CSource()
     if fixed is not None:
-        body = ("MCQ_INLINE mcq_real mcq_integrand(const mcq_real *u, __global const double *prm)\n"
-                f"{{\n{head}    return a - {gen.param(fixed)} * b;\n}}\n")
+        body.function(f"MCQ_INLINE mcq_real mcq_integrand({REAL_ARGS})",
+                      *head, f"return a - {gen.param(fixed)} * b;")
         label = spec.get("name") or f"cv:{fixed:g}"
         return _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
                         warps=(wname,), smoothness=gc.smoothness)
-    body = ("#define MCQ_K 4\n"
-            "/* channels: a = f/p, b = g/p - G, a b, b b (beta is formed on the host) */\n"
-            "MCQ_INLINE void mcq_integrand_channels(const mcq_real *u, "
-            "__global const double *prm, mcq_real *out)\n"
-            f"{{\n{head}    out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;\n}}\n")
+    body.define("MCQ_K", 4)
+    body.comment("channels: a = f/p, b = g/p - G, a b, b b (beta is formed on the host)")
+    body.function(f"MCQ_INLINE void mcq_integrand_channels({REAL_ARGS}, mcq_real *out)",
+                  *head, "out[0] = a; out[1] = b; out[2] = a * b; out[3] = b * b;")
     label = spec.get("name") or f"cv:{coef}"
     f = _compose(base, label, gen.source(body, gfun), gen.data, code.uniforms,
                  channels=4, finish=_cv_finish(coef), warps=(wname,),

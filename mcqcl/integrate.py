@@ -20,6 +20,7 @@ import numpy as np
 
 from . import engine
 from .api import point_dim
+from .csource import CSource
 from .device import get_device
 from .errors import McqclValueError
 from .integrands import resolve_integrand
@@ -275,15 +276,17 @@ def with_square(f: Integrand) -> Integrand:
             f"criterion: clt and mc_guaranteed need the sample variance of a one-channel "
             f"integrand; estimator {f.estimator!r} of {f.name!r} sums {f.channels} "
             f"channels; use criterion rqmc_t (replicated) instead")
-    base = f.code if f.code is not None else f'#include "{f.header}"\n'
-    code = base + (
-        "\n#define MCQ_K 2\n"
-        "/* channels: f and f^2 (mcqcl/integrate.py: the sample variance) */\n"
-        "MCQ_INLINE void mcq_integrand_channels(const mcq_real *x, "
-        "__global const double *prm, mcq_real *out)\n"
-        "{\n    const mcq_real v = mcq_integrand(x, prm);\n"
-        "    out[0] = v; out[1] = v * v;\n}\n")
-    return dataclasses.replace(f, code=code, channels=2, finish=None)
+    src = CSource()
+    if f.code is not None:
+        src.snippet(f.code)
+    else:
+        src.include(f.header)
+    src.line("").define("MCQ_K", 2)
+    src.comment("channels: f and f^2 (mcqcl/integrate.py: the sample variance)")
+    src.function("MCQ_INLINE void mcq_integrand_channels(const mcq_real *x, "
+                 "__global const double *prm, mcq_real *out)",
+                 "const mcq_real v = mcq_integrand(x, prm);", "out[0] = v; out[1] = v * v;")
+    return dataclasses.replace(f, code=src.text(), channels=2, finish=None)
 
 
 def _mean_var(s: np.ndarray, n: int) -> tuple[float, float]:

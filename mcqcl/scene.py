@@ -50,6 +50,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from . import weights
+from .csource import CSource
 from .errors import McqclError
 from .registry import Integrand, rougher
 
@@ -211,6 +212,11 @@ class Scene:
             out.append(f"medium: sigma_t = {self.medium.sigma_t:g} "
                        f"({self.medium.transmittance})")
         return "; ".join(out)
+
+    def structure(self) -> str:
+        """:meth:`describe` without numbers: what the generated code depends on."""
+        return self.describe() if self.medium is None else self.describe().replace(
+            f"sigma_t = {self.medium.sigma_t:g} ", "")
 
 
 def _plate_values(b: dict, key: str, path: str, default, lo, lo_open, hi) -> list[float]:
@@ -584,7 +590,9 @@ def generate(scene: Scene, strategy: str, moment: int = 1) -> tuple[str, Layout]
 
     Defines ``mcq_scene_radiance(x, p, bp, prm)`` (one sample of the estimator at shading
     point p with plate parameters bp; render.cl calls it per pixel) and
-    ``mcq_integrand(x, prm)`` (at the scene's point; its ``moment``-th power)."""
+    ``mcq_integrand(x, prm)`` (at the scene's point; its ``moment``-th power). Every
+    number of the scene is read from ``prm`` (:func:`params`): the text depends on its
+    structure only (which lights, occluders and medium, and which may block which)."""
     _choice(strategy, STRATEGIES, "strategy", "strategy")
     lay = layout(scene, strategy)
     bsdf = scene.bsdf.type
@@ -602,122 +610,120 @@ def generate(scene: Scene, strategy: str, moment: int = 1) -> tuple[str, Layout]
     heads += sorted(extra)
     if medium is not None:
         heads.append("scene_medium.h")
-    out = [f"/* mcqcl scene: {scene.describe()}; strategy {strategy}; {lay.dim} uniforms */"]
-    out += [f'#include "{h}"' for h in heads]
-    out += [f"#define MCQ_SCENE_IMAGE_OFF {IMAGE_OFF}",
-            f"#define MCQ_SCENE_PLATE_OFF {PLATE_OFF}",
-            f"#define MCQ_SCENE_PLATES {scene.bsdf.plates}", ""]
-    body = ["MCQ_INLINE mcq_real mcq_scene_radiance(const mcq_real *x, const mcq_vec3 p,",
-            "                                       __global const double *bp,",
-            "                                       __global const double *prm)",
-            "{",
-            f"    const mcq_scene_frame fr = mcq_scene_frame_load(prm + {FRAME_OFF});",
-            f"    const double tmin = prm[{TMIN_OFF}];"]
-    if medium is not None:
-        body.append(f"    const double sigma_t = prm[{SIGMA_OFF}];")
-    body.append("    mcq_real total = (mcq_real)0.0;")
+    src = CSource().comment(f"mcqcl scene: {scene.structure()}; strategy {strategy}; "
+                            f"{lay.dim} uniforms")
+    for h in heads:
+        src.include(h)
+    src.define("MCQ_SCENE_IMAGE_OFF", IMAGE_OFF).define("MCQ_SCENE_PLATE_OFF", PLATE_OFF)
+    src.define("MCQ_SCENE_PLATES", scene.bsdf.plates).line("")
 
-    def attenuate(tvar: str, key: str) -> list[str]:
+    def attenuate(tvar: str, key: str) -> None:
         if medium is None:
-            return []
+            return
         if medium.transmittance == "track_length":
-            return [f"        c *= mcq_medium_transmittance_track({tvar}, sigma_t, "
-                    f"x[{lay.track_u[key]}]);"]
-        return [f"        c *= mcq_medium_transmittance({tvar}, sigma_t);"]
+            src.line(f"c *= mcq_medium_transmittance_track({tvar}, sigma_t, "
+                     f"x[{lay.track_u[key]}]);")
+        else:
+            src.line(f"c *= mcq_medium_transmittance({tvar}, sigma_t);")
 
-    if strategy != "bsdf":
-        for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
-            u = lay.light_u[k]
-            body.append(f"    /* light {k} ({l.type}): one light sample from x[{u}], x[{u + 1}] */")
-            body.append("    {")
-            body.append("        mcq_real pdf_l, t_l, pdf_b;")
-            if l.type == "environment":
-                body.append(f"        const mcq_vec3 w = mcq_light_environment_sample(x[{u}], "
-                            f"x[{u + 1}], &pdf_l, &t_l);")
-                le = f"prm[{off}]"
-            else:
-                body.append(f"        const mcq_vec3 w = mcq_light_{l.type}_sample(x[{u}], "
-                            f"x[{u + 1}], p, prm + {off}, &pdf_l, &t_l);")
-                le = f"prm[{off + LIGHT_SIZE[l.type] - (1 if l.type == 'sphere' else 2)}]"
-            body.append(f"        const mcq_real fcos = mcq_bsdf_{bsdf}_eval(w, &fr, bp, &pdf_b);")
-            body.append(f"        mcq_real c = mcq_safe_div(fcos * {le}, pdf_l);")
-            block = []
-            for j, (o, ooff) in enumerate(zip(scene.lights, lay.lights)):
-                if light_blocks[k][j]:
-                    block.append(f"        /* light {j} ({o.type}) in the way */")
-                    block.append(f"        open &= (mcq_mask)({_blocker(o, ooff)} >= t_l);")
-            for j, (o, ooff) in enumerate(zip(scene.occluders, lay.occluders)):
-                if not occluder_blocks[k][j]:
-                    continue
-                block.append(f"        /* occluder {j} ({o.type}) in the way */")
-                block.append(f"        open &= (mcq_mask)({_blocker(o, ooff)} >= t_l);")
-            if block:
-                if any("cos_n" in ln for ln in block):
-                    body.append("        mcq_real cos_n;")
-                body.append("        mcq_mask open = (mcq_mask)(pdf_l > 0.0);")
-                body += block
-                body.append("        c = mcq_select_real((mcq_real)0.0, c, open);")
-            body += attenuate("t_l", f"light{k}")
-            if mis:
-                body.append(f"        c *= {heuristic}(1, pdf_l, 1, pdf_b);")
-            body.append("        total += c;")
-            body.append("    }")
-    if strategy != "light":
-        u = lay.bsdf_u
-        body.append(f"    /* one BSDF sample from x[{u}], x[{u + 1}]: the nearest object along it */")
-        body.append("    {")
-        body.append("        mcq_real wgt, pdf_b;")
-        if any(o.type != "sphere" for o in scene.occluders):
-            body.append("        mcq_real cos_n;")
-        body.append(f"        const mcq_vec3 w = mcq_bsdf_{bsdf}_sample(x[{u}], x[{u + 1}], "
-                    "&fr, bp, &wgt, &pdf_b);")
-        body.append("        mcq_real t_hit = (mcq_real)MCQ_NO_HIT, le = (mcq_real)0.0, "
-                    "pdf_hit = (mcq_real)0.0;")
-        for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
-            if l.type == "environment":
-                continue
-            body.append(f"        /* light {k} ({l.type}) */")
-            body.append("        {")
-            body.append("            mcq_real le_k, pdf_k;")
-            body.append(f"            const mcq_real t_k = mcq_light_{l.type}_hit(p, w, prm + {off}, "
-                        "tmin, &le_k, &pdf_k);")
-            body.append("            const mcq_mask nearer = (mcq_mask)(t_k < t_hit);")
-            body.append("            t_hit = mcq_select_real(t_hit, t_k, nearer);")
-            body.append("            le = mcq_select_real(le, le_k, nearer);")
-            body.append("            pdf_hit = mcq_select_real(pdf_hit, pdf_k, nearer);")
-            body.append("        }")
-        for j, (o, ooff) in enumerate(zip(scene.occluders, lay.occluders)):
-            body.append(f"        /* occluder {j} ({o.type}) */")
-            body.append("        {")
-            body.append(f"            const mcq_real t_k = {_blocker(o, ooff)};")
-            body.append("            const mcq_mask nearer = (mcq_mask)(t_k < t_hit);")
-            body.append("            t_hit = mcq_select_real(t_hit, t_k, nearer);")
-            body.append("            le = mcq_select_real(le, (mcq_real)0.0, nearer);")
-            body.append("            pdf_hit = mcq_select_real(pdf_hit, (mcq_real)0.0, nearer);")
-            body.append("        }")
-        for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
-            if l.type == "environment":
-                body.append(f"        /* light {k} (environment): where nothing else is hit */")
-                body.append("        {")
-                body.append("            const mcq_mask sky = (mcq_mask)(t_hit == MCQ_NO_HIT);")
-                body.append(f"            le = mcq_select_real(le, (mcq_real)prm[{off}], sky);")
-                body.append("            pdf_hit = mcq_select_real(pdf_hit, "
-                            "(mcq_real)MCQ_INV_4PI, sky);")
-                body.append("        }")
-        body.append("        mcq_real c = wgt * le;")
-        body += attenuate("t_hit", "bsdf")
-        if mis:
-            body.append(f"        c *= {heuristic}(1, pdf_b, 1, pdf_hit);")
-        body.append("        total += c;")
-        body.append("    }")
-    body += ["    return total;", "}", ""]
-    integrand = ["MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)",
-                 "{",
-                 "    const mcq_real f = mcq_scene_radiance(x, mcq_v3_load(prm), "
+    def nearest(t_k: str, le_k: str, pdf_k: str) -> None:
+        src.line(f"const mcq_mask nearer = (mcq_mask)({t_k} < t_hit);",
+                 f"t_hit = mcq_select_real(t_hit, {t_k}, nearer);",
+                 f"le = mcq_select_real(le, {le_k}, nearer);",
+                 f"pdf_hit = mcq_select_real(pdf_hit, {pdf_k}, nearer);")
+
+    with src.block("MCQ_INLINE mcq_real mcq_scene_radiance(const mcq_real *x, const mcq_vec3 p,\n"
+                   "                                       __global const double *bp,\n"
+                   "                                       __global const double *prm)"):
+        src.line(f"const mcq_scene_frame fr = mcq_scene_frame_load(prm + {FRAME_OFF});",
+                 f"const double tmin = prm[{TMIN_OFF}];")
+        if medium is not None:
+            src.line(f"const double sigma_t = prm[{SIGMA_OFF}];")
+        src.line("mcq_real total = (mcq_real)0.0;")
+        if strategy != "bsdf":
+            for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
+                u = lay.light_u[k]
+                src.comment(f"light {k} ({l.type}): one light sample from x[{u}], x[{u + 1}]")
+                with src.block():
+                    src.line("mcq_real pdf_l, t_l, pdf_b;")
+                    if l.type == "environment":
+                        src.line(f"const mcq_vec3 w = mcq_light_environment_sample(x[{u}], "
+                                 f"x[{u + 1}], &pdf_l, &t_l);")
+                        le = f"prm[{off}]"
+                    else:
+                        src.line(f"const mcq_vec3 w = mcq_light_{l.type}_sample(x[{u}], "
+                                 f"x[{u + 1}], p, prm + {off}, &pdf_l, &t_l);")
+                        le = f"prm[{off + LIGHT_SIZE[l.type] - (1 if l.type == 'sphere' else 2)}]"
+                    src.line(f"const mcq_real fcos = mcq_bsdf_{bsdf}_eval(w, &fr, bp, &pdf_b);",
+                             f"mcq_real c = mcq_safe_div(fcos * {le}, pdf_l);")
+                    block = CSource()
+                    uses_cos_n = False
+                    for j, (o, ooff) in enumerate(zip(scene.lights, lay.lights)):
+                        if light_blocks[k][j]:
+                            block.comment(f"light {j} ({o.type}) in the way")
+                            block.line(f"open &= (mcq_mask)({_blocker(o, ooff)} >= t_l);")
+                            uses_cos_n |= o.type != "sphere"
+                    for j, (o, ooff) in enumerate(zip(scene.occluders, lay.occluders)):
+                        if not occluder_blocks[k][j]:
+                            continue
+                        block.comment(f"occluder {j} ({o.type}) in the way")
+                        block.line(f"open &= (mcq_mask)({_blocker(o, ooff)} >= t_l);")
+                        uses_cos_n |= o.type != "sphere"
+                    if block.text():
+                        if uses_cos_n:
+                            src.line("mcq_real cos_n;")
+                        src.line("mcq_mask open = (mcq_mask)(pdf_l > 0.0);")
+                        src.extend(block)
+                        src.line("c = mcq_select_real((mcq_real)0.0, c, open);")
+                    attenuate("t_l", f"light{k}")
+                    if mis:
+                        src.line(f"c *= {heuristic}(1, pdf_l, 1, pdf_b);")
+                    src.line("total += c;")
+        if strategy != "light":
+            u = lay.bsdf_u
+            src.comment(f"one BSDF sample from x[{u}], x[{u + 1}]: the nearest object along it")
+            with src.block():
+                src.line("mcq_real wgt, pdf_b;")
+                if any(o.type != "sphere" for o in scene.occluders):
+                    src.line("mcq_real cos_n;")
+                src.line(f"const mcq_vec3 w = mcq_bsdf_{bsdf}_sample(x[{u}], x[{u + 1}], "
+                         "&fr, bp, &wgt, &pdf_b);",
+                         "mcq_real t_hit = (mcq_real)MCQ_NO_HIT, le = (mcq_real)0.0, "
+                         "pdf_hit = (mcq_real)0.0;")
+                for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
+                    if l.type == "environment":
+                        continue
+                    src.comment(f"light {k} ({l.type})")
+                    with src.block():
+                        src.line("mcq_real le_k, pdf_k;",
+                                 f"const mcq_real t_k = mcq_light_{l.type}_hit(p, w, "
+                                 f"prm + {off}, tmin, &le_k, &pdf_k);")
+                        nearest("t_k", "le_k", "pdf_k")
+                for j, (o, ooff) in enumerate(zip(scene.occluders, lay.occluders)):
+                    src.comment(f"occluder {j} ({o.type})")
+                    with src.block():
+                        src.line(f"const mcq_real t_k = {_blocker(o, ooff)};")
+                        nearest("t_k", "(mcq_real)0.0", "(mcq_real)0.0")
+                for k, (l, off) in enumerate(zip(scene.lights, lay.lights)):
+                    if l.type == "environment":
+                        src.comment(f"light {k} (environment): where nothing else is hit")
+                        with src.block():
+                            src.line("const mcq_mask sky = (mcq_mask)(t_hit == MCQ_NO_HIT);",
+                                     f"le = mcq_select_real(le, (mcq_real)prm[{off}], sky);",
+                                     "pdf_hit = mcq_select_real(pdf_hit, "
+                                     "(mcq_real)MCQ_INV_4PI, sky);")
+                src.line("mcq_real c = wgt * le;")
+                attenuate("t_hit", "bsdf")
+                if mis:
+                    src.line(f"c *= {heuristic}(1, pdf_b, 1, pdf_hit);")
+                src.line("total += c;")
+        src.line("return total;")
+    src.line("")
+    src.function("MCQ_INLINE mcq_real mcq_integrand(const mcq_real *x, __global const double *prm)",
+                 "const mcq_real f = mcq_scene_radiance(x, mcq_v3_load(prm), "
                  f"prm + {POINT_BSDF_OFF}, prm);",
-                 "    return " + " * ".join(["f"] * moment) + ";",
-                 "}", ""]
-    return "\n".join(out + body + integrand), lay
+                 "return " + " * ".join(["f"] * moment) + ";")
+    return src.text(), lay
 
 
 # ---- analytic references ---------------------------------------------------------------
@@ -1102,13 +1108,14 @@ def render_source(sampler: str, randomize: str, scene: Scene, strategy: str) -> 
 
     code, lay = generate(scene, strategy)
     v = codegen.Variant("points", sampler, randomize, lay.dim, 1)
-    lines = [f"/* mcqcl render: {sampler}/{randomize}, {lay.dim} uniforms */"]
-    lines += [f"#define {k} {val}" for k, val in v.defines().items()]
+    src = CSource().comment(f"mcqcl render: {sampler}/{randomize}, {lay.dim} uniforms")
+    for k, val in v.defines().items():
+        src.define(k, val)
     seen: set[str] = set()
-    body = [codegen.expand("mcq_common.h", seen), codegen.expand(SAMPLERS[sampler].header, seen),
-            "/* ---- generated: scene ---- */\n" + codegen.expand_text(code, seen),
-            codegen.expand("render.cl", seen)]
-    return "\n".join(lines) + "\n" + "\n".join(body)
+    src.snippet(codegen.expand("mcq_common.h", seen))
+    src.snippet(codegen.expand(SAMPLERS[sampler].header, seen))
+    src.comment("---- generated: scene ----").snippet(codegen.expand_text(code, seen))
+    return src.snippet(codegen.expand("render.cl", seen)).text()
 
 
 def render(scene, strategy: str, spp: int, *, sampler: str = "random", randomize: str = "none",
