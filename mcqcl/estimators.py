@@ -788,8 +788,7 @@ def _metropolis(base, spec, domain, xd, path):
     gen = _Gen(base, xd)
     warps: tuple[str, ...] = ()
     if opts.proposal == "independence":
-        wname, wcode = _warp(opts.warp, domain, xd, f"{path}.proposal")
-        gen.strategy(wcode)
+        wname, _, wcode = gen.warp(opts.warp, domain, f"{path}.proposal")
         uniforms, warps = wcode.uniforms + 1, (wname,)
         label = f"metropolis:independence({wname})"
     else:
@@ -801,10 +800,10 @@ def _metropolis(base, spec, domain, xd, path):
         label += f",thin={opts.thin}"
     offset = len(gen.data)
     gen.data.extend([opts.step, *opts.start])
-    body = metropolis.code(domain.name, uniforms, offset, dens.expr,
-                           independence=opts.proposal == "independence")
-    f = _compose(base, spec.get("name") or label, gen.source(body, (
-        f"{dens.helpers}\n" if dens.helpers else "")), gen.data, uniforms,
+    body = CSource().snippet(metropolis.code(domain.name, uniforms, offset, dens.expr,
+                                             independence=opts.proposal == "independence"))
+    extra = CSource().snippet(dens.helpers) if dens.helpers else None
+    f = _compose(base, spec.get("name") or label, gen.source(body, extra), gen.data, uniforms,
         channels=metropolis.Chain.channels, finish=lambda sums, n: sums[:, 0] / n,
         warps=warps)
     chain = metropolis.Chain(opts.burn_in, opts.thin, opts.diagnostics, path)
