@@ -16,6 +16,9 @@ typedef struct { mcq_ulong v0, v1, v2, v3; } mcq_philox4x32_wide;
 MCQ_INLINE mcq_philox4x32_wide mcq_philox4x32_10_wide(mcq_philox4x32_wide c, uint k0, uint k1)
 {
     const mcq_ulong lo32 = (mcq_ulong)0xffffffffUL;
+    /* unrolled: the calls of a point (independent) then interleave their rounds, whose
+     * multiply-shift-XOR chain is latency-bound within one call */
+#pragma unroll
     for (int r = 0; r < 10; ++r) {
         const mcq_ulong p0 = (c.v0 & lo32) * (ulong)0xD2511F53u;
         const mcq_ulong p1 = (c.v2 & lo32) * (ulong)0xCD9E8D57u;

@@ -280,6 +280,12 @@ SAMPLERS: Mapping[str, Sampler] = {
                 family="mc",
                 order="index order; u_ij = Philox4x32-10(counter=(i, j/2, trial), key=seed)",
                 description="iid uniform (plain Monte Carlo)"),
+        Sampler("random32", "sampler_random32.h", ("none",), extensible=True,
+                always_random=True, family="mc",
+                order="index order; u_ij = (w + 1/2) 2^-32, w word j mod 4 of "
+                      "Philox4x32-10(counter=(i, 2^31 + j/4, trial), key=seed)",
+                description="iid uniform (plain Monte Carlo), all four Philox words per "
+                            "call: 32-bit uniforms at half random's cost"),
         Sampler("jittered", "sampler_jittered.h", ("none",), extensible=False,
                 design=_jittered_design, always_random=True, family="stratified",
                 order="stratum i = sum_j i_j k^j (dimension 0 fastest), one jitter each",

@@ -378,3 +378,44 @@ def test_kronecker_shift_equals_formula(dev):
                        device=dev)
     shifts = [_hash4(seed, trial, j, 16) for j in range(d)]
     np.testing.assert_array_equal(pts, _kronecker_oracle(n, d, shifts=shifts))
+
+
+# ---- random32: Philox4x32-10, all four words per call ----------------------------------
+def _philox4x32_10(ctr: np.ndarray, key: tuple[int, int]) -> np.ndarray:
+    """Philox4x32-10 of counters ctr (n, 4) uint32 under key (k0, k1), in NumPy (Salmon et
+    al. 2011; checked below against Random123's known-answer vectors)."""
+    c = ctr.astype(np.uint64)
+    m32 = np.uint64(0xFFFFFFFF)
+    k0, k1 = np.uint64(key[0]), np.uint64(key[1])
+    for _ in range(10):
+        p0 = c[:, 0] * np.uint64(0xD2511F53)
+        p1 = c[:, 2] * np.uint64(0xCD9E8D57)
+        c = np.stack([(p1 >> np.uint64(32)) ^ c[:, 1] ^ k0, p1 & m32,
+                      (p0 >> np.uint64(32)) ^ c[:, 3] ^ k1, p0 & m32], axis=1)
+        k0 = (k0 + np.uint64(0x9E3779B9)) & m32
+        k1 = (k1 + np.uint64(0xBB67AE85)) & m32
+    return c.astype(np.uint32)
+
+
+def test_numpy_philox_oracle_has_random123_known_answers():
+    from test_primitives import KAT
+    for ctr, key, expect in KAT:
+        np.testing.assert_array_equal(_philox4x32_10(np.array([ctr], np.uint32), key)[0],
+                                      np.array(expect, np.uint32))
+
+
+@pytest.mark.parametrize("n,d,start,seed,trial", [(300, 7, 0, 0, 0), (64, 12, 2**40 - 5, 9, 3),
+                                                  (17, 1, 5, 2**63 + 11, 2**31 + 1)])
+def test_random32_equals_philox_formula(dev, n, d, start, seed, trial):
+    pts = mcqcl.points("random32", n, d, seed=seed, trial=trial, start=start, device=dev)
+    i = np.arange(start, start + n, dtype=np.uint64)
+    ref = np.empty((n, d))
+    for q in range(-(-d // 4)):
+        ctr = np.stack([i & np.uint64(0xFFFFFFFF), i >> np.uint64(32),
+                        np.full(n, 2**31 + q, np.uint64), np.full(n, trial, np.uint64)],
+                       axis=1).astype(np.uint32)
+        w = _philox4x32_10(ctr, (seed & 0xFFFFFFFF, seed >> 32))
+        for r in range(4):
+            if 4 * q + r < d:
+                ref[:, 4 * q + r] = (w[:, r].astype(np.float64) + 0.5) * 2.0**-32
+    np.testing.assert_array_equal(pts, ref)
