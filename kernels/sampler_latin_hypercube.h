@@ -32,9 +32,17 @@ MCQ_INLINE void mcq_stream_next(mcq_stream *s, uint k_next, const mcq_ctx *ctx) 
 MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const mcq_ctx *ctx)
 {
     const mcq_uint i32 = mcq_design_index(i, ctx);
+    /* mcq_nrooks_coord, with every dimension's first permutation round and jitter hash
+     * before any walk: independent chains of multiplies, side by side */
+    mcq_uint y[MCQ_D], h[MCQ_D];
+    MCQ_UNROLL_D
+    for (uint j = 0; j < MCQ_D; ++j) {
+        y[j] = mcq_permute_first(i32, &s->dim[j].perm);
+        h[j] = mcq_jitter_hi(i32, s->dim[j].jitter_key);
+    }
     MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j)
-        x[j] = mcq_nrooks_coord(i32, &s->st, &s->dim[j].perm, s->dim[j].jitter_key);
+        x[j] = mcq_strata_point_hi(mcq_permute_rest(y[j], &s->dim[j].perm), &s->st, h[j]);
 }
 #endif
 #endif

@@ -38,26 +38,37 @@ inline mcq_strata mcq_strata_of(uint n)
 }
 
 /* Two 32-bit jitter words for index i under a 64-bit key: keyed rounds of mcq_hash32
- * (a bijection of i for a fixed key). */
+ * (a bijection of i for a fixed key); mcq_jitter_hi is the first alone. */
+MCQ_INLINE mcq_uint mcq_jitter_hi(mcq_uint i, ulong key)
+{
+    return mcq_hash32(mcq_hash32(i ^ (mcq_uint)(uint)key) + (mcq_uint)(uint)(key >> 32));
+}
+
 MCQ_INLINE void mcq_jitter_bits(mcq_uint i, ulong key, mcq_uint *hi, mcq_uint *lo)
 {
-    *hi = mcq_hash32(mcq_hash32(i ^ (mcq_uint)(uint)key) + (mcq_uint)(uint)(key >> 32));
+    *hi = mcq_jitter_hi(i, key);
     *lo = mcq_hash32(*hi ^ (mcq_uint)0x9e3779b9u);
 }
 
-MCQ_INLINE mcq_real mcq_strata_point(mcq_uint f, const mcq_strata *st, mcq_uint i, ulong key)
+/* mcq_strata_point from the jitter's first word hi = mcq_jitter_hi(i, key) (the second
+ * word, a hash of it, is made here where b < 19 needs it). */
+MCQ_INLINE mcq_real mcq_strata_point_hi(mcq_uint f, const mcq_strata *st, mcq_uint hi)
 {
-    mcq_uint hi, lo;
-    mcq_jitter_bits(i, key, &hi, &lo);
     /* v = the top 51 - b bits of hi:lo, made odd. */
     mcq_real v;
     if (st->b >= 19u) {
         v = mcq_convert_real_uint((hi >> (st->b - 19u)) | (mcq_uint)1u);
     } else {
+        const mcq_uint lo = mcq_hash32(hi ^ (mcq_uint)0x9e3779b9u);  /* as mcq_jitter_bits */
         v = mcq_convert_real_uint(hi) * (double)(1u << (19u - st->b)) +
             mcq_convert_real_uint((lo >> (13u + st->b)) | (mcq_uint)1u);
     }
     return (mcq_convert_real_uint(f) * st->scale + v) * st->inv_denom;
+}
+
+MCQ_INLINE mcq_real mcq_strata_point(mcq_uint f, const mcq_strata *st, mcq_uint i, ulong key)
+{
+    return mcq_strata_point_hi(f, st, mcq_jitter_hi(i, key));
 }
 
 /* A lane's index as the permutations take it. The estimator's last block runs lanes past
@@ -77,6 +88,43 @@ MCQ_INLINE mcq_real mcq_nrooks_coord(mcq_uint i, const mcq_strata *st, const mcq
                                      ulong jitter_key)
 {
     return mcq_strata_point(mcq_permute_by(i, perm), st, i, jitter_key);
+}
+
+/* Kensler's permutation (mcq_permute_by) in two parts, so that a point's dimensions can
+ * take their first rounds side by side: a round is a chain of dependent multiplies, and a
+ * cycle-walking loop per dimension runs the chains one after another (measured: the
+ * latin hypercube at d = 8 was latency-bound by them). mcq_permute_first is the first
+ * round; mcq_permute_rest walks on from it (only where some lane left [0, l)) and gives
+ * mcq_permute_by(i, q) bit for bit. */
+MCQ_INLINE mcq_uint mcq_permute_first(mcq_uint i, const mcq_perm *q)
+{
+    const uint p = q->p, w = q->w;
+    mcq_uint y = i;
+    MCQ_KENSLER_ROUND(y, p, w)
+    return y;
+}
+
+MCQ_INLINE mcq_uint mcq_permute_rest(mcq_uint y, const mcq_perm *q)
+{
+    const uint p = q->p, w = q->w, l = q->l;
+    /* l a power of two: w = l - 1 and the first round (which ends y &= w) has landed */
+    if (w + 1u == l) return y >= (mcq_uint)(l - q->pm) ? y - (l - q->pm) : y + q->pm;
+#if MCQ_W == 1
+    while (y >= l) {
+        MCQ_KENSLER_ROUND(y, p, w)
+    }
+#else
+    mcq_uint_mask done = (y < (mcq_uint)l);
+    mcq_uint result = done ? y : (mcq_uint)0;
+    while (!mcq_all_uint_mask(done)) {
+        MCQ_KENSLER_ROUND(y, p, w)
+        const mcq_uint_mask ok = (y < (mcq_uint)l) & ~done;
+        result = ok ? y : result;
+        done |= ok;
+    }
+    y = result;
+#endif
+    return y >= (mcq_uint)(l - q->pm) ? y - (l - q->pm) : y + q->pm;
 }
 
 /* N-rooks dimension j of a trial, prepared. */
