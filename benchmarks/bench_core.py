@@ -29,26 +29,41 @@ tables the lanes share, loop control and the per-block setup are left out, so th
 is a lower bound of the code as written, not of every possible algorithm):
 
 - integrand + summation, every row: per dimension x - u, t t, s += a^2 t^2 (3 flops; a^2
-  is hoisted): 24; mcq_exp: 2 clamps (compare + select: 4), reduction 4, Estrin
-  polynomial 10, reconstruction 5 flops + 6 integer (2^n from n): 23 + 6; Neumaier add
-  (add, 2 |.|, compare, 2 selects, 3 add/sub): 9. Total 56 flops, 6 int64.
+  is hoisted): 24; mcq_exp: the negation, 2 clamps (compare + blend: 4), reduction 4,
+  Estrin polynomial 11, reconstruction 4 flops + 6 integer (2^n from n): 24 + 6; the
+  Neumaier add (add, 2 |.|, compare, 2 blends, 3 add/sub): 9. Total 57 flops, 6 int64.
 - sobol none/shift/lms: per dimension one XOR step, one ulong -> double, one scaling:
   8 int64, 16 flops (LMS and the shift are applied once per block, not per sample).
 - sobol/owen: per dimension 3 XOR steps, two Laine-Karras hashes (4 mul + 4 simple
-  each), a 32-bit hash of the top digits (2 mul + 6 simple), 2 bit reversals (2 each
-  with GFNI), a seed XOR, the 53-bit assembly (1 shift, 2 conversions, 2 flops):
-  23 int32 simple, 10 int32 mul, 4 flops per dimension.
+  each, 2 more for the per-lane seed of the second), a 32-bit hash of the top digits and
+  its seed XOR (2 mul + 7 simple), 2 bit reversals (2 each with GFNI), the 53-bit
+  assembly (1 shift, 2 conversions, 2 flops): 27 int32 simple, 10 int32 mul, 4 flops.
 - lattice/shift: per dimension one 64-bit add step, a shift, a conversion and a
   scaling: 16 int64, 16 flops.
 - random (Philox4x32-10, 53-bit uniforms, one call per 2 dimensions): per call 10 rounds
-  of 2 masks, 2 32x32->64 multiplies, 2 shifts, 4 XORs on 64-bit lanes, then 6 to
-  assemble: 4 calls x (80 + 6) int64 simple + 4 x 20 multiplies (counted as int32 mul:
-  one vpmuludq per 8 lanes, as vpmulld per 16), 16 flops.
-- latin_hypercube: per dimension a Kensler permutation round (7 mul, 17 simple), the
-  jitter: 3 hash32 (2 mul + 6 simple each) and the stratum point (about 8 simple, 2
-  conversions, 2 flops): 43 int32 simple, 13 int32 mul, 4 flops per dimension.
+  of 2 32x32->64 multiplies, 2 shifts and 2 three-way XORs on 64-bit lanes (the masks
+  fold into vpmuludq, which reads the low halves), then 8 to assemble two uniforms:
+  4 calls x 48 int64 + 4 x 20 multiplies (counted at the int32 multiply rate), 16 flops.
+- random32 (all four words per call): 2 calls x (40 + 4 masks) int64, 2 x 20
+  multiplies, 16 flops (a conversion and an FMA per coordinate).
+- latin_hypercube: per dimension a Kensler permutation round (6 mul, as compiled: two
+  uniform factors fold; about 18 simple) and its final offset (4), the jitter's first
+  word: 2 hash32 and the key (4 mul, 14 simple), the stratum point (3 simple, 2
+  conversions, 2 flops): 39 int32 simple, 10 int32 mul, 4 flops per dimension; the
+  design index 4 int64 per sample.
 - halton/permute_digits and halton/owen: a digit loop per dimension whose length
   depends on the base; not counted here (printed as ``-``; see sampler_halton.h).
+
+These counts are the code as compiled (read from the disassembly of the PoCL kernels),
+so the floor is that of each algorithm as written: a target below its row's floor needs
+a cheaper algorithm (other bits), not a faster kernel.
+
+Wall time and CPU time: the machines these ran on are shared (2 cores, often 5-10
+runnable processes), so wall time carries the other load. ``cpu ns`` is the process's
+CPU time per sample divided by the device's compute units (what the wall time is on a
+quiet machine, where PoCL's threads keep every core busy), and the floor is computed
+from the microkernels' operations per CPU-second likewise; ``cpu/floor`` compares the
+two. ``x scipy`` is by wall time (both contenders in the same run).
 
     python benchmarks/bench_core.py [--quick] [--repeats 3] [--m 20] [--trials 32]
 """
@@ -56,6 +71,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import resource
 import statistics
 import sys
 import time
@@ -78,18 +94,20 @@ ROWS = [
     ("halton/permute_digits", "halton", "permute_digits", 2.5),
     ("halton/owen", "halton", "owen", 8.0),
     ("random", "random", "none", 3.0),
+    ("random32", "random32", "none", 3.0),
     ("latin_hypercube", "latin_hypercube", "none", 5.0),
 ]
 
 # operations per sample at d = 8 by kind (see the module docstring)
-_COMMON = {"f64": 56, "i64": 6}
+_COMMON = {"f64": 57, "i64": 6}
 OPS = {
     "sobol/lms": {"f64": 16, "i64": 8},
     "sobol/shift": {"f64": 16, "i64": 8},
-    "sobol/owen": {"f64": 32, "i32": 184, "i32mul": 80},
+    "sobol/owen": {"f64": 32, "i32": 216, "i32mul": 80},
     "lattice/shift": {"f64": 16, "i64": 16},
-    "random": {"f64": 16, "i64": 4 * 86, "i32mul": 4 * 20},
-    "latin_hypercube": {"f64": 32, "i32": 8 * 43, "i32mul": 8 * 13},
+    "random": {"f64": 16, "i64": 4 * 48, "i32mul": 4 * 20},
+    "random32": {"f64": 16, "i64": 2 * 44, "i32mul": 2 * 20},
+    "latin_hypercube": {"f64": 32, "i64": 4, "i32": 312, "i32mul": 80},
 }
 
 MICRO_SRC = r"""
@@ -166,27 +184,44 @@ class Throughput:
         self.args = {"f64": np.float64(0.999999), "i64": np.uint64(0x9E3779B97F4A7C15),
                      "i32": np.uint32(0x9E3779B9), "i32mul": np.uint32(0x9E3779B9)}
         self.seen = {name: [] for name in _MICRO_OPS}
+        self.seen_cpu = {name: [] for name in _MICRO_OPS}
         self._launch(np.uint32(10))  # build and first-launch
 
     def _launch(self, iters) -> dict:
         out = {}
         for name, k in self.kernels.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             k(self.dev.queue, (self.items,), (1,), iters, self.args[name], self.out).wait()
-            out[name] = time.perf_counter() - t0
+            out[name] = (time.perf_counter() - t0, cpu_seconds() - c0)
         return out
 
     def sample(self) -> None:
-        for name, t in self._launch(self.iters).items():
-            self.seen[name].append(self.items * int(self.iters) * _MICRO_OPS[name] / t)
+        units = max(1, self.dev.device.max_compute_units)
+        for name, (t, c) in self._launch(self.iters).items():
+            ops = self.items * int(self.iters) * _MICRO_OPS[name]
+            self.seen[name].append(ops / t)
+            self.seen_cpu[name].append(ops / c * units)
 
     @property
     def rates(self) -> dict:
+        """Lane-ops per wall second."""
         return {k: max(v) for k, v in self.seen.items()}
+
+    @property
+    def cpu_rates(self) -> dict:
+        """Lane-ops per CPU-second times the compute units (the rate of a quiet machine)."""
+        return {k: max(v) for k, v in self.seen_cpu.items()}
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process so far, every thread (PoCL's included)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def floor_ns(label: str, rates: dict) -> float | None:
-    ops = OPS.get(label)
+    """The floor of a row (label '' : the integrand and the sum alone)."""
+    ops = OPS.get(label) if label else {}
     if ops is None:
         return None
     total = dict(_COMMON)
@@ -233,32 +268,39 @@ def sampler_rows(args, tp: Throughput) -> None:
     for f in contenders.values():  # warm-up: builds, caches, first-touch
         f(0)
     times = {k: [] for k in contenders}
+    cpus = {k: [] for k in contenders}
     rmse = {}
     for r in range(reps):  # interleaved, the microkernels too
         tp.sample()
         for name, f in contenders.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             est = f(r + 1)
             times[name].append(time.perf_counter() - t0)
+            cpus[name].append(cpu_seconds() - c0)
             rmse[name] = float(np.sqrt(np.mean((est - exact) ** 2)))
     tp.sample()
-    rates = tp.rates
-    print("\nthroughput, best of the interleaved microkernel runs (G lane-ops/s): " +
-          ", ".join(f"{k} {v / 1e9:.1f}" for k, v in rates.items()))
+    units = max(1, tp.dev.device.max_compute_units)
+    rates = tp.cpu_rates
+    print("\nthroughput, best of the interleaved microkernel runs (G lane-ops/s): per CPU-"
+          f"second x {units} units: " +
+          ", ".join(f"{k} {v / 1e9:.1f}" for k, v in rates.items()) + "; per wall second: " +
+          ", ".join(f"{k} {v / 1e9:.1f}" for k, v in tp.rates.items()))
     base = statistics.median(times["scipy+numpy"])
     print(f"\n## Samplers: genz_gaussian d={D} a={A} u={U}, N=2^{m}, {trials} trials, "
           f"median of {reps}")
-    print(f"{'contender':<24}{'ns/sample':>10}{'x scipy':>9}{'target':>8}{'floor':>8}"
-          f"{'meas/floor':>11}{'rmse':>10}")
+    print(f"{'contender':<24}{'ns/sample':>10}{'x scipy':>9}{'cpu ns':>8}{'target':>8}"
+          f"{'floor':>8}{'cpu/floor':>10}{'rmse':>10}")
     for name, ts in times.items():
         med = statistics.median(ts)
         ns = med / samples * 1e9
+        cns = statistics.median(cpus[name]) / samples / units * 1e9
         target = next((t for lab, _, _, t in ROWS if lab == name), None)
         fl = floor_ns(name, rates) if name != "scipy+numpy" else None
-        print(f"{name:<24}{ns:>10.2f}{base / med:>9.1f}"
+        print(f"{name:<24}{ns:>10.2f}{base / med:>9.1f}{cns:>8.2f}"
               f"{(f'{target:.1f}' if target else '-'):>8}"
               f"{(f'{fl:.2f}' if fl else '-'):>8}"
-              f"{(f'{ns / fl:.2f}' if fl else '-'):>11}{rmse[name]:>10.2e}")
+              f"{(f'{cns / fl:.2f}' if fl else '-'):>10}{rmse[name]:>10.2e}")
+    print(f"floor of the integrand and the sum alone: {floor_ns('', rates) or 0:.2f} ns")
 
 
 # ---- peer: qmctoolscl ------------------------------------------------------------------
