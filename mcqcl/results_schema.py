@@ -101,16 +101,22 @@ def trial_row(**values) -> dict:
 
 
 def _cast(frame: pd.DataFrame) -> pd.DataFrame:
+    # a column already of its dtype is left as it is (astype per column was most of
+    # mcqcl.estimate's Python time at small N)
     for name in frame.columns:
         c = BY_NAME.get(name)
         if c is None:
             continue
         if c.dtype == "str":
-            frame[name] = frame[name].astype(object)
+            target = object
         elif c.dtype == "int64" and len(frame):
-            frame[name] = frame[name].astype("int64")
+            target = "int64"
         elif c.dtype == "float64":
-            frame[name] = frame[name].astype("float64")
+            target = "float64"
+        else:
+            continue
+        if frame[name].dtype != target:
+            frame[name] = frame[name].astype(target)
     return frame
 
 
