@@ -20,10 +20,11 @@ The floor of a row
 ------------------
 floor = sum over operation kinds k of (operations of kind k per sample) / (throughput of
 kind k), with the throughputs measured in the same run on the same device (the best of
-runs interleaved with the contenders) by four
+runs interleaved with the contenders) by five
 microkernels (explicit 16-lane vectors, many independent chains, local size 1, as the
 estimator launches): double ``a * b + c`` (one FMA a lane-op), 64-bit integer XOR/add,
-32-bit integer XOR/add, and 32-bit integer multiply. The per-sample counts (``OPS``
+32-bit integer XOR/add, 32-bit integer multiply, and 32 x 32 -> 64-bit multiply on
+64-bit lanes. The per-sample counts (``OPS``
 below) are counted from the kernel source at d = 8, lane operations only (loads of
 tables the lanes share, loop control and the per-block setup are left out, so the floor
 is a lower bound of the code as written, not of every possible algorithm):
@@ -43,7 +44,8 @@ is a lower bound of the code as written, not of every possible algorithm):
 - random (Philox4x32-10, 53-bit uniforms, one call per 2 dimensions): per call 10 rounds
   of 2 32x32->64 multiplies, 2 shifts and 2 three-way XORs on 64-bit lanes (the masks
   fold into vpmuludq, which reads the low halves), then 8 to assemble two uniforms:
-  4 calls x 48 int64 + 4 x 20 multiplies (counted at the int32 multiply rate), 16 flops.
+  4 calls x 48 int64 + 4 x 20 multiplies (at the rate of a fifth microkernel, the same
+  32 x 32 -> 64-bit multiply on 64-bit lanes), 16 flops.
 - random32 (all four words per call): 2 calls x (40 + 4 masks) int64, 2 x 20
   multiplies, 16 flops (a conversion and an FMA per coordinate).
 - latin_hypercube: per dimension a Kensler permutation round (6 mul, as compiled: two
@@ -105,8 +107,8 @@ OPS = {
     "sobol/shift": {"f64": 16, "i64": 8},
     "sobol/owen": {"f64": 32, "i32": 216, "i32mul": 80},
     "lattice/shift": {"f64": 16, "i64": 16},
-    "random": {"f64": 16, "i64": 4 * 48, "i32mul": 4 * 20},
-    "random32": {"f64": 16, "i64": 2 * 44, "i32mul": 2 * 20},
+    "random": {"f64": 16, "i64": 4 * 48, "mulwide": 4 * 20},
+    "random32": {"f64": 16, "i64": 2 * 44, "mulwide": 2 * 20},
     "latin_hypercube": {"f64": 32, "i64": 4, "i32": 312, "i32mul": 80},
 }
 
@@ -161,9 +163,23 @@ __kernel void i32mul(const uint iters, const uint b, __global uint *out) {
     for (int c = 1; c < CH; ++c) s ^= a[c];
     out[get_global_id(0)] = s.s0 ^ s.sf;
 }
+__kernel void mulwide(const uint iters, const ulong b, __global ulong *out) {
+    /* 32 x 32 -> 64-bit products on 64-bit lanes, as Philox's rounds (vpmuludq) */
+    ulong16 a[CH];
+    for (int c = 0; c < CH; ++c) a[c] = (ulong16)(get_global_id(0) * 977 + c);
+    const ulong16 bb = (ulong16)(b & 0xffffffffUL), lo = (ulong16)0xffffffffUL;
+    for (uint k = 0; k < iters; ++k) {
+#pragma unroll
+        for (int c = 0; c < CH; ++c) a[c] = (a[c] & lo) * bb;
+    }
+    ulong16 s = a[0];
+    for (int c = 1; c < CH; ++c) s ^= a[c];
+    out[get_global_id(0)] = s.s0 ^ s.sf;
+}
 """
 # lane operations per (work-item, iteration) of each microkernel
-_MICRO_OPS = {"f64": 8 * 16, "i64": 8 * 16 * 2, "i32": 8 * 16 * 2, "i32mul": 8 * 16}
+_MICRO_OPS = {"f64": 8 * 16, "i64": 8 * 16 * 2, "i32": 8 * 16 * 2, "i32mul": 8 * 16,
+              "mulwide": 8 * 16}
 
 
 class Throughput:
@@ -182,7 +198,8 @@ class Throughput:
         self.iters = np.uint32(10000 if quick else 40000)
         self.out = cl.Buffer(dev.context, cl.mem_flags.WRITE_ONLY, 8 * self.items)
         self.args = {"f64": np.float64(0.999999), "i64": np.uint64(0x9E3779B97F4A7C15),
-                     "i32": np.uint32(0x9E3779B9), "i32mul": np.uint32(0x9E3779B9)}
+                     "i32": np.uint32(0x9E3779B9), "i32mul": np.uint32(0x9E3779B9),
+                     "mulwide": np.uint64(0xD2511F53)}
         self.seen = {name: [] for name in _MICRO_OPS}
         self.seen_cpu = {name: [] for name in _MICRO_OPS}
         self._launch(np.uint32(10))  # build and first-launch
@@ -262,7 +279,11 @@ def sampler_rows(args, tp: Throughput) -> None:
     samples = trials * 2**m
     exact = genz.exact("genz_gaussian", *genz.broadcast_params("genz_gaussian", D, A, U))
     contenders = {"scipy+numpy": lambda s: scipy_pipeline(m, trials, s)}
+    from mcqcl.registry import SAMPLERS
     for label, sampler, randomize, _ in ROWS:
+        if sampler not in SAMPLERS:  # an older mcqcl, measured for a before/after table
+            print(f"(row {label}: no sampler {sampler!r} in this mcqcl; skipped)")
+            continue
         contenders[label] = (lambda smp, rnd: lambda s: mcqcl_cell(smp, rnd, m, trials, s))(
             sampler, randomize)
     for f in contenders.values():  # warm-up: builds, caches, first-touch
@@ -338,6 +359,7 @@ def peer(args, dev) -> None:
     warnings.filterwarnings("ignore", message=".*retrieved more than once")
     m, reps = args.m, args.repeats
     n, d = 2**m, D
+    units = max(1, dev.device.max_compute_units)
     ctx, queue = dev.context, dev.queue
     kw = dict(backend="cl", context=ctx, queue=queue)
     rng = np.random.default_rng(7)
@@ -392,21 +414,26 @@ def peer(args, dev) -> None:
     for f in gen.values():
         f(0)
     gt = {k: [] for k in gen}
+    gc = {k: [] for k in gen}
     for r in range(reps):
         for k, f in gen.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             f(r + 1)
             gt[k].append(time.perf_counter() - t0)
+            gc[k].append(cpu_seconds() - c0)
     gt = {k: statistics.median(v) for k, v in gt.items()}
+    gc = {k: statistics.median(v) / units for k, v in gc.items()}
     print(f"\n## Peer: qmctoolscl {getattr(qmctoolscl, '__version__', '')} on the same device"
           f" (geometry {best_gs}), N=2^{m}, d={d}, one randomization, median of {reps}")
     print("generation alone (points to host memory):")
-    print(f"{'contender':<34}{'ns/point':>10}{'ns/coord':>10}")
+    print(f"{'contender':<34}{'ns/point':>10}{'ns/coord':>10}{'cpu ns/point':>14}")
     for k, t in gt.items():
-        print(f"{k:<34}{t / n * 1e9:>10.2f}{t / n / d * 1e9:>10.3f}")
-    print(f"ratio qmctoolscl / mcqcl: sobol "
-          f"{gt['qmctoolscl dnb2_gen_gray_float'] / gt['mcqcl.points sobol/shift']:.2f}x, "
-          f"lattice {gt['qmctoolscl lat_gen_gray+shift'] / gt['mcqcl.points lattice/shift']:.2f}x")
+        print(f"{k:<34}{t / n * 1e9:>10.2f}{t / n / d * 1e9:>10.3f}{gc[k] / n * 1e9:>14.2f}")
+    for what, q, mq in (("sobol", "qmctoolscl dnb2_gen_gray_float", "mcqcl.points sobol/shift"),
+                        ("lattice", "qmctoolscl lat_gen_gray+shift",
+                         "mcqcl.points lattice/shift")):
+        print(f"ratio qmctoolscl / mcqcl, {what}: {gt[q] / gt[mq]:.2f}x by wall time, "
+              f"{gc[q] / gc[mq]:.2f}x by CPU time")
 
     # generation + evaluation, `trials` randomizations of N points
     trials = args.trials
@@ -461,39 +488,60 @@ def peer(args, dev) -> None:
     for f in ge.values():
         f(0)
     et = {k: [] for k in ge}
+    ec = {k: [] for k in ge}
     err = {}
     for r in range(reps):
         for k, f in ge.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), cpu_seconds()
             est = f(r + 1)
             et[k].append(time.perf_counter() - t0)
+            ec[k].append(cpu_seconds() - c0)
             err[k] = float(np.sqrt(np.mean((np.asarray(est) - exact) ** 2)))
     et = {k: statistics.median(v) for k, v in et.items()}
+    ec = {k: statistics.median(v) / units for k, v in ec.items()}
     samples = trials * n
-    fused = et["mcqcl fused sobol/shift"]
+    fk = "mcqcl fused sobol/shift"
     print(f"generation + evaluation (genz_gaussian, {trials} trials of N=2^{m}):")
-    print(f"{'contender':<34}{'ns/sample':>10}{'fused gain':>11}{'rmse':>10}")
+    print(f"{'contender':<34}{'ns/sample':>10}{'fused gain':>11}{'cpu ns':>8}{'cpu gain':>9}"
+          f"{'rmse':>10}")
     for k, t in et.items():
-        print(f"{k:<34}{t / samples * 1e9:>10.2f}{t / fused:>10.1f}x{err[k]:>10.2e}")
+        print(f"{k:<34}{t / samples * 1e9:>10.2f}{t / et[fk]:>10.1f}x"
+              f"{ec[k] / samples * 1e9:>8.2f}{ec[k] / ec[fk]:>8.1f}x{err[k]:>10.2e}")
+    peers = ("qmctoolscl gen + device eval", "qmctoolscl gen + NumPy eval")
     print(f"goal: fused gain >= 3x over the best generate-then-evaluate: "
-          f"{min(et['qmctoolscl gen + device eval'], et['qmctoolscl gen + NumPy eval']) / fused:.1f}x")
+          f"{min(et[k] for k in peers) / et[fk]:.1f}x by wall time, "
+          f"{min(ec[k] for k in peers) / ec[fk]:.1f}x by CPU time")
 
 
 # ---- scaling -------------------------------------------------------------------------------
-def scaling(args) -> None:
+def timed_cpu(f, repeats: int, seed0: int = 1) -> tuple[float, float]:
+    """Median wall seconds and median CPU seconds of ``repeats`` calls."""
+    ts, cs = [], []
+    for r in range(repeats):
+        t0, c0 = time.perf_counter(), cpu_seconds()
+        f(seed0 + r)
+        ts.append(time.perf_counter() - t0)
+        cs.append(cpu_seconds() - c0)
+    return statistics.median(ts), statistics.median(cs)
+
+
+def scaling(args, units: int) -> None:
     trials = args.trials
     ms = range(10, (21 if args.quick else 27))
     ds = (1, 8, 64) if args.quick else (1, 8, 64, 512)
     reps = 1 if args.quick else max(1, min(args.repeats, 3))
-    print(f"\n## Scaling: sobol/lms, genz_gaussian, {trials} trials, ns/sample (median of "
-          f"{reps}); x2N = t(N) / t(N/2) at d = 8 ('!' where doubling N more than doubles t)")
-    print(f"{'N':>6}" + "".join(f"{f'd={d}':>10}" for d in ds) + f"{'x2N d=8':>10}")
+    print(f"\n## Scaling: sobol/lms, genz_gaussian, {trials} trials, wall ns/sample (median "
+          f"of {reps}; one call where it takes over a second); at d = 8 also cpu ns (CPU "
+          f"time / {units} units) and t(N) / t(N/2) by wall and by CPU time ('!' where "
+          f"doubling N more than doubles it)")
+    print(f"{'N':>6}" + "".join(f"{f'd={d}':>10}" for d in ds)
+          + f"{'cpu d=8':>9}{'x2N wall':>10}{'x2N cpu':>9}")
     rate = {}  # last measured ns/sample per d: estimates the next cell's time
     skipped = set()
     prev8 = None
     for m in ms:
         row = f"{f'2^{m}':>6}"
-        ratio = ""
+        tail = ""
         for d in ds:
             est = rate.get(d, 2.0 * max(d, 8) / 8) * 1e-9 * trials * 2**m
             if d in skipped or est > args.max_cell_seconds:
@@ -503,19 +551,22 @@ def scaling(args) -> None:
             f = lambda s, d=d: mcqcl_cell("sobol", "lms", m, trials, s, d=d)
             if d not in rate:
                 f(0)  # the build (the program is the same for every N)
-            t, _ = timed(f, reps if est < 1.0 else 1)
+            t, c = timed_cpu(f, reps if est < 1.0 else 1)
             ns = t / (trials * 2**m) * 1e9
             rate[d] = ns
             row += f"{ns:>10.2f}"
             if d == 8:
+                tail = f"{c / (trials * 2**m) / units * 1e9:>9.2f}"
                 if prev8 is not None:
-                    x = t / prev8
-                    ratio = f"{x:.2f}" + ("!" if x > 2.0 else "")
-                prev8 = t
-        print(row + f"{ratio:>10}")
+                    xw, xc = t / prev8[0], c / prev8[1]
+                    tail += (f"{f'{xw:.2f}' + ('!' if xw > 2.0 else ''):>10}"
+                             f"{f'{xc:.2f}' + ('!' if xc > 2.0 else ''):>9}")
+                prev8 = (t, c)
+        print(row + tail)
     if skipped:
         print(f"skip: the cell's estimated time passes --max-cell-seconds "
-              f"{args.max_cell_seconds:g} (d = {', '.join(map(str, sorted(skipped)))})")
+              f"{args.max_cell_seconds:g} (d = {', '.join(map(str, sorted(skipped)))}; "
+              "raise it to measure them)")
 
 
 def main() -> None:
@@ -543,7 +594,7 @@ def main() -> None:
     if "peer" in sections:
         peer(args, dev)
     if "scaling" in sections:
-        scaling(args)
+        scaling(args, max(1, d.max_compute_units))
 
 
 if __name__ == "__main__":
