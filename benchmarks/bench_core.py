@@ -392,16 +392,17 @@ def peer(args, dev) -> None:
         return x_host
 
     x_host = np.empty((1, n, d))
-    # the peer's best launch geometry of a few (fair to it)
+    # the peer's best launch geometry of a few, by CPU time (fair to it; wall time is
+    # noisy on a shared machine)
     best_gs = {}
     for name, f in (("sobol", q_sobol), ("lattice", q_lattice)):
-        cands = [(1, 2**k, d) for k in (8, 10, 12, 14)]
+        cands = [(1, 2**k, d) for k in (8, 10, 12, 14, 16) if 2**k <= n]
         tbest = math.inf
         for gs in cands:
             f(x_host, 0, gs)
-            t, _ = timed(lambda s: f(x_host, s, gs), 1)
-            if t < tbest:
-                tbest, best_gs[name] = t, gs
+            _, c = timed_cpu(lambda s: f(x_host, s, gs), 2)
+            if c < tbest:
+                tbest, best_gs[name] = c, gs
     gen = {
         "mcqcl.points sobol/shift": lambda s: mcqcl.points("sobol", n, d, randomize="shift",
                                                            seed=s, device=dev),
