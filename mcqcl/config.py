@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 
+from .criteria import CONE_POINT_SETS, criteria_for
 from .estimators import DOMAINS
 from .estimators import normalize as normalize_estimator
 from .errors import McqclError, StudyError, short
@@ -639,6 +640,8 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     study.cells = plan_cells(study)
     study.metrics = metrics_spec(data, ns)
     study.tolerances = tolerance_spec(data)
+    if study.tolerances and "criteria" in data["tolerances"]:
+        _check_criteria_apply(study, data["tolerances"]["criteria"])
     return study
 
 # ---- metrics: point-set quality (computed by mcqcl.metrics) ----------------------------
@@ -781,10 +784,31 @@ def plan_cells(study: Study) -> list[Cell]:
 
 # ---- tolerances: integrate to a tolerance (run by mcqcl.tolerance) ----------------------
 TOLERANCE_KEYS = ("absolute", "relative", "criteria", "alpha", "n_max", "replications")
-TOLERANCE_CRITERIA = ("clt", "mc_guaranteed", "rqmc_t")
+TOLERANCE_CRITERIA = ("clt", "mc_guaranteed", "rqmc_t", "fourier_cone", "walsh_cone")
 """mcqcl.integrate.CRITERIA (a test keeps them equal; config does not import the engine)."""
 DEFAULT_REPLICATIONS_OF_RUN = 20
 DEFAULT_TOLERANCE_N_MAX = 1 << 26
+
+
+def _check_criteria_apply(study: "Study", given: list) -> None:
+    """A criterion the study names must apply to one of its cells (a cell runs those of
+    them its sampler admits; one that applies to none is a mistake, not a skip)."""
+    cells = sorted({(c.sampler, c.randomize) for c in study.cells})
+    admitted = list(dict.fromkeys(k for s, r in cells for k in criteria_for(s, r)))
+    for i, crit in enumerate(given):
+        if crit in admitted:
+            continue
+        if crit in CONE_POINT_SETS:
+            name, rands = CONE_POINT_SETS[crit]
+            needs = f"sampler {name} with randomize one of {', '.join(rands)}"
+        elif crit == "rqmc_t":
+            needs = "a randomized sampler"
+        else:
+            needs = "iid points (sampler random)"
+        raise _err(f"tolerances.criteria[{i}]",
+                   f"{crit!r} applies to none of this study's samplers (it needs {needs}); "
+                   f"samplers here: {', '.join(f'{s}/{r}' for s, r in cells)}; choose from "
+                   f"{', '.join(admitted) or '(none: randomize a sampler)'}")
 
 
 def _float_text(v):

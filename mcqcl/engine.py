@@ -681,3 +681,72 @@ def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *
                    table, buf)
     cl.enqueue_copy(dev.queue, out, buf)
     return out
+
+
+# ---- the value pass ---------------------------------------------------------------------
+VALUES_PER_LAUNCH = 1 << 22
+"""Values a value pass writes per launch (all its trials): a 32 MiB buffer."""
+
+
+def _values_program(dev: Device, sampler: str, randomize: str, integrand: Integrand,
+                    d: int, lanes: int):
+    """The estimation program's source with kernels/values.cl appended (mcq_values)."""
+    variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes)
+    source = variant.source() + "\n" + codegen.expand("values.cl", {"estimate.cl"})
+    return dev.program(variant.key() + ("values",), source, codegen.BUILD_OPTIONS)
+
+
+def run_values(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
+               index_first: int, n: int, trials: int, seed: int, *, trial_first: int = 0,
+               lanes: int = DEFAULT_LANES, local_size: int | None = 1) -> np.ndarray:
+    """The integrand's values at indices [index_first, index_first + n) of trials
+    [trial_first, trial_first + trials): an array (trials, n), in index order.
+
+    The one pass that returns values instead of sums (the cone-of-functions stopping
+    criteria of :mod:`mcqcl.integrate` transform them). The values are those the
+    estimation kernel sums, bit for bit (the same stream and integrand code). Memory
+    grows as 8 bytes x n x trials on the host; the device buffer is bounded by
+    :data:`VALUES_PER_LAUNCH`. Only a one-channel integrand has one value per index.
+    """
+    require_fp64(dev)
+    if integrand.channels != 1:
+        raise McqclError(f"the value pass needs a one-channel integrand; estimator "
+                         f"{integrand.estimator!r} of {integrand.name!r} sums "
+                         f"{integrand.channels} channels")
+    if n < 1 or index_first < 0:
+        raise ValueError(f"run_values: need n >= 1 and index_first >= 0, got {n}, "
+                         f"{index_first}")
+    prepare(dev, sampler, randomize, integrand, d, lanes=lanes, local_size=local_size)
+    lanes = dev.build_lanes[program_key(sampler, randomize, integrand, d, lanes=lanes,
+                                        local_size=local_size)]
+    prg = _values_program(dev, sampler, randomize, integrand, d, lanes)
+    # Runs of 2^r indices aligned to 2^r (the streams step inside aligned runs): the
+    # largest r <= LOG2_BLOCK dividing the start and the length that still fills lanes.
+    r = LOG2_BLOCK
+    while r and ((index_first | n) & ((1 << r) - 1) or (n >> r) < lanes):
+        r -= 1
+    size = 1 << r
+    ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
+    table = table_buffer(dev, sampler, d)
+    params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                       hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
+    kernel = cl.Kernel(prg, "mcq_values")
+    out = np.empty((trials, n))
+    runs_per_launch = max(1, VALUES_PER_LAUNCH // (size * lanes)) * lanes
+    n_runs_all = n >> r
+    for tf in range(trials):
+        for run0 in range(0, n_runs_all, runs_per_launch):
+            nr = min(runs_per_launch, n_runs_all - run0)
+            groups = -(-nr // lanes)
+            # work-items past `groups` (a work-group's padding) repeat the last run
+            g = groups if local_size is None else -(-groups // local_size) * local_size
+            buf = cl.Buffer(ctx, mf.WRITE_ONLY, size=g * lanes * size * 8)
+            kernel(queue, (g, 1), None if local_size is None else (local_size, 1),
+                   np.uint64(0), np.uint64(index_first + (run0 << r)), np.uint32(nr),
+                   np.uint32(r), np.uint32(trial_first + tf), np.uint64(seed),
+                   np.uint64(0), table, params, buf)
+            host = np.empty((g, size, lanes))
+            cl.enqueue_copy(queue, host, buf)
+            vals = host.transpose(0, 2, 1).reshape(-1)[:nr * size]
+            out[tf, run0 * size:(run0 + nr) * size] = vals
+    return out

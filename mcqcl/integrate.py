@@ -18,18 +18,17 @@ from statistics import NormalDist
 
 import numpy as np
 
-from . import engine
+from . import cone, engine
 from .api import point_dim
 from .csource import CSource
 from .device import get_device
 from .errors import McqclValueError
 from .integrands import resolve_integrand
-from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
+from .criteria import (CONE_CRITERIA, CONE_POINT_SETS, CRITERIA, check_criterion,  # noqa: F401
+                       criteria_for, is_randomized)
+from .registry import SAMPLERS, Integrand
 
 BLOCK = engine.BLOCK
-
-CRITERIA = ("clt", "mc_guaranteed", "rqmc_t")
-"""The stopping criteria, by name (docs/integrate.md)."""
 
 DEFAULTS = {
     # n_init: pilot samples (clt, mc_guaranteed) or samples per replication (rqmc_t);
@@ -37,8 +36,13 @@ DEFAULTS = {
     "clt": {"n_init": 1024, "inflate": 1.2},
     "mc_guaranteed": {"n_init": 1024, "inflate": 1.2},
     "rqmc_t": {"n_init": 256, "inflate": 1.0},
+    # n_init: the first N; the bound's fudge factor fudge 2^-m (QMCPy 2.4's defaults).
+    "fourier_cone": {"n_init": 1024, "fudge": cone.DEFAULT_FUDGE},
+    "walsh_cone": {"n_init": 1024, "fudge": cone.DEFAULT_FUDGE},
 }
 DEFAULT_N_MAX = 1 << 30
+DEFAULT_CONE_N_MAX = 1 << 24
+"""The cone criteria's default budget: they keep every value (mcqcl.cone)."""
 DEFAULT_REPLICATIONS = 16
 DEFAULT_ALPHA = 0.01
 
@@ -215,51 +219,6 @@ def _pos_int(value, name: str, minimum: int = 1) -> int:
     return int(value)
 
 
-def is_randomized(sampler: str, randomize: str) -> bool:
-    """True when trials of (sampler, randomize) are independent randomizations."""
-    return SAMPLERS[sampler].always_random or RANDOMIZATIONS[randomize].random
-
-
-def criteria_for(sampler: str, randomize: str) -> tuple[str, ...]:
-    """The criteria that apply to (sampler, randomize): clt and mc_guaranteed to iid
-    sampling (``random``), rqmc_t to any randomized extensible sampler."""
-    s = SAMPLERS[sampler]
-    if not s.extensible:
-        return ()
-    out = []
-    if s.family == "mc":
-        out += ["clt", "mc_guaranteed"]
-    if is_randomized(sampler, randomize):
-        out.append("rqmc_t")
-    return tuple(out)
-
-
-def check_criterion(criterion, sampler: str, randomize: str, where: str = "criterion") -> str:
-    """The criterion name, or an error naming what applies to this sampler."""
-    if criterion not in CRITERIA:
-        raise McqclValueError(f"{where}: unknown criterion {criterion!r}; choose one of "
-                              f"{', '.join(CRITERIA)}")
-    s = SAMPLERS[sampler]
-    if not s.extensible:
-        ext = [n for n, x in SAMPLERS.items() if x.extensible]
-        raise McqclValueError(f"sampler: {sampler!r} is a fixed-size design; integrate "
-                              f"extends the point stream stage by stage, so it needs an "
-                              f"extensible sampler: {', '.join(ext)}")
-    allowed = criteria_for(sampler, randomize)
-    if criterion not in allowed:
-        if criterion == "rqmc_t":
-            rand = [r for r in s.randomizations if RANDOMIZATIONS[r].random]
-            raise McqclValueError(
-                f"{where}: rqmc_t needs independent randomizations, and {sampler!r} with "
-                f"randomize {randomize!r} is deterministic; choose randomize one of "
-                f"{', '.join(rand)}, or criterion one of {', '.join(allowed) or '(none)'}")
-        raise McqclValueError(
-            f"{where}: {criterion} assumes iid samples (sampler 'random'); for "
-            f"{sampler!r} with randomize {randomize!r} choose one of "
-            f"{', '.join(allowed) or '(none: randomize it)'}")
-    return criterion
-
-
 def _finite(values: np.ndarray, f: Integrand, n: int) -> None:
     if not np.all(np.isfinite(values)):
         raise McqclValueError(
@@ -373,10 +332,10 @@ def pilot_for_kurtosis(kurtosis_max: float, alpha_sigma: float, inflate: float) 
 # ---- the entry point ----------------------------------------------------------------
 def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
               criterion: str | None = None, randomize: str = "none", seed: int = 0,
-              n_init: int | None = None, n_max: int = DEFAULT_N_MAX,
+              n_init: int | None = None, n_max: int | None = None,
               replications: int = DEFAULT_REPLICATIONS, alpha: float = DEFAULT_ALPHA,
               inflate: float | None = None, kurtosis_max: float | None = None,
-              trial_first: int = 0, device=None, lanes: int = engine.DEFAULT_LANES,
+              fudge: float | None = None, trial_first: int = 0, device=None, lanes: int = engine.DEFAULT_LANES,
               max_blocks_per_launch: int = 1 << 14) -> IntegrationResult:
     """Integrate to an absolute and/or relative tolerance.
 
@@ -396,28 +355,42 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
         ``mc_guaranteed`` (iid MC, guaranteed for integrands of kurtosis <= kurtosis_max,
         Hickernell, Jiang, Liu & Owen 2013; QMCPy CubMCG) or ``rqmc_t``
         (``replications`` independent randomizations, a Student-t interval over their
-        means, N per replication doubled until it holds; QMCPy CubQMCRepStudentT).
-        Default: ``clt`` for the ``random`` sampler, ``rqmc_t`` otherwise.
+        means, N per replication doubled until it holds; QMCPy CubQMCRepStudentT),
+        ``fourier_cone`` (a shifted rank-1 lattice, its Fourier coefficients by FFT of
+        the values; Jiménez Rugama & Hickernell 2016; QMCPy CubQMCLatticeG) or
+        ``walsh_cone`` (a linearly randomized Sobol net, its Walsh coefficients by a fast
+        Walsh transform; Hickernell & Jiménez Rugama 2016; QMCPy CubQMCNetG): the cone
+        criteria, deterministic bounds for integrands in their cone of functions
+        (:mod:`mcqcl.cone`). Default: ``clt`` for the ``random`` sampler, ``rqmc_t``
+        otherwise.
     seed, trial_first : int
         The randomization: trials trial_first, trial_first + 1, ... of ``seed`` (clt
         and mc_guaranteed use one trial; rqmc_t one per replication). Independent runs
         take distinct seeds (or disjoint trial ranges).
     n_init : int, optional
         clt / mc_guaranteed: the pilot sample size (default 1024) and the least
-        second-stage size; rqmc_t: the first N per replication, a power of two (256).
-    n_max : int
-        The budget, samples over all replications (default 2^30). Reaching it stops
-        with ``stopped_by == "n_max"`` and the bound reached.
+        second-stage size; rqmc_t: the first N per replication, a power of two (256);
+        the cone criteria: the first N, a power of two >= 256 (1024).
+    n_max : int, optional
+        The budget, samples over all replications (default 2^30; the cone criteria
+        2^24, at most 2^25: they keep every value, about 48 bytes per sample at the
+        last stage). Reaching it stops with ``stopped_by == "n_max"`` and the bound
+        reached.
     replications : int
         rqmc_t's R >= 2 (default 16).
     alpha : float
-        1 - the confidence level the bound claims (default 0.01, as QMCPy).
+        1 - the confidence level the bound claims (default 0.01, as QMCPy). The cone
+        criteria claim their bound with certainty for integrands in the cone and ignore
+        it (their result's ``alpha`` is 0).
     inflate : float, optional
         Variance inflation factor C >= 1 (clt, mc_guaranteed: 1.2; rqmc_t: 1).
     kurtosis_max : float, optional
         mc_guaranteed: the kurtosis bound of the cone of integrands it guarantees. None
         takes the one n_init implies (QMCPy's rule, kappa_max(n_init, alpha/2, C));
         given, the pilot grows to the least size whose bound reaches it.
+    fudge : float, optional
+        The cone criteria: C in the bound's factor C 2^-m (default 5, GAIL's and
+        QMCPy's); a wider cone for a larger C.
 
     How stages continue the stream
     ------------------------------
@@ -452,12 +425,39 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) or not 0 < alpha < 1:
         raise McqclValueError(f"alpha: expected a number in (0, 1), got {alpha!r}")
     defaults = DEFAULTS[criterion]
-    inflate = defaults["inflate"] if inflate is None else inflate
-    if isinstance(inflate, bool) or not isinstance(inflate, numbers.Real) or not (
-            math.isfinite(inflate) and inflate >= 1):
-        raise McqclValueError(f"inflate: expected a finite number >= 1, got {inflate!r}")
+    cone_kind = CONE_CRITERIA.get(criterion)
+    if cone_kind is None:
+        if fudge is not None:
+            raise McqclValueError(f"fudge: applies to criteria fourier_cone and walsh_cone "
+                                  f"only, not {criterion}")
+        inflate = defaults["inflate"] if inflate is None else inflate
+        if isinstance(inflate, bool) or not isinstance(inflate, numbers.Real) or not (
+                math.isfinite(inflate) and inflate >= 1):
+            raise McqclValueError(f"inflate: expected a finite number >= 1, got "
+                                  f"{inflate!r}")
+    else:
+        if inflate is not None:
+            raise McqclValueError(f"inflate: applies to criteria clt, mc_guaranteed and "
+                                  f"rqmc_t; {criterion} takes fudge")
+        fudge = defaults["fudge"] if fudge is None else fudge
+        if isinstance(fudge, bool) or not isinstance(fudge, numbers.Real) or not (
+                math.isfinite(fudge) and fudge > 0):
+            raise McqclValueError(f"fudge: expected a finite number > 0, got {fudge!r}")
     n_init = _pos_int(defaults["n_init"] if n_init is None else n_init, "n_init", 2)
+    if n_max is None:
+        n_max = DEFAULT_CONE_N_MAX if cone_kind else DEFAULT_N_MAX
     n_max = _pos_int(n_max, "n_max", 1)
+    if cone_kind:
+        if n_init & (n_init - 1) or n_init < cone.MIN_N_INIT:
+            raise McqclValueError(f"n_init: {criterion} doubles N from n_init, which must "
+                                  f"be a power of two >= {cone.MIN_N_INIT} (its bound reads "
+                                  f"the coefficients 2^(m-5) .. 2^(m-4)), got {n_init}")
+        if n_max > cone.N_LIMIT:
+            raise McqclValueError(
+                f"n_max: {criterion} keeps every function value and its transform, about "
+                f"{cone.BYTES_PER_SAMPLE} bytes per sample on the host at the last stage; "
+                f"n_max {n_max} is above its limit {cone.N_LIMIT} (2^25, ~1.5 GiB); choose "
+                f"n_max <= {cone.N_LIMIT}, or criterion rqmc_t (sums only)")
     R = _pos_int(replications, "replications", 2) if criterion == "rqmc_t" else 1
     if criterion == "rqmc_t" and n_init & (n_init - 1):
         raise McqclValueError(f"n_init: rqmc_t doubles N per replication from n_init, "
@@ -466,7 +466,7 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     if n_max < n_init * R:
         raise McqclValueError(f"n_max: must be at least n_init x replications = "
                               f"{n_init * R} samples, got {n_max}")
-    if R == 1 and n_max < 2 * n_init:
+    if R == 1 and n_max < 2 * n_init and not cone_kind:
         raise McqclValueError(f"n_max: {criterion} takes a pilot of n_init samples and a "
                               f"second stage of at least n_init more, so n_max must be at "
                               f"least 2 n_init = {2 * n_init}, got {n_max}")
@@ -488,7 +488,25 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     D = point_dim(spec, f, d)
     s.check_d(D)
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch)
-    if criterion == "rqmc_t":
+    if cone_kind:
+        if f.channels != 1:
+            raise McqclValueError(
+                f"criterion: {criterion} transforms the values of a one-channel integrand; "
+                f"estimator {f.estimator!r} of {f.name!r} sums {f.channels} channels; use "
+                f"criterion rqmc_t (replicated) instead")
+        values = cone.ValueStream(dev, sampler, randomize, f, D, seed, trial_first,
+                                  lanes=lanes)
+
+        def check(y, n):
+            if not np.all(np.isfinite(y)):
+                _finite(np.array([math.nan]), f, n)
+
+        est, bound, n, stopped, hist = cone.run_cone(
+            cone_kind, values.extend, lambda x: combined_tolerance(a_tol, r_tol, x),
+            n_init, n_max, fudge, on_values=check)
+        history = [Stage(*h) for h in hist]
+        alpha = 0.0
+    elif criterion == "rqmc_t":
         stream = PointStream(dev, sampler, randomize, f, D, R, seed, **geometry)
         stream.geometry["trial_first"] = trial_first
         est, bound, n, stopped, history = _rqmc_t(stream, f, a_tol, r_tol, n_init, n_max,

@@ -37,7 +37,8 @@ from scipy import stats
 
 from .config import Study
 from .errors import McqclValueError
-from .integrate import criteria_for, integrate
+from .cone import N_LIMIT as CONE_N_LIMIT
+from .integrate import CONE_CRITERIA, criteria_for, integrate
 from .integrands import resolve_integrand
 from .store import atomic_csv
 
@@ -60,12 +61,18 @@ def _skip_reason(cell, criterion: str, kind: str) -> str | None:
     if criterion not in criteria_for(cell.sampler, cell.randomize):
         return (f"{criterion} does not apply to {cell.sampler} with randomize "
                 f"{cell.randomize}" + (" (deterministic)" if cell.deterministic else ""))
-    if criterion in ("clt", "mc_guaranteed"):
+    if criterion in ("clt", "mc_guaranteed") or criterion in CONE_CRITERIA:
         f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)
         if f.channels != 1:
             return (f"{criterion} needs a one-channel integrand; estimator {f.estimator} "
                     f"sums {f.channels} channels")
     return None
+
+
+def _n_max(spec: dict, criterion: str) -> int:
+    """The study's budget; the cone criteria keep every value and take at most
+    :data:`mcqcl.cone.N_LIMIT` (docs/integrate.md)."""
+    return min(spec["n_max"], CONE_N_LIMIT) if criterion in CONE_CRITERIA else spec["n_max"]
 
 
 def run_tolerances(study: Study, device=None,
@@ -102,7 +109,7 @@ def run_tolerances(study: Study, device=None,
                         r = integrate(cell.integrand_spec, cell.sampler, d=cell.d,
                                       criterion=criterion, randomize=cell.randomize,
                                       seed=study.seed, trial_first=run * k,
-                                      alpha=spec["alpha"], n_max=spec["n_max"],
+                                      alpha=spec["alpha"], n_max=_n_max(spec, criterion),
                                       replications=spec["replications"], device=device,
                                       **tols)
                     except McqclValueError as exc:
