@@ -96,7 +96,7 @@ CHECKS_FILE = "checks.csv"
 the runner; ``mcqcl check`` and the reports read it instead of evaluating again."""
 
 _CHECK_TEXT = ("selector", "sampler", "randomize", "integrand", "estimator", "theory",
-               "exact_kind", "condition", "note")
+               "exact_kind", "condition", "note", "criterion", "tolerance_kind")
 
 
 def read_checks(out: str | Path) -> pd.DataFrame | None:
@@ -125,6 +125,11 @@ def format_checks(checks: pd.DataFrame) -> str:
         return "no expectations in this study"
     shown = ["#", "sampler", "randomize", "integrand", "d", "estimator", "slope",
              "ci_low", "ci_high", "theory_slope", "condition", "passed", "note"]
+    if "coverage" in checks and checks["coverage"].notna().any():
+        # expectations on tolerance runs: their note says criterion, coverage, seconds
+        if checks["slope"].isna().all():
+            shown = [c for c in shown if c not in ("slope", "ci_low", "ci_high",
+                                                   "theory_slope")]
     if "estimator" in checks and set(checks["estimator"].dropna().astype(str)) <= {"mc"}:
         shown.remove("estimator")   # a study of plain MC only: the column says nothing
     view = checks.copy()
@@ -188,6 +193,9 @@ def _cell_detail(row) -> dict:
         "status": None if _missing(row.get("status")) else str(row.get("status")),
         "passed": bool(row.get("passed")),
         "note": "" if _missing(row.get("note")) else str(row.get("note")),
+        "criterion": None if _missing(row.get("criterion")) else str(row.get("criterion")),
+        "coverage": _num(row.get("coverage")),
+        "median_seconds": _num(row.get("median_seconds")),
     }
 
 
@@ -195,6 +203,8 @@ def describe_cell(c: dict) -> str:
     """``"sobol/owen f d=2: slope -1.21 [95% CI -1.30, -1.12]; theory -1.50 (...)"``."""
     if c.get("note") == "matches no cell":
         return "matches no cell"
+    if c.get("criterion"):   # a tolerance expectation: the note says it all
+        return f"{c['cell']}: {c['note']}"
     text = c["cell"] + ": slope " + _num_text(c["slope"])
     if c["ci_low"] is not None and c["ci_high"] is not None:
         text += f" [95% CI {c['ci_low']:.2f}, {c['ci_high']:.2f}]"

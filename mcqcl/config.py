@@ -60,8 +60,14 @@ TOP_KEYS = {
 ENTRY_OVERRIDES = ("dims", "trials", "n")
 SAMPLER_KEYS = ("name", "randomize") + ENTRY_OVERRIDES + ("allow_larger_n",)
 EXPECT_SELECTORS = ("sampler", "randomize", "integrand", "d", "estimator")
-EXPECT_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status",
-                     "acceptance", "iat", "iat_inflation")
+EXPECT_SLOPE_CONDITIONS = ("slope", "slope_below", "slope_above", "heavy_tail", "status",
+                           "acceptance", "iat", "iat_inflation")
+EXPECT_TOLERANCE_SELECTORS = ("criterion", "tolerance_kind", "tolerance")
+EXPECT_TOLERANCE_CONDITIONS = ("coverage_at_least", "coverage_below", "seconds_below")
+"""Conditions on tolerance_summary.csv (a study with ``tolerances``): the coverage of a
+criterion (a share in [0, 1]; ``use: ci`` for its whole 95% interval) and its median
+seconds to stop (mcqcl.tolerance.check_tolerance_expectations)."""
+EXPECT_CONDITIONS = EXPECT_SLOPE_CONDITIONS + EXPECT_TOLERANCE_CONDITIONS
 DEFAULT_TRIALS = 16
 DEFAULT_TARGETS = [1e-2, 1e-3, 1e-4]
 EXECUTOR_TYPES = ("local", "dask")
@@ -447,7 +453,8 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
     path = f"expect[{i}]"
     if not isinstance(raw, dict):
         raise _err(path, f"expected a mapping, got {short(raw)}")
-    _check_keys(raw, EXPECT_SELECTORS + EXPECT_CONDITIONS + ("use", "baseline"), path)
+    _check_keys(raw, EXPECT_SELECTORS + EXPECT_TOLERANCE_SELECTORS + EXPECT_CONDITIONS
+                + ("use", "baseline"), path)
     conds = [k for k in EXPECT_CONDITIONS if k in raw]
     if len(conds) != 1:
         raise _err(path, f"give exactly one of {', '.join(EXPECT_CONDITIONS)}")
@@ -461,7 +468,22 @@ def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
         if not (isinstance(b, dict) and b and set(b) <= set(EXPECT_SELECTORS)):
             raise _err(f"{path}.baseline", f"expected a mapping of selectors (any of "
                        f"{', '.join(EXPECT_SELECTORS)}), got {short(b)}")
-    if c in ("slope", "acceptance", "iat", "iat_inflation"):
+    tol_sel = [k for k in EXPECT_TOLERANCE_SELECTORS if k in raw]
+    if tol_sel and c not in EXPECT_TOLERANCE_CONDITIONS:
+        raise _err(f"{path}.{tol_sel[0]}", f"selects tolerance runs, so it needs a "
+                   f"condition on them: one of {', '.join(EXPECT_TOLERANCE_CONDITIONS)}")
+    if c in ("coverage_at_least", "coverage_below"):
+        if not (_is_num(v) and 0 <= v <= 1):
+            raise _err(f"{path}.{c}", f"expected a share in [0, 1] (0.95 for 95 %), got "
+                       f"{short(v)}")
+    elif c == "seconds_below":
+        if not (_is_num(v) and 0 < v < float("inf")):
+            raise _err(f"{path}.{c}", f"expected a finite number of seconds > 0, got "
+                       f"{short(v)}")
+        if "use" in raw:
+            raise _err(f"{path}.use", "applies to slope and coverage conditions; "
+                       "seconds_below compares the median seconds")
+    elif c in ("slope", "acceptance", "iat", "iat_inflation"):
         if not (isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
                 and v[0] <= v[1]):
             raise _err(f"{path}.{c}", f"expected [low, high] with low <= high, got {short(v)}")
@@ -642,6 +664,7 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     study.tolerances = tolerance_spec(data)
     if study.tolerances and "criteria" in data["tolerances"]:
         _check_criteria_apply(study, data["tolerances"]["criteria"])
+    _check_tolerance_expectations(study)
     return study
 
 # ---- metrics: point-set quality (computed by mcqcl.metrics) ----------------------------
@@ -809,6 +832,36 @@ def _check_criteria_apply(study: "Study", given: list) -> None:
                    f"{crit!r} applies to none of this study's samplers (it needs {needs}); "
                    f"samplers here: {', '.join(f'{s}/{r}' for s, r in cells)}; choose from "
                    f"{', '.join(admitted) or '(none: randomize a sampler)'}")
+
+
+def _check_tolerance_expectations(study: "Study") -> None:
+    """Expectations on tolerance runs need ``tolerances``, and their criterion,
+    tolerance_kind and tolerance selectors must name what the study runs."""
+    spec = study.tolerances
+    for i, e in enumerate(study.expect):
+        cond = next(k for k in EXPECT_CONDITIONS if k in e)
+        if cond not in EXPECT_TOLERANCE_CONDITIONS:
+            continue
+        path = f"expect[{i}]"
+        if not spec:
+            raise _err(f"{path}.{cond}", "is a condition on the runs of 'tolerances', "
+                       "which this study does not have")
+        crit = e.get("criterion")
+        if crit is not None and crit not in spec["criteria"]:
+            raise _err(f"{path}.criterion", f"{short(crit)} is not run by this study; "
+                       f"choose one of {', '.join(spec['criteria'])}")
+        kinds = [k for k in ("absolute", "relative") if spec[k]]
+        kind = e.get("tolerance_kind")
+        if kind is not None and kind not in kinds:
+            raise _err(f"{path}.tolerance_kind", f"expected one of {', '.join(kinds)} "
+                       f"(those in 'tolerances'), got {short(kind)}")
+        tol = _float_text(e.get("tolerance"))
+        if tol is not None:
+            pool = spec[kind] if kind else spec["absolute"] + spec["relative"]
+            if not (_is_num(tol) and float(tol) in pool):
+                raise _err(f"{path}.tolerance", f"{short(e.get('tolerance'))} is not one "
+                           f"of the study's tolerances: {', '.join(f'{t:g}' for t in pool)}")
+            e["tolerance"] = float(tol)
 
 
 def _float_text(v):

@@ -338,7 +338,16 @@ def _verdict(study: _Study, slopes, checks) -> list[str]:
         ok = bool(passed.all())
         n_fail_exp += not ok
         slopes_txt = [s for s in (_slope(v) for v in grp["slope"]) if s != _DASH]
-        if len(slopes_txt) > 1:
+        covs = ([_num(v) for v in grp["coverage"] if math.isfinite(_num(v))]
+                if "coverage" in grp else [])
+        if covs:   # an expectation on tolerance runs
+            seen = (f"coverage {min(covs):.3f} .. {max(covs):.3f}" if len(covs) > 1
+                    else f"coverage {covs[0]:.3f} [{_num(grp['coverage_low'].iloc[0]):.3f}, "
+                         f"{_num(grp['coverage_high'].iloc[0]):.3f}]")
+            secs = [_num(v) for v in grp["median_seconds"] if math.isfinite(_num(v))]
+            seen += f"; median {min(secs):.3g} .. {max(secs):.3g} s" if len(secs) > 1 \
+                else f"; median {secs[0]:.3g} s"
+        elif len(slopes_txt) > 1:
             vals = [_num(v) for v in grp["slope"] if math.isfinite(_num(v))]
             seen = f"slopes {min(vals):.2f} .. {max(vals):.2f}"
         elif len(grp) == 1:

@@ -32,7 +32,7 @@ from .executor import make_executor, plan_references
 from .progress import CLOCK, StudyProgress
 from .integrands import resolve_integrand
 from .store import atomic_csv, atomic_write_text
-from .tolerance import study_tolerance
+from .tolerance import is_tolerance_expectation, study_tolerance
 
 TRIAL_COLUMNS = results_schema.TRIALS_CSV_COLUMNS
 """The columns of trials.csv and cells/*.csv (:mod:`mcqcl.results_schema`)."""
@@ -216,8 +216,13 @@ def analyse(out: Path, study: Study, trials: pd.DataFrame,
     # Where theory and measurement part (status below_theory, theory_gap); expectations
     # are checked on the final status, as mcqcl check reads it from slopes.csv.
     slopes = analysis.flag_below_theory(slopes)
-    checks = (analysis.check_expectations(slopes, study.expect) if study.expect
-              else pd.DataFrame())
+    # Slope expectations here; those on tolerance runs after the runs
+    # (mcqcl.tolerance.write_tolerance_checks), each keeping its index in `expect`.
+    slope_idx = [i for i, e in enumerate(study.expect) if not is_tolerance_expectation(e)]
+    checks = (analysis.check_expectations(slopes, [study.expect[i] for i in slope_idx])
+              if slope_idx else pd.DataFrame())
+    if not checks.empty:
+        checks["expectation"] = [slope_idx[j] for j in checks["expectation"]]
     slopes["expectation"] = ""
     slopes["passed"] = pd.Series([pd.NA] * len(slopes), dtype="boolean")
     if not checks.empty:
