@@ -20,12 +20,12 @@ import numpy as np
 
 from . import cone, engine
 from .api import point_dim
+from .criteria import (CONE_CRITERIA, CONE_POINT_SETS, CRITERIA,  # noqa: F401 (public)
+                       check_criterion, criteria_for, is_randomized)
 from .csource import CSource
 from .device import get_device
 from .errors import McqclValueError
 from .integrands import resolve_integrand
-from .criteria import (CONE_CRITERIA, CONE_POINT_SETS, CRITERIA, check_criterion,  # noqa: F401
-                       criteria_for, is_randomized)
 from .registry import SAMPLERS, Integrand
 
 BLOCK = engine.BLOCK
@@ -335,7 +335,8 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
               n_init: int | None = None, n_max: int | None = None,
               replications: int = DEFAULT_REPLICATIONS, alpha: float = DEFAULT_ALPHA,
               inflate: float | None = None, kurtosis_max: float | None = None,
-              fudge: float | None = None, trial_first: int = 0, device=None, lanes: int = engine.DEFAULT_LANES,
+              fudge: float | None = None, trial_first: int = 0, device=None,
+              lanes: int = engine.DEFAULT_LANES,
               max_blocks_per_launch: int = 1 << 14) -> IntegrationResult:
     """Integrate to an absolute and/or relative tolerance.
 

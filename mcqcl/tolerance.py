@@ -361,7 +361,8 @@ def check_tolerance_expectations(summary: pd.DataFrame, expect: list[dict]) -> p
                          "passed": False, "note": "matches no cell"})
             continue
         for _, r in matched.iterrows():
-            cov, lo, hi = float(r["coverage"]), float(r["coverage_low"]), float(r["coverage_high"])
+            cov = float(r["coverage"])
+            lo, hi = float(r["coverage_low"]), float(r["coverage_high"])
             sec = float(r["median_seconds"])
             if cond == "coverage_at_least":
                 passed = (lo if use_ci else cov) >= v
