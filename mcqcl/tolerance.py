@@ -199,7 +199,8 @@ def write_tolerance_plots(summary: pd.DataFrame, plots: Path) -> list[Path]:
 
     written = []
     crits = list(dict.fromkeys(summary["criterion"]))
-    fig = Figure(figsize=(max(7.0, 0.22 * len(summary) + 3), 3.2 * len(crits)))
+    widest = int(summary["criterion"].value_counts().max())   # a panel's cells
+    fig = Figure(figsize=(max(7.0, 0.22 * widest + 3), 3.2 * len(crits)))
     FigureCanvasAgg(fig)
     for k, crit in enumerate(crits):
         ax = fig.add_subplot(len(crits), 1, k + 1)
