@@ -90,7 +90,9 @@ def test_every_kernel_file_compiles_alone(dev):
                "stream_direct.h": '#define MCQ_D 3\n#include "sampler_halton.h"\n',
                "points.cl": '#include "sampler_sobol.h"\n',
                "estimate.cl": '#define MCQ_D 2\n#include "sampler_random.h"\n'
-                              '#include "integrand_expr.h"\n'}
+                              '#include "integrand_expr.h"\n',
+               "values.cl": '#define MCQ_D 2\n#include "sampler_random.h"\n'
+                            '#include "integrand_expr.h"\n'}
     files = sorted(kdir.glob("*.h")) + sorted(kdir.glob("*.cl"))
     assert len(files) >= 10
     for path in files:
