@@ -1,42 +1,26 @@
-/* radical_inverse.h: radical inverses of an index in the prime bases and their digit
- * randomizations, shared by the Halton and Hammersley samplers. Coordinate j of this
- * engine ("Halton dimension j") is the radical inverse of i in base MCQ_HALTON_BASE(j).
- *
- * randomize (one -D):
- *  - MCQ_RANDOMIZE_NONE: the digits as they are.
- *  - MCQ_RANDOMIZE_SHIFT: then a Cranley-Patterson rotation frac(x + U_j), U_j per trial
- *    and dimension.
- *  - MCQ_RANDOMIZE_FAURE: every digit d of base b replaced by sigma_b(d), Faure's (1992)
- *    deterministic permutation (scramble.h), the same for every digit position and every
- *    trial: a structural, not a random, choice.
- *  - MCQ_RANDOMIZE_PERMUTE_DIGITS: an independent random permutation of the digits 0..b-1
- *    for every dimension and digit position (Owen 2017 "A randomized Halton algorithm in
- *    R"; hash based, so no host tables).
- *  - MCQ_RANDOMIZE_OWEN: nested scrambling in base b, hash based: digit k is permuted by
- *    a random affine permutation d -> a d + c mod b drawn from a hash of (seed, trial,
- *    dimension) chained over the digits above it, so it depends on the whole prefix
- *    (mcq_owen_digit: these permutations have the pairwise uniformity on which the mean
- *    and variance of Owen's nested uniform scrambling rest). Digits 1..K_b, b^K_b >= 2^32,
- *    are scrambled so; below them the point gets a uniform tail hashed from the prefix
- *    and the index's higher digits. For indices below b^K_b this is exact nested
- *    scrambling (the tails of distinct prefixes are independent uniforms, which is what
- *    the deeper permuted digits are); beyond, the first K_b digits stay nested. Base 2
- *    uses the Laine-Karras hash of scramble.h on the 64 bit-reversed digits, the same
- *    scrambler as Sobol's owen.
+/* radical_inverse.h: radical inverses of an index in the prime bases, shared by the
+ * Halton and Hammersley samplers. Coordinate j of this engine ("Halton dimension j") is the
+ * radical inverse of i in base MCQ_HALTON_BASE(j), its digits changed by the program's
+ * randomization through the digits hooks (randomize.h): mapped (none, shift, faure: one
+ * map sigma_b with sigma_b(0) = 0), permuted (permute_digits: a permutation per
+ * position) or nested (owen), then the unit hook (shift: a Cranley-Patterson rotation).
  * The unrandomized arithmetic is scipy.stats.qmc.Halton's, operation for operation
  * (digit times b^-k with b^-k built by repeated division), so points equal it bit for bit.
  * Bases: ctx->table holds the primes; a build for fixed MCQ_D may define
  * MCQ_HALTON_BASES so the divisions are by constants (the estimator's stream needs it).
  *
- * The estimator's streams (below: one for owen, one for the others) give the same
- * numbers as the direct formulas with less work per point: see their comments. They serve
- * MCQ_HALTON_D Halton dimensions (default MCQ_D) and write them to x[MCQ_HALTON_X0 ...]
- * (default 0), so a sampler may put other coordinates in front (Hammersley's i / N).
+ * The estimator's streams (below: one for the mapped and permuted digits, one for the
+ * nested) give the same numbers as the direct formulas with less work per point: see their
+ * comments. They serve MCQ_HALTON_D Halton dimensions (default MCQ_D) and write them to
+ * x[MCQ_HALTON_X0 ...] (default 0), so a sampler may put other coordinates in front
+ * (Hammersley's i / N).
  */
 #ifndef MCQ_RADICAL_INVERSE_H
 #define MCQ_RADICAL_INVERSE_H
 #include "mcq_common.h"
-#include "scramble.h"
+#ifndef MCQ_RAND_RANDOM
+#error "radical_inverse.h: include the variant's randomize_<name>.h first (mcqcl.codegen does)"
+#endif
 
 /* Products and sums round separately, as in scipy (and a stream must match the direct
  * formula bit for bit). */
@@ -59,12 +43,13 @@ __constant uint mcq_halton_bases[] = { MCQ_HALTON_BASES };
 /* Digits of a 64-bit index in base 2 (the most of any base). */
 #define MCQ_HALTON_MAX_DIGITS 64
 
-/* The digit map of the unscrambled-order formulas: Faure's permutation or none. */
-#if defined(MCQ_RANDOMIZE_FAURE)
-#define MCQ_HALTON_DIGIT(d, b) mcq_faure_perm((d), (b))
-#else
-#define MCQ_HALTON_DIGIT(d, b) (d)
-#endif
+typedef union { mcq_real v; double s[MCQ_W]; } mcq_real_lanes;
+typedef union { mcq_uint v; uint s[MCQ_W]; } mcq_uint_lanes;
+typedef union { mcq_ulong v; ulong s[MCQ_W]; } mcq_ulong_lanes;
+
+#if MCQ_RAND_DIGITS == MCQ_DIGITS_MAPPED
+/* The mapped digits' map (the same at every position). */
+#define MCQ_HALTON_DIGIT(d, b) mcq_rand_digit((d), (b), 0UL, 0u)
 
 /* ---- direct formulas: a coordinate from the digits of i ------------------------------- */
 /* scipy's loop: x += r * b2r; b2r /= base, least significant digit of i first; once every
@@ -86,12 +71,8 @@ MCQ_INLINE mcq_real mcq_radical_inverse(mcq_ulong i, uint base)
     } else {
         mcq_ulong q = i;
         while (MCQ_ANY(q != (mcq_ulong)0)) {
-#if defined(MCQ_RANDOMIZE_FAURE)
             const mcq_uint r = mcq_convert_uint(q % (ulong)base);
             const mcq_real t = mcq_convert_real_uint(MCQ_HALTON_DIGIT(r, base)) * b2r;
-#else
-            const mcq_real t = mcq_convert_real_ulong(q % (ulong)base) * b2r;
-#endif
             x += t;
             b2r /= (double)base;
             q /= (ulong)base;
@@ -100,152 +81,26 @@ MCQ_INLINE mcq_real mcq_radical_inverse(mcq_ulong i, uint base)
     return mcq_clamp_unit(x);
 }
 
-/* Digits that still change a double: base^-k > 2^-54 (scipy's count). */
-inline uint mcq_halton_digit_count(uint base)
-{
-    uint count = 0;
-    double b2r = 1.0;
-    while (b2r > 0x1p-54) { b2r /= (double)base; ++count; }
-    return count - 1;
-}
+#endif
 
-inline ulong mcq_halton_perm_seed(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 3u); }
-inline double mcq_halton_shift(const mcq_ctx *ctx, uint j) { return (double)(mcq_hash4(ctx->seed, ctx->trial, j, 5u) >> 11) * 0x1p-53; }
-inline ulong mcq_halton_owen_seed(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 6u); }
-
-/* The permutation of digit position k. */
-inline uint mcq_halton_digit_perm(ulong perm_seed, uint k) { return (uint)mcq_mix64(perm_seed + k); }
-
-/* permute_digits: t_k = perm_k(d_k) b^-(k+1) over all mcq_halton_digit_count(b) digits
- * (zero digits of i too: they permute to nonzero digits), summed from the smallest term
- * up, x = t_0 + (t_1 + (... + t_{c-1})): then the digits above an index's own are a
- * constant inner sum, which the stream computes once. */
-MCQ_INLINE mcq_real mcq_scrambled_radical_inverse(mcq_ulong i, uint base, ulong perm_seed)
-{
-    const uint count = mcq_halton_digit_count(base);
-    mcq_real t[MCQ_HALTON_MAX_DIGITS];
-    double b2r = 1.0 / (double)base;
-    mcq_ulong q = i;
-    for (uint k = 0; k < count; ++k) {
-        const mcq_uint r = mcq_convert_uint(q % (ulong)base);
-        t[k] = mcq_convert_real_uint(mcq_permute(r, base, mcq_halton_digit_perm(perm_seed, k))) * b2r;
-        b2r /= (double)base;
-        q /= (ulong)base;
-    }
-    mcq_real x = (mcq_real)0.0;
-    for (uint k = count; k-- > 0;) x = t[k] + x;
-    return mcq_clamp_unit(x);
-}
-
-/* Digits of base b that owen scrambles by nested permutations: the fewest K with
- * b^K >= 2^32 (an integer loop, which folds to a constant for a constant base). */
-inline uint mcq_owen_digit_count(uint base)
-{
-    uint k = 0;
-    for (ulong p = 1; p < (1UL << 32); p *= base) ++k;
-    return k;
-}
-
-/* One nested-scrambled digit: r -> (a r + c) mod b, a random affine permutation of Z_b
- * (b prime: a in 1..b-1, c in 0..b-1) drawn from the prefix hash h: c = h mod b,
- * a = 1 + (h / b) mod (b - 1). pi(r) is uniform for every r (c is), and for r != r' the
- * pair (pi(r), pi(r')) is uniform over distinct pairs (the affine group is sharply
- * 2-transitive): the properties Owen's mean and variance of nested uniform scrambling
- * rest on, at a few integer operations per digit and no cycle walking. */
-#define MCQ_OWEN_DIGIT_AFFINE(T, h, b)                                          \
-    const T hq = h / b;                                                         \
-    const T c = h - hq * b;                                                     \
-    const T a = (T)1u + hq % (b - 1u);
-
-MCQ_INLINE mcq_uint mcq_owen_digit(mcq_uint r, mcq_uint h, uint b)
-{
-    MCQ_OWEN_DIGIT_AFFINE(mcq_uint, h, b)
-    if (b < 65536u) return (a * r + c) % b;
-    return mcq_convert_uint((mcq_convert_ulong(a) * mcq_convert_ulong(r) + mcq_convert_ulong(c)) % (ulong)b);
-}
-
-/* owen (see the header comment). The permutation of digit k is drawn from h_k: h_0 from
- * the dimension's seed and h_{k+1} = hash(h_k, d_k), a hash of the prefix d_0 .. d_k-1.
- * The digits come from the 32-bit quotient loop while every lane's index is below 2^32,
- * else from 64-bit arithmetic (the same digits). */
-MCQ_INLINE mcq_real mcq_owen_radical_inverse(mcq_ulong i, uint base, ulong seed)
-{
-    if (base == 2) {
-        /* The digits of the van der Corput value are the index's bits reversed: the top
-         * 32 of them are i's low word reversed (so their reversal is the low word). */
-        const mcq_uint lo = mcq_convert_uint(i), hi = mcq_convert_uint(i >> 32);
-        return mcq_owen_scramble_unit(mcq_reverse_bits32(lo), lo, hi, seed);
-    }
-    const uint count = mcq_owen_digit_count(base);
-    mcq_uint h = (mcq_uint)(uint)seed;
-    mcq_real x = (mcq_real)0.0;
-    double b2r = 1.0 / (double)base;
-    mcq_uint high_lo, high_hi;   /* i / b^count, the digits left over */
-    if (!mcq_any_mask((i >> 32) != (mcq_ulong)0)) {
-        mcq_uint q = mcq_convert_uint(i);
-        uint k = 0;
-        for (; k < count && mcq_any_uint_mask(q != (mcq_uint)0); ++k) {
-            const mcq_uint r = q % base;
-            q /= base;
-            x += mcq_convert_real_uint(mcq_owen_digit(r, h, base)) * b2r;
-            b2r /= (double)base;
-            h = mcq_hash32(h ^ (r * (mcq_uint)0x9e3779b9u + (mcq_uint)0x632be5abu));
-        }
-        /* The zero digits above every lane's index, the same numbers more cheaply:
-         * pi(0) = c = h mod b. */
-        for (; k < count; ++k) {
-            x += mcq_convert_real_uint(h % base) * b2r;
-            b2r /= (double)base;
-            h = mcq_hash32(h ^ (mcq_uint)0x632be5abu);
-        }
-        high_lo = q;
-        high_hi = (mcq_uint)0;
-    } else {
-        mcq_ulong q = i;
-        for (uint k = 0; k < count; ++k) {
-            const mcq_uint r = mcq_convert_uint(q % (ulong)base);
-            q /= (ulong)base;
-            x += mcq_convert_real_uint(mcq_owen_digit(r, h, base)) * b2r;
-            b2r /= (double)base;
-            h = mcq_hash32(h ^ (r * (mcq_uint)0x9e3779b9u + (mcq_uint)0x632be5abu));
-        }
-        high_lo = mcq_convert_uint(q);
-        high_hi = mcq_convert_uint(q >> 32);
-    }
-    /* The tail: a uniform in [0, b^-count) from the prefix hash and the higher digits. */
-    const mcq_uint t_hi = mcq_hash32(h ^ mcq_hash32(high_lo ^ (mcq_uint)(uint)(seed >> 32)) ^
-                                     mcq_hash32(high_hi + (mcq_uint)0x85ebca6bu));
-    const mcq_uint t_lo = mcq_hash32(t_hi ^ (mcq_uint)0x27d4eb2fu);
-    x += mcq_u32x2_to_unit(t_hi, t_lo) * (b2r * (double)base);
-    return mcq_clamp_unit(x);
-}
+/* The rotation of dimension j (the unit hook's parameter, tag 5). */
+inline double mcq_halton_shift(const mcq_ctx *ctx, uint j) { return mcq_rand_unit_key(ctx, j, 5u); }
 
 /* Halton dimension j before a shift: the build's digit randomization. */
 MCQ_INLINE mcq_real mcq_halton_digits_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
-    const uint base = MCQ_HALTON_BASE(j, ctx);
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    return mcq_scrambled_radical_inverse(i, base, mcq_halton_perm_seed(ctx, j));
-#elif defined(MCQ_RANDOMIZE_OWEN)
-    return mcq_owen_radical_inverse(i, base, mcq_halton_owen_seed(ctx, j));
-#else
-    return mcq_radical_inverse(i, base);
-#endif
+    return mcq_rand_radical_inverse(i, MCQ_HALTON_BASE(j, ctx), mcq_rand_digits_seed(ctx, j));
 }
 
 /* Halton dimension j, randomized. */
 MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
-    const mcq_real x = mcq_halton_digits_coord(i, j, ctx);
-#if defined(MCQ_RANDOMIZE_SHIFT)
-    return mcq_cp_shift(x, mcq_halton_shift(ctx, j));
-#else
-    return x;
-#endif
+    return mcq_rand_unit(mcq_halton_digits_coord(i, j, ctx), mcq_halton_shift(ctx, j));
 }
 
-#if defined(MCQ_HALTON_D) && defined(MCQ_HALTON_BASES) && !defined(MCQ_RANDOMIZE_OWEN) && \
-    MCQ_HALTON_D >= 1 && MCQ_HALTON_D <= 64
+#if defined(MCQ_HALTON_D) && defined(MCQ_HALTON_BASES) && MCQ_HALTON_D >= 1 && MCQ_HALTON_D <= 64
+#define MCQ_HALTON_STREAM 1
+#if MCQ_RAND_DIGITS != MCQ_DIGITS_NESTED
 /* ---- the estimator's stream ---------------------------------------------------------
  * Lane l walks i = i0_l + k. Split i's base-b digits into the low L (i mod b^L) and the
  * high ones. The low part of lane l at step k is (c_l + k) mod b^L with c_l = i0_l mod
@@ -266,7 +121,7 @@ MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
  * every digit of i below them.
  * A base whose smallest table does not fit (b > MCQ_HALTON_TAB) uses the direct formula.
  * Every number is the direct formula's: the same products, added in the same order. */
-#define MCQ_HALTON_STREAM 1
+#define MCQ_HALTON_PERMUTED (MCQ_RAND_DIGITS == MCQ_DIGITS_PERMUTED)
 
 /* Table entries per dimension: at most 512 vectors, MCQ_HALTON_TAB_BYTES per work-item
  * in all. */
@@ -282,15 +137,9 @@ MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
  * bound, so that the direct formula is compiled only into the dimensions that may need it
  * (base 2 unscrambled beyond 2^53; a permuted base whose high terms may not fit, with at
  * most 53 digits). */
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-#define MCQ_HALTON_MAY_BE_DIRECT(b) \
-    ((b) > MCQ_HALTON_TAB || 53u * (b) > (MCQ_HALTON_TAB - (b)) * MCQ_W)
-#else
-#define MCQ_HALTON_MAY_BE_DIRECT(b) ((b) == 2 || (b) > MCQ_HALTON_TAB)
-#endif
-
-typedef union { mcq_real v; double s[MCQ_W]; } mcq_real_lanes;
-typedef union { mcq_ulong v; ulong s[MCQ_W]; } mcq_ulong_lanes;
+#define MCQ_HALTON_MAY_BE_DIRECT(b)                                                      \
+    (MCQ_HALTON_PERMUTED ? ((b) > MCQ_HALTON_TAB || 53u * (b) > (MCQ_HALTON_TAB - (b)) * MCQ_W) \
+                         : ((b) == 2 || (b) > MCQ_HALTON_TAB))
 
 typedef struct {
     uint L[MCQ_HALTON_D];          /* low digits tabulated; 0: base 2's or the direct formula */
@@ -302,7 +151,7 @@ typedef struct {
     mcq_real_lanes hi_t[MCQ_HALTON_D][MCQ_HALTON_HI];  /* term of high digit L + m */
     ushort hd[MCQ_HALTON_D][MCQ_W][MCQ_HALTON_HI];     /* high digit L + m of each lane */
     double f[MCQ_HALTON_D][MCQ_HALTON_HI];             /* b^-(L + m + 1) */
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
+    /* permuted digits */
     uint pv[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* phase k mod b^(m+1) of low digit m's table */
     uint pn[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* b^(m+1) */
     uint po[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* where that table starts in tab */
@@ -311,44 +160,33 @@ typedef struct {
     double tail[MCQ_HALTON_D];                    /* its digits above every index: zeros, permuted */
     ulong perm_seed[MCQ_HALTON_D];
     mcq_ulong flip2;                       /* base 2: the permuted zero digits, as bits */
-#endif
-#if defined(MCQ_RANDOMIZE_SHIFT)
-    double shift[MCQ_HALTON_D];   /* the Cranley-Patterson rotation, after the digits */
-#endif
-#if defined(MCQ_RANDOMIZE_FAURE)
-    ushort sigma[MCQ_HALTON_D][MCQ_HALTON_TAB];   /* Faure's permutation of the base */
-#endif
+    /* mapped digits */
+    double shift[MCQ_HALTON_D];   /* the unit hook's parameter, after the digits */
+    ushort sigma[MCQ_HALTON_D][MCQ_HALTON_TAB];   /* the map of the base (not the identity) */
     bool exact2;            /* unscrambled base 2 by bit reversal: every index < 2^53 */
 } mcq_halton_stream;
 
-/* The digit map of none / shift / faure, tabulated for the stream (b <= MCQ_HALTON_TAB
- * wherever L >= 1). */
-#if defined(MCQ_RANDOMIZE_FAURE)
-#define MCQ_HALTON_STREAM_DIGIT(s, j, d) ((s)->sigma[j][d])
-#else
-#define MCQ_HALTON_STREAM_DIGIT(s, j, d) (d)
-#endif
+/* The map of mapped digits, tabulated for the stream (b <= MCQ_HALTON_TAB wherever
+ * L >= 1). */
+#define MCQ_HALTON_STREAM_DIGIT(s, j, d) (MCQ_RAND_DIGIT_IDENTITY ? (d) : (uint)(s)->sigma[j][d])
 
 /* The term of high digit L + m of dimension j with value d. */
 inline double mcq_halton_hi_term(const mcq_halton_stream *s, uint j, uint m, uint d, uint b)
 {
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    /* Tabulated behind the phase tables: a carry must not hash. */
-    return ((const double *)s->tab[j])[s->hoff[j] + m * b + d];
-#else
+    if (MCQ_HALTON_PERMUTED) {
+        /* Tabulated behind the phase tables: a carry must not hash. */
+        return ((const double *)s->tab[j])[s->hoff[j] + m * b + d];
+    }
     const double t = (double)MCQ_HALTON_STREAM_DIGIT(s, j, d) * s->f[j][m];
     return t;
-#endif
 }
 
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
 inline void mcq_halton_inner_sum(mcq_halton_stream *s, uint j, uint l)
 {
     double x = s->tail[j];
     for (uint m = s->nhi[j]; m-- > 0;) x = s->hi_t[j][m].s[l] + x;
     s->s_hi[j].s[l] = x;
 }
-#endif
 
 /* Table of n vectors from a table q of one period: lane l reads q from offset c[l] on. */
 inline void mcq_halton_rotate(mcq_real_lanes *tab, const double *q, uint n, const uint *c)
@@ -365,65 +203,60 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
 {
     const uint b = MCQ_HALTON_BASE(j, ctx);
     s->L[j] = 0;
-#if defined(MCQ_RANDOMIZE_SHIFT)
     s->shift[j] = mcq_halton_shift(ctx, j);
-#endif
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    const ulong perm_seed = mcq_halton_perm_seed(ctx, j);
+    const ulong perm_seed = mcq_rand_digits_seed(ctx, j);
     s->perm_seed[j] = perm_seed;
     if (b == 2) {
-        /* A permutation of {0, 1} flips or keeps a digit: perm_k(d) = d ^ perm_k(0). */
-        ulong flip = 0;
-        for (uint k = 0; k < mcq_halton_digit_count(2); ++k)
-            flip |= (ulong)mcq_permute_scalar(0, 2, mcq_halton_digit_perm(perm_seed, k)) << (63 - k);
-        s->flip2 = (mcq_ulong)flip;
-        return;
+        if (MCQ_HALTON_PERMUTED) {
+            /* A permutation of {0, 1} flips or keeps a digit: perm_k(d) = d ^ perm_k(0). */
+            ulong flip = 0;
+            for (uint k = 0; k < mcq_halton_digit_count(2); ++k)
+                flip |= (ulong)mcq_rand_digit_scalar(0u, 2u, perm_seed, k) << (63 - k);
+            s->flip2 = (mcq_ulong)flip;
+        }
+        return;   /* mapped: bit reversal, or the direct formula beyond 2^53 */
     }
-#else
-    if (b == 2) return;   /* bit reversal, or the direct formula beyond 2^53 */
-#endif
-    /* The low digits: the largest table that fits. */
+    /* The low digits: the largest table that fits (permuted: all L tables together). */
     uint L = 0, bl = 1, used = 0;
     while (L < MCQ_HALTON_LOW_MAX) {
         const uint next = bl * b;
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-        if (used + next > MCQ_HALTON_TAB) break;
-        s->po[j][L] = used;
-        s->pn[j][L] = next;
-        s->pv[j][L] = 0;
-        used += next;
-#else
-        if (next > MCQ_HALTON_TAB) break;
-#endif
+        if (MCQ_HALTON_PERMUTED) {
+            if (used + next > MCQ_HALTON_TAB) break;
+            s->po[j][L] = used;
+            s->pn[j][L] = next;
+            s->pv[j][L] = 0;
+            used += next;
+        } else if (next > MCQ_HALTON_TAB) {
+            break;
+        }
         bl = next;
         ++L;
     }
     uint digits = 0;                       /* of the largest index of the work-item */
     for (ulong q = last; q != 0; q /= b) ++digits;
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    /* The permuted terms of the high digits, b per digit, go behind the phase tables:
-     * drop low digits until they fit. */
     const uint count = mcq_halton_digit_count(b);
-    uint top;
-    for (;; --L) {
-        top = digits > L ? digits : L;
-        if (top > count) top = count;
-        if (L == 0 || (top - L) * b <= (MCQ_HALTON_TAB - s->po[j][L - 1] - s->pn[j][L - 1]) * MCQ_W)
-            break;
-        bl /= b;
+    uint top, nf;                          /* digits summed per lane; b^-k computed */
+    if (MCQ_HALTON_PERMUTED) {
+        /* The permuted terms of the high digits, b per digit, go behind the phase tables:
+         * drop low digits until they fit. */
+        for (;; --L) {
+            top = digits > L ? digits : L;
+            if (top > count) top = count;
+            if (L == 0 || (top - L) * b <= (MCQ_HALTON_TAB - s->po[j][L - 1] - s->pn[j][L - 1]) * MCQ_W)
+                break;
+            bl /= b;
+        }
+        if (L == 0) return;
+        s->hoff[j] = (s->po[j][L - 1] + s->pn[j][L - 1]) * MCQ_W;
+        nf = count;
+    } else {
+        if (L == 0) return;
+        top = digits > L ? digits : L;     /* digits summed: those of any index here */
+        nf = top;
     }
-    if (L == 0) return;
-    s->hoff[j] = (s->po[j][L - 1] + s->pn[j][L - 1]) * MCQ_W;
-    const uint nf = count;
-#else
-    if (L == 0) return;
-    const uint top = digits > L ? digits : L;  /* digits summed: those of any index here */
-    const uint nf = top;
-#endif
     s->L[j] = L;
-#if defined(MCQ_RANDOMIZE_FAURE)
-    for (uint d = 0; d < b; ++d) s->sigma[j][d] = (ushort)mcq_faure_perm_scalar(d, b);
-#endif
+    if (!MCQ_HALTON_PERMUTED && !MCQ_RAND_DIGIT_IDENTITY)
+        for (uint d = 0; d < b; ++d) s->sigma[j][d] = (ushort)mcq_rand_digit_scalar(d, b, 0UL, 0u);
     s->bl[j] = bl;
     s->v[j] = 0;
     s->nhi[j] = top - L;
@@ -431,23 +264,20 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
     double b2r = 1.0 / (double)b;
     for (uint k = 0; k < nf; ++k) { f[k] = b2r; b2r /= (double)b; }
     for (uint m = 0; m < top - L; ++m) s->f[j][m] = f[L + m];
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    double tail = 0.0;
-    for (uint k = count; k-- > top;) {
-        const double t = (double)mcq_permute_scalar(0, b, mcq_halton_digit_perm(perm_seed, k)) * f[k];
-        tail = t + tail;
-    }
-    s->tail[j] = tail;
-#endif
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    for (uint m = 0; m < top - L; ++m) {
-        const uint perm = mcq_halton_digit_perm(perm_seed, L + m);
-        for (uint d = 0; d < b; ++d) {
-            const double t = (double)mcq_permute_scalar(d, b, perm) * f[L + m];
-            ((double *)s->tab[j])[s->hoff[j] + m * b + d] = t;
+    if (MCQ_HALTON_PERMUTED) {
+        double tail = 0.0;
+        for (uint k = count; k-- > top;) {
+            const double t = (double)mcq_rand_digit_scalar(0u, b, perm_seed, k) * f[k];
+            tail = t + tail;
+        }
+        s->tail[j] = tail;
+        for (uint m = 0; m < top - L; ++m) {
+            for (uint d = 0; d < b; ++d) {
+                const double t = (double)mcq_rand_digit_scalar(d, b, perm_seed, L + m) * f[L + m];
+                ((double *)s->tab[j])[s->hoff[j] + m * b + d] = t;
+            }
         }
     }
-#endif
     uint c[MCQ_W];
     for (uint u = 0; u < bl; ++u) s->ev[j][u] = 0;
     for (uint l = 0; l < MCQ_W; ++l) {
@@ -461,26 +291,24 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
             s->hd[j][l][m] = (ushort)d;
             s->hi_t[j][m].s[l] = mcq_halton_hi_term(s, j, m, d, b);
         }
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-        mcq_halton_inner_sum(s, j, l);
-#endif
+        if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l);
     }
     /* One period of the tabulated terms, by an odometer over the low digits. */
     double q[MCQ_HALTON_TAB];
     uint dg[MCQ_HALTON_LOW_MAX];
     mcq_real_lanes *tab = (mcq_real_lanes *)s->tab[j];
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    for (uint m = 0; m < L; ++m) {
-        /* T_m over its period b^(m+1): digit m of the phase, permuted. */
-        const uint pn = s->pn[j][m], run = pn / b;
-        const uint perm = mcq_halton_digit_perm(perm_seed, m);
-        for (uint d = 0; d < b; ++d) {
-            const double t = (double)mcq_permute_scalar(d, b, perm) * f[m];
-            for (uint r = 0; r < run; ++r) q[d * run + r] = t;
+    if (MCQ_HALTON_PERMUTED) {
+        for (uint m = 0; m < L; ++m) {
+            /* T_m over its period b^(m+1): digit m of the phase, permuted. */
+            const uint pn = s->pn[j][m], run = pn / b;
+            for (uint d = 0; d < b; ++d) {
+                const double t = (double)mcq_rand_digit_scalar(d, b, perm_seed, m) * f[m];
+                for (uint r = 0; r < run; ++r) q[d * run + r] = t;
+            }
+            mcq_halton_rotate(tab + s->po[j][m], q, pn, c);
         }
-        mcq_halton_rotate(tab + s->po[j][m], q, pn, c);
+        return;
     }
-#else
     for (uint m = 0; m < L; ++m) dg[m] = 0;
     for (uint r = 0; r < bl; ++r) {
         double x = 0.0;
@@ -492,7 +320,6 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
         for (uint m = 0; m < L && ++dg[m] == b; ++m) dg[m] = 0;
     }
     mcq_halton_rotate(tab, q, bl, c);
-#endif
 }
 
 MCQ_INLINE void mcq_halton_stream_begin(mcq_halton_stream *s, mcq_ulong i0, const mcq_ctx *ctx)
@@ -516,9 +343,7 @@ inline void mcq_halton_carry(mcq_halton_stream *s, uint j, uint l, uint b)
         s->hi_t[j][m].s[l] = mcq_halton_hi_term(s, j, m, d, b);
         if (!wrap) break;
     }
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-    mcq_halton_inner_sum(s, j, l);
-#endif
+    if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l);
 }
 
 /* Move from local offset k_next - 1 to k_next. */
@@ -530,13 +355,13 @@ MCQ_INLINE void mcq_halton_stream_next(mcq_halton_stream *s, uint k_next, const 
         uint v = s->v[j] + 1;
         if (v == s->bl[j]) v = 0;
         s->v[j] = v;
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-        for (uint m = 0; m < s->L[j]; ++m) {
-            uint p = s->pv[j][m] + 1;
-            if (p == s->pn[j][m]) p = 0;
-            s->pv[j][m] = p;
+        if (MCQ_HALTON_PERMUTED) {
+            for (uint m = 0; m < s->L[j]; ++m) {
+                uint p = s->pv[j][m] + 1;
+                if (p == s->pn[j][m]) p = 0;
+                s->pv[j][m] = p;
+            }
         }
-#endif
         uint e = s->ev[j][v];
         while (e != 0) {
             const uint l = (uint)__builtin_ctz(e);
@@ -552,37 +377,26 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
     for (uint j = 0; j < MCQ_HALTON_D; ++j) {
         const uint b = MCQ_HALTON_BASE(j, ctx);
         mcq_real y;
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
-        if (b == 2) {
+        if (MCQ_HALTON_PERMUTED && b == 2) {
             y = mcq_u64_to_unit(mcq_reverse_bits64(i) ^ s->flip2);
-        } else
-#else
-        if (b == 2 && s->exact2) {
+        } else if (!MCQ_HALTON_PERMUTED && b == 2 && s->exact2) {
             y = mcq_u64_to_unit(mcq_reverse_bits64(i));
-        } else
-#endif
-        if (MCQ_HALTON_MAY_BE_DIRECT(b) && s->L[j] == 0) {
+        } else if (MCQ_HALTON_MAY_BE_DIRECT(b) && s->L[j] == 0) {
             y = mcq_halton_digits_coord(i, j, ctx);
-        } else {
-#if defined(MCQ_RANDOMIZE_PERMUTE_DIGITS)
+        } else if (MCQ_HALTON_PERMUTED) {
             y = s->s_hi[j].v;
             for (uint m = s->L[j]; m-- > 0;) y = s->tab[j][s->po[j][m] + s->pv[j][m]] + y;
-#else
+            y = mcq_clamp_unit(y);
+        } else {
             y = s->tab[j][s->v[j]];
             for (uint m = 0; m < s->nhi[j]; ++m) y += s->hi_t[j][m].v;
-#endif
             y = mcq_clamp_unit(y);
         }
-#if defined(MCQ_RANDOMIZE_SHIFT)
-        y = mcq_cp_shift(y, s->shift[j]);
-#endif
+        y = mcq_rand_unit(y, s->shift[j]);
         x[MCQ_HALTON_X0 + j] = y;
     }
 }
-#endif /* the stream */
-
-#if defined(MCQ_HALTON_D) && defined(MCQ_HALTON_BASES) && defined(MCQ_RANDOMIZE_OWEN) && \
-    MCQ_HALTON_D >= 1 && MCQ_HALTON_D <= 64
+#else /* MCQ_DIGITS_NESTED */
 /* ---- the estimator's stream for owen ---------------------------------------------------
  * mcq_owen_radical_inverse's prefix hash runs from the lowest digit of i up, h_{k+1} =
  * hash(h_k, r_k): the permutation of every digit depends on all the digits below it, so
@@ -602,7 +416,6 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
  * that fit an equal share, then what is left goes to the smallest bases, a digit at a time
  * (a digit of base b costs b - 1 times the table's size and saves one step per point).
  * Base 2, and a base whose smallest table exceeds the share, take the direct formula. */
-#define MCQ_HALTON_STREAM 1
 
 #ifndef MCQ_OWEN_TAB_BYTES
 #define MCQ_OWEN_TAB_BYTES 524288
@@ -613,12 +426,6 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
 #define MCQ_OWEN_ENTRIES (MCQ_OWEN_TAB_BYTES / (MCQ_W * 12))   /* a double and a uint per lane */
 #define MCQ_OWEN_SHARE (MCQ_OWEN_ENTRIES / MCQ_HALTON_D)
 #define MCQ_OWEN_DIGITS 21                   /* K_b <= K_3 = 21 */
-#define MCQ_OWEN_HASH_MUL 0x9e3779b9u
-#define MCQ_OWEN_HASH_ADD 0x632be5abu
-
-typedef union { mcq_real v; double s[MCQ_W]; } mcq_real_lanes;
-typedef union { mcq_uint v; uint s[MCQ_W]; } mcq_uint_lanes;
-typedef union { mcq_ulong v; ulong s[MCQ_W]; } mcq_ulong_lanes;
 
 /* The most low digits with b^L <= t (integer loops, folded for constants). */
 inline uint mcq_owen_digits_within(uint b, uint t)
@@ -632,13 +439,6 @@ inline uint mcq_owen_digits_within(uint b, uint t)
 inline uint mcq_owen_low_min(uint b)
 {
     return b == 2 ? 0 : mcq_owen_digits_within(b, MCQ_OWEN_SHARE < MCQ_OWEN_TAB_MAX ? MCQ_OWEN_SHARE : MCQ_OWEN_TAB_MAX);
-}
-
-/* mcq_owen_digit for one value (the same body; b < 65536). */
-inline uint mcq_owen_digit_scalar(uint r, uint h, uint b)
-{
-    MCQ_OWEN_DIGIT_AFFINE(uint, h, b)
-    return (a * r + c) % b;
 }
 
 typedef struct {
@@ -704,7 +504,7 @@ inline void mcq_owen_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_lan
                                    ulong last, const mcq_ctx *ctx)
 {
     const uint b = MCQ_HALTON_BASE(j, ctx);
-    const ulong seed = mcq_halton_owen_seed(ctx, j);
+    const ulong seed = mcq_rand_digits_seed(ctx, j);
     s->seed[j] = seed;
     if (mcq_owen_low_min(b) == 0) return;
     const uint K = mcq_owen_digit_count(b), L = s->L[j], T = s->T[j], off = s->off[j];
@@ -820,26 +620,6 @@ MCQ_INLINE void mcq_halton_stream_next(mcq_halton_stream *s, uint k_next, const 
     }
 }
 
-/* mcq_owen_digit, the same value; for b <= 32 the last reduction without a division:
- * a r + c <= b (b - 1) < b 2^(s+1), 2^s <= b - 1 < 2^(s+1), so subtracting b 2^s, ..., b 2
- * and b where they fit leaves it below b (x - y wraps to a larger number where it does
- * not fit, and the minimum keeps x). */
-MCQ_INLINE mcq_uint mcq_owen_stream_digit(mcq_uint r, mcq_uint h, uint b)
-{
-    const mcq_uint hq = h / b;
-    const mcq_uint c = h - hq * b;
-    const mcq_uint a = (mcq_uint)1u + hq % (b - 1u);
-    mcq_uint x = a * r + c;
-    if (b > 32u) return x % b;
-#pragma unroll
-    for (int sh = 4; sh >= 0; --sh) {
-        if (((b - 1u) >> sh) == 0u) continue;
-        const mcq_uint y = x - (mcq_uint)(b << sh);
-        x = y < x ? y : x;
-    }
-    return x;
-}
-
 /* Step n of MCQ_OWEN_DIGITS takes digit K_b - MCQ_OWEN_DIGITS + n of every dimension (the
  * chains end together), from the table's digits L on; each dimension's terms are added in
  * the direct formula's order. */
@@ -866,7 +646,7 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
             if (k < s->L[j]) continue;
             const mcq_uint h = hs[j];
             if (k < s->nd[j]) {
-                xs[j] += mcq_convert_real_uint(mcq_owen_stream_digit(s->r[j][k].v, h, b)) * s->f[j][k];
+                xs[j] += mcq_convert_real_uint(mcq_owen_digit(s->r[j][k].v, h, b)) * s->f[j][k];
                 hs[j] = mcq_hash32(h ^ s->rg[j][k].v);
             } else {
                 xs[j] += mcq_convert_real_uint(h % b) * s->f[j][k];
@@ -888,7 +668,8 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
         x[MCQ_HALTON_X0 + j] = y;
     }
 }
-#endif /* the owen stream */
+#endif /* MCQ_RAND_DIGITS */
+#endif /* the streams */
 
 #pragma OPENCL FP_CONTRACT ON
 #endif

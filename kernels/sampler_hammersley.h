@@ -2,8 +2,8 @@
  * (i / N, phi_2(i), phi_3(i), ..., phi_{p_{d-1}}(i)), the radical inverses in the first
  * d - 1 primes (radical_inverse.h: dimension j >= 1 is Halton dimension j - 1, with its
  * randomization and stream). i / N is one correctly rounded division, so points equal
- * the formula bit for bit. randomize: none and faure leave i / N as it is; shift,
- * permute_digits and owen rotate it, frac(i / N + U_0) with U_0 per trial (a random
+ * the formula bit for bit. randomize: a deterministic one (none, faure; MCQ_RAND_RANDOM
+ * 0) leaves i / N as it is; a random one (shift, permute_digits, owen) rotates it, frac(i / N + U_0) with U_0 per trial (a random
  * coordinate 0 keeps every point uniform, hence the estimate unbiased), and randomize
  * the radical inverses as Halton's. */
 #ifndef MCQ_SAMPLER_HAMMERSLEY_H
@@ -19,11 +19,7 @@ inline double mcq_hammersley_shift(const mcq_ctx *ctx) { return (double)(mcq_has
 MCQ_INLINE mcq_real mcq_hammersley_first(mcq_ulong i, const mcq_ctx *ctx)
 {
     const mcq_real x = mcq_clamp_unit(mcq_convert_real_ulong(i) / (double)ctx->n);
-#if defined(MCQ_RANDOMIZE_NONE) || defined(MCQ_RANDOMIZE_FAURE)
-    return x;
-#else
-    return mcq_cp_shift(x, mcq_hammersley_shift(ctx));
-#endif
+    return MCQ_RAND_RANDOM ? mcq_cp_shift(x, mcq_hammersley_shift(ctx)) : x;
 }
 
 MCQ_INLINE mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)

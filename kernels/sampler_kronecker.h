@@ -7,29 +7,28 @@
  * Arithmetic is exact in 64-bit fixed point: ctx->table[j] = floor(alpha_j 2^64)
  * (tables.kronecker_alphas, from an integer square root), and frac(i alpha_j) is the
  * product i table[j] modulo 2^64, rounded down to 53 bits at the end.
- * randomize (one -D): MCQ_RANDOMIZE_NONE; MCQ_RANDOMIZE_SHIFT, the Cranley-Patterson
+ * randomize: the torus hooks (randomize.h, tag 16): none; shift, the Cranley-Patterson
  * rotation frac(x + Delta_j), Delta_j a random 64-bit fraction per trial and dimension,
  * added modulo 2^64 (exact). The stream adds alpha_j per index.
  */
 #ifndef MCQ_SAMPLER_KRONECKER_H
 #define MCQ_SAMPLER_KRONECKER_H
 #include "mcq_common.h"
+#ifndef MCQ_RAND_RANDOM
+#error "sampler_kronecker.h: include the variant's randomize_<name>.h first (mcqcl.codegen does)"
+#endif
 
-inline ulong mcq_kronecker_shift(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 16u); }
+inline ulong mcq_kronecker_shift(const mcq_ctx *ctx, uint j) { return mcq_rand_torus_key(ctx, j, 16u); }
 
 /* frac(i alpha_j + Delta_j) as a 64-bit fraction. */
 MCQ_INLINE mcq_ulong mcq_kronecker_fixed(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
-    mcq_ulong x = i * (mcq_ulong)ctx->table[j];
-#ifdef MCQ_RANDOMIZE_SHIFT
-    x += (mcq_ulong)mcq_kronecker_shift(ctx, j);
-#endif
-    return x;
+    return i * (mcq_ulong)ctx->table[j] + (mcq_ulong)mcq_kronecker_shift(ctx, j);
 }
 
 MCQ_INLINE mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
-    return mcq_u64_to_unit(mcq_kronecker_fixed(i, j, ctx));
+    return mcq_rand_torus_unit(mcq_kronecker_fixed(i, j, ctx));
 }
 
 #ifdef MCQ_D
@@ -55,7 +54,7 @@ MCQ_INLINE void mcq_stream_point(mcq_stream *s, mcq_ulong i, mcq_real *x, const 
 {
     MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_D; ++j)
-        x[j] = mcq_u64_to_unit(s->x[j]);
+        x[j] = mcq_rand_torus_unit(s->x[j]);
 }
 #endif
 #endif

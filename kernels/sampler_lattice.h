@@ -7,38 +7,28 @@
  * for every 2^m in its range. Arithmetic is exact in 64-bit fixed point: phi_2(i) is
  * reverse_bits64(i) / 2^64, and frac(phi_2(i) z_j) is the product reverse_bits64(i) z_j
  * modulo 2^64 (no float product), rounded down to 53 bits at the end.
- * randomize (one -D): MCQ_RANDOMIZE_NONE; MCQ_RANDOMIZE_SHIFT, the Cranley-Patterson
+ * randomize: the torus hooks (randomize.h, tag 14): none; shift, the Cranley-Patterson
  * rotation frac(x + Delta_j) with Delta_j a random 64-bit fraction per trial and
- * dimension, added modulo 2^64 (exact); MCQ_RANDOMIZE_SHIFT_BAKER, that and then the
- * baker's (tent) transform 1 - |2x - 1| = 2 min(x, 1 - x), exact on the 53-bit value.
+ * dimension, added modulo 2^64 (exact); shift_baker, that and then the baker's (tent)
+ * transform 1 - |2x - 1| = 2 min(x, 1 - x), exact on the 53-bit value.
  * The stream adds a tabulated step per dimension per index (see below).
  */
 #ifndef MCQ_SAMPLER_LATTICE_H
 #define MCQ_SAMPLER_LATTICE_H
 #include "mcq_common.h"
+#ifndef MCQ_RAND_RANDOM
+#error "sampler_lattice.h: include the variant's randomize_<name>.h first (mcqcl.codegen does)"
+#endif
 
-inline ulong mcq_lattice_shift(const mcq_ctx *ctx, uint j) { return mcq_hash4(ctx->seed, ctx->trial, j, 14u); }
+inline ulong mcq_lattice_shift(const mcq_ctx *ctx, uint j) { return mcq_rand_torus_key(ctx, j, 14u); }
 
 /* frac(phi_2(i) z_j + Delta_j) as a 64-bit fraction. */
 MCQ_INLINE mcq_ulong mcq_lattice_fixed(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {
-    mcq_ulong x = mcq_reverse_bits64(i) * (mcq_ulong)ctx->table[j];
-#if defined(MCQ_RANDOMIZE_SHIFT) || defined(MCQ_RANDOMIZE_SHIFT_BAKER)
-    x += (mcq_ulong)mcq_lattice_shift(ctx, j);
-#endif
-    return x;
+    return mcq_reverse_bits64(i) * (mcq_ulong)ctx->table[j] + (mcq_ulong)mcq_lattice_shift(ctx, j);
 }
 
-MCQ_INLINE mcq_real mcq_lattice_unit(mcq_ulong x)
-{
-    mcq_real u = mcq_u64_to_unit(x);
-#if defined(MCQ_RANDOMIZE_SHIFT_BAKER)
-    /* 2 min(u, 1 - u): 1 - u is exact for u >= 1/2, doubling is exact; u = 1/2 gives 1,
-     * clamped below one like every coordinate. */
-    u = mcq_clamp_unit(2.0 * mcq_select_real(u, 1.0 - u, (mcq_mask)(u > 0.5)));
-#endif
-    return u;
-}
+MCQ_INLINE mcq_real mcq_lattice_unit(mcq_ulong x) { return mcq_rand_torus_unit(x); }
 
 MCQ_INLINE mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 {

@@ -5,12 +5,16 @@
  * product of the 1-D weights. ctx->table holds the rule as double bits: node[0..k) then
  * k * weight[0..k), so the product of the scaled weights over d dimensions is N * w_i
  * (N = k^d) and the estimator's plain division by N gives sum_i w_i f(x_i).
- * randomize: MCQ_RANDOMIZE_SHIFT adds one uniform shift per trial and dimension modulo
- * one (offered for the midpoint rule, where the shifted grid stays an unbiased design).
+ * randomize: the unit hook (randomize.h, tag 4): shift adds one uniform shift per trial
+ * and dimension modulo one (offered for the midpoint rule, where the shifted grid stays an
+ * unbiased design).
  */
 #ifndef MCQ_SAMPLER_TENSOR_H
 #define MCQ_SAMPLER_TENSOR_H
 #include "mcq_common.h"
+#ifndef MCQ_RAND_RANDOM
+#error "sampler_tensor.h: include the variant's randomize_<name>.h first (mcqcl.codegen does)"
+#endif
 
 #define MCQ_SAMPLER_WEIGHTED 1
 
@@ -31,13 +35,7 @@ inline mcq_real mcq_tensor_lookup(__global const ulong *table, mcq_ulong idx)
 inline mcq_real mcq_tensor_node(mcq_ulong digit, uint j, const mcq_ctx *ctx)
 {
     mcq_real x = mcq_tensor_lookup(ctx->table, digit);
-#if defined(MCQ_RANDOMIZE_SHIFT)
-    const double shift = (double)(mcq_hash4(ctx->seed, ctx->trial, j, 4u) >> 11) * 0x1p-53;
-    x += shift;
-    x -= floor(x);
-    x = mcq_clamp_unit(x);
-#endif
-    return x;
+    return mcq_rand_unit(x, mcq_rand_unit_key(ctx, j, 4u));
 }
 
 inline mcq_real mcq_sampler_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)

@@ -75,18 +75,30 @@ inline mcq_perm mcq_perm_of(uint l, uint p)
     return q;
 }
 
-/* Cycle walking: a hash that lands outside [0, l) hashes again; over lanes, until every
- * lane has landed (a landed lane keeps its value while the others walk on). The input
- * must lie in [0, l): from outside, the walk need not come back. */
-MCQ_INLINE mcq_uint mcq_permute_by(mcq_uint i, const mcq_perm *q)
+/* The last step: (y + p) mod l as y + (p mod l) folded once (see mcq_perm). */
+#define MCQ_PERMUTE_FOLD(T, y, q) ((y) >= (T)((q)->l - (q)->pm) ? (y) - (T)((q)->l - (q)->pm) : (y) + (T)(q)->pm)
+
+/* Cycle walking: a hash that lands outside [0, l) hashes again. The input must lie in
+ * [0, l): from outside, the walk need not come back. One value: */
+MCQ_INLINE uint mcq_permute_by_scalar(uint i, const mcq_perm *q)
 {
     const uint p = q->p, w = q->w, l = q->l;
-    mcq_uint y = i;
-#if MCQ_W == 1
+    uint y = i;
     do {
         MCQ_KENSLER_ROUND(y, p, w)
     } while (y >= l);
+    return MCQ_PERMUTE_FOLD(uint, y, q);
+}
+
+/* Over lanes: until every lane has landed (a landed lane keeps its value while the
+ * others walk on); one lane is the scalar walk. */
+MCQ_INLINE mcq_uint mcq_permute_by(mcq_uint i, const mcq_perm *q)
+{
+#if MCQ_W == 1
+    return mcq_permute_by_scalar(i, q);
 #else
+    const uint p = q->p, w = q->w, l = q->l;
+    mcq_uint y = i;
     mcq_uint result = (mcq_uint)0;
     mcq_uint_mask done = (mcq_uint_mask)0;
     for (;;) {
@@ -96,28 +108,22 @@ MCQ_INLINE mcq_uint mcq_permute_by(mcq_uint i, const mcq_perm *q)
         done |= ok;
         if (mcq_all_uint_mask(done)) break;
     }
-    y = result;
+    return MCQ_PERMUTE_FOLD(mcq_uint, result, q);
 #endif
-    return y >= (mcq_uint)(l - q->pm) ? y - (l - q->pm) : y + q->pm;
 }
 
-/* A random permutation of [0, l) chosen by p (the same in every lane), evaluated at i. */
+/* A random permutation of [0, l) chosen by p (the same in every lane), evaluated at i:
+ * for lanes and for one value. */
 MCQ_INLINE mcq_uint mcq_permute(mcq_uint i, uint l, uint p)
 {
     const mcq_perm q = mcq_perm_of(l, p);
     return mcq_permute_by(i, &q);
 }
 
-/* mcq_permute for one value (the same permutation as the lane version). */
 inline uint mcq_permute_scalar(uint i, uint l, uint p)
 {
-    const uint w = mcq_permute_mask(l);
-    uint y = i;
-    do {
-        MCQ_KENSLER_ROUND(y, p, w)
-    } while (y >= l);
-    const uint pm = p % l;
-    return y >= l - pm ? y - (l - pm) : y + pm;
+    const mcq_perm q = mcq_perm_of(l, p);
+    return mcq_permute_by_scalar(i, &q);
 }
 
 /* ---- Faure's permutations ---------------------------------------------------------

@@ -66,6 +66,13 @@ def kernels_version() -> str:
     return h.hexdigest()[:16]
 
 
+def sampler_text(sampler: str, randomize: str, seen: set[str]) -> str:
+    """mcq_common.h, the randomization's hooks (exactly one ``randomize_<name>.h``) and
+    the sampler header, expanded: the start of every program that draws points."""
+    return "\n".join([expand("mcq_common.h", seen), expand(RANDOMIZATIONS[randomize].header, seen),
+                      expand(SAMPLERS[sampler].header, seen)])
+
+
 @dataclass(frozen=True)
 class Variant:
     kernel: str                      # "estimate", "metropolis" or "points"
@@ -101,8 +108,7 @@ class Variant:
     def source(self) -> str:
         src = self.prelude()
         seen: set[str] = set()
-        src.snippet(expand("mcq_common.h", seen))
-        src.snippet(expand(SAMPLERS[self.sampler].header, seen))
+        src.snippet(sampler_text(self.sampler, self.randomize, seen))
         if self.kernel in KERNEL_FILES:
             header, _, _, code, _ = self.integrand
             if code is not None:

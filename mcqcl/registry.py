@@ -45,6 +45,11 @@ class Randomization:
     random: bool = True
     kind: str = "rqmc"
 
+    @property
+    def header(self) -> str:
+        """Its kernel header: the randomization hooks (kernels/randomize.h) it implements."""
+        return f"randomize_{self.name}.h"
+
 
 RANDOMIZATIONS: Mapping[str, Randomization] = {
     r.name: r

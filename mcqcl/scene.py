@@ -1104,7 +1104,6 @@ RENDER_SAMPLERS = ("random", "sobol", "halton", "lattice")
 def render_source(sampler: str, randomize: str, scene: Scene, strategy: str) -> str:
     """The full program text of the render kernel for a scene (as ``mcqcl source``)."""
     from . import codegen
-    from .registry import SAMPLERS
 
     code, lay = generate(scene, strategy)
     v = codegen.Variant("points", sampler, randomize, lay.dim, 1)
@@ -1112,8 +1111,7 @@ def render_source(sampler: str, randomize: str, scene: Scene, strategy: str) -> 
     for k, val in v.defines().items():
         src.define(k, val)
     seen: set[str] = set()
-    src.snippet(codegen.expand("mcq_common.h", seen))
-    src.snippet(codegen.expand(SAMPLERS[sampler].header, seen))
+    src.snippet(codegen.sampler_text(sampler, randomize, seen))
     src.comment("---- generated: scene ----").snippet(codegen.expand_text(code, seen))
     return src.snippet(codegen.expand("render.cl", seen)).text()
 

@@ -39,6 +39,18 @@ def test_randomization_declares_its_kind(name):
     assert (RANDOMIZATIONS[name].kind == "none") == (not RANDOMIZATIONS[name].random)
 
 
+def test_every_randomization_has_its_hooks_header_and_no_header_is_orphaned():
+    """One kernels/randomize_<name>.h per catalogue entry (codegen includes exactly that
+    one), each implementing randomize.h's contract; no header without an entry."""
+    kdir = ROOT / "kernels"
+    headers = {p.name for p in kdir.glob("randomize_*.h")}
+    assert headers == {r.header for r in RANDOMIZATIONS.values()}
+    for r in RANDOMIZATIONS.values():
+        text = (kdir / r.header).read_text()
+        assert '#include "randomize.h"' in text, r.header
+        assert f"#define MCQ_RAND_RANDOM {int(r.random)}" in text, r.header
+
+
 @pytest.mark.parametrize("name", sorted(INTEGRAND_FAMILIES))
 def test_integrand_family_declares_its_smoothness(name):
     assert INTEGRAND_FAMILIES[name].smoothness in SMOOTHNESS[:3]

@@ -346,7 +346,7 @@ def stream(dev, sampler, randomize, d, lanes, first_block, seed, trial, design=N
     variant = codegen.Variant("estimate", sampler, randomize, d, lanes)
     seen: set = set()
     src = "".join(f"#define {a} {b}\n" for a, b in variant.defines().items())
-    src += codegen.expand("mcq_common.h", seen) + codegen.expand(s.header, seen) + _PROBE
+    src += codegen.sampler_text(sampler, randomize, seen) + _PROBE
     prg = dev.program(("test_conformance_stream", variant, codegen.kernels_version()), src,
                       codegen.BUILD_OPTIONS)
     mf = cl.mem_flags

@@ -97,6 +97,9 @@ def test_every_kernel_file_compiles_alone(dev):
     assert len(files) >= 10
     for path in files:
         src = prelude.get(path.name, "") + f'#include "{path.name}"\n'
+        if not path.name.startswith("randomize"):
+            # a sampler calls the randomization hooks: the program's one randomize_*.h
+            src = '#include "randomize_none.h"\n' + src
         if path.name == "render.cl":
             # the render kernel needs a scene's generated code: the smallest scene
             from mcqcl import scene
