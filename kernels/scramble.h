@@ -76,7 +76,7 @@ inline mcq_perm mcq_perm_of(uint l, uint p)
 }
 
 /* The last step: (y + p) mod l as y + (p mod l) folded once (see mcq_perm). */
-#define MCQ_PERMUTE_FOLD(T, y, q) ((y) >= (T)((q)->l - (q)->pm) ? (y) - (T)((q)->l - (q)->pm) : (y) + (T)(q)->pm)
+#define MCQ_PERMUTE_FOLD(T, y, q) ((y) >= (T)((q)->l - (q)->pm) ? (y) - (T)((q)->l - (q)->pm) : (y) + (T)((q)->pm))
 
 /* Cycle walking: a hash that lands outside [0, l) hashes again. The input must lie in
  * [0, l): from outside, the walk need not come back. One value: */
