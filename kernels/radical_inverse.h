@@ -124,9 +124,13 @@ MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
 #define MCQ_HALTON_PERMUTED (MCQ_RAND_DIGITS == MCQ_DIGITS_PERMUTED)
 
 /* Table entries per dimension: at most 512 vectors, MCQ_HALTON_TAB_BYTES per work-item
- * in all. */
+ * in all. Larger tables mean more low digits L: fewer high terms to add per point (none,
+ * faure, shift) and fewer carries, whose per-lane updates cost ~15 cycles each. Measured
+ * at d = 8 (Genz Gaussian, 16 lanes, CPU time per sample): 128 KiB 5.9 (permute_digits)
+ * and 5.5 (none), 256 KiB 5.3 / 4.9, 512 KiB 4.8 / 4.3, 1 MiB 5.2 / 4.6 ns (the tables
+ * outgrow the cache). */
 #ifndef MCQ_HALTON_TAB_BYTES
-#define MCQ_HALTON_TAB_BYTES 131072
+#define MCQ_HALTON_TAB_BYTES (512 * 1024)
 #endif
 #define MCQ_HALTON_TAB_FIT (MCQ_HALTON_TAB_BYTES / (MCQ_HALTON_D * MCQ_W * 8))
 #define MCQ_HALTON_TAB (MCQ_HALTON_TAB_FIT < 512 ? MCQ_HALTON_TAB_FIT : 512)
@@ -141,6 +145,10 @@ MCQ_INLINE mcq_real mcq_halton_coord(mcq_ulong i, uint j, const mcq_ctx *ctx)
     (MCQ_HALTON_PERMUTED ? ((b) > MCQ_HALTON_TAB || 53u * (b) > (MCQ_HALTON_TAB - (b)) * MCQ_W) \
                          : ((b) == 2 || (b) > MCQ_HALTON_TAB))
 
+/* The permuted digits' phase counters, sixteen to a vector: one step advances them all. */
+#define MCQ_HALTON_PC ((MCQ_HALTON_D * MCQ_HALTON_LOW_MAX + 15) / 16)
+typedef union { uint16 v; uint s[16]; } mcq_halton_counters;
+
 typedef struct {
     uint L[MCQ_HALTON_D];          /* low digits tabulated; 0: base 2's or the direct formula */
     uint nhi[MCQ_HALTON_D];        /* high digits kept per lane */
@@ -152,7 +160,11 @@ typedef struct {
     ushort hd[MCQ_HALTON_D][MCQ_W][MCQ_HALTON_HI];     /* high digit L + m of each lane */
     double f[MCQ_HALTON_D][MCQ_HALTON_HI];             /* b^-(L + m + 1) */
     /* permuted digits */
-    uint pv[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* phase k mod b^(m+1) of low digit m's table */
+    mcq_halton_counters pa[MCQ_HALTON_PC];        /* where low digit m's table is read: */
+    mcq_halton_counters pst[MCQ_HALTON_PC];       /* po + (phase k mod b^(m+1)), all the */
+    mcq_halton_counters pend[MCQ_HALTON_PC];      /* dimensions' in vectors, from pst to pend */
+    uint pc0[MCQ_HALTON_D];                       /* dimension j's first counter */
+    uint npc;                                     /* counters in use */
     uint pn[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* b^(m+1) */
     uint po[MCQ_HALTON_D][MCQ_HALTON_LOW_MAX];    /* where that table starts in tab */
     uint hoff[MCQ_HALTON_D];                      /* tab[j] as doubles: permuted high terms */
@@ -181,10 +193,21 @@ inline double mcq_halton_hi_term(const mcq_halton_stream *s, uint j, uint m, uin
     return t;
 }
 
-inline void mcq_halton_inner_sum(mcq_halton_stream *s, uint j, uint l)
+/* permuted: the inner sum S = P_0 of lane l, P_m = T_{L+m}(d_m) + P_{m+1} and P_nhi the
+ * tail, with hi_t[j][m] holding P_m. After digits 0 .. w changed, P_w .. P_0 are summed
+ * again (the levels above are the same numbers): the inner sum's additions, in its order,
+ * one or two per carry rather than nhi. */
+inline void mcq_halton_inner_sum(mcq_halton_stream *s, uint j, uint l, uint w, uint b)
 {
+    const uint nhi = s->nhi[j];
     double x = s->tail[j];
-    for (uint m = s->nhi[j]; m-- > 0;) x = s->hi_t[j][m].s[l] + x;
+    if (nhi != 0) {
+        if (w + 1 < nhi) x = s->hi_t[j][w + 1].s[l];
+        for (uint m = (w < nhi ? w : nhi - 1) + 1; m-- > 0;) {
+            x = ((const double *)s->tab[j])[s->hoff[j] + m * b + s->hd[j][l][m]] + x;
+            s->hi_t[j][m].s[l] = x;
+        }
+    }
     s->s_hi[j].s[l] = x;
 }
 
@@ -224,7 +247,6 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
             if (used + next > MCQ_HALTON_TAB) break;
             s->po[j][L] = used;
             s->pn[j][L] = next;
-            s->pv[j][L] = 0;
             used += next;
         } else if (next > MCQ_HALTON_TAB) {
             break;
@@ -248,6 +270,11 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
         }
         if (L == 0) return;
         s->hoff[j] = (s->po[j][L - 1] + s->pn[j][L - 1]) * MCQ_W;
+        s->pc0[j] = s->npc;
+        for (uint m = 0; m < L; ++m, ++s->npc) {
+            ((uint *)s->pa)[s->npc] = ((uint *)s->pst)[s->npc] = s->po[j][m];
+            ((uint *)s->pend)[s->npc] = s->po[j][m] + s->pn[j][m];
+        }
         nf = count;
     } else {
         if (L == 0) return;
@@ -291,7 +318,7 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
             s->hd[j][l][m] = (ushort)d;
             s->hi_t[j][m].s[l] = mcq_halton_hi_term(s, j, m, d, b);
         }
-        if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l);
+        if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l, top - L, b);
     }
     /* One period of the tabulated terms, by an odometer over the low digits. */
     double q[MCQ_HALTON_TAB];
@@ -329,39 +356,41 @@ MCQ_INLINE void mcq_halton_stream_begin(mcq_halton_stream *s, mcq_ulong i0, cons
     /* The largest index any lane reaches (the lanes walk consecutive blocks). */
     const ulong last = start.s[MCQ_W - 1] + (MCQ_BLOCK - 1);
     s->exact2 = last < (1UL << 53);
+    s->npc = 0;
+    for (uint c = 0; c < MCQ_HALTON_PC; ++c) s->pa[c].v = s->pst[c].v = s->pend[c].v = (uint16)0u;
     for (uint j = 0; j < MCQ_HALTON_D; ++j) mcq_halton_begin_dim(s, j, &start, last, ctx);
 }
 
 /* Lane l of dimension j: its low part wrapped, carry into the high digits. */
 inline void mcq_halton_carry(mcq_halton_stream *s, uint j, uint l, uint b)
 {
-    for (uint m = 0; m < s->nhi[j]; ++m) {
+    uint m = 0;
+    for (; m < s->nhi[j]; ++m) {
         uint d = s->hd[j][l][m] + 1u;
         const bool wrap = (d == b);
         if (wrap) d = 0;
         s->hd[j][l][m] = (ushort)d;
-        s->hi_t[j][m].s[l] = mcq_halton_hi_term(s, j, m, d, b);
+        if (!MCQ_HALTON_PERMUTED) s->hi_t[j][m].s[l] = mcq_halton_hi_term(s, j, m, d, b);
         if (!wrap) break;
     }
-    if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l);
+    if (MCQ_HALTON_PERMUTED) mcq_halton_inner_sum(s, j, l, m, b);
 }
 
 /* Move from local offset k_next - 1 to k_next. */
 MCQ_INLINE void mcq_halton_stream_next(mcq_halton_stream *s, uint k_next, const mcq_ctx *ctx)
 {
+    if (MCQ_HALTON_PERMUTED) {
+        for (uint c = 0; c < (s->npc + 15u) / 16u; ++c) {
+            const uint16 a = s->pa[c].v + (uint16)1u;
+            s->pa[c].v = a == s->pend[c].v ? s->pst[c].v : a;
+        }
+    }
     MCQ_UNROLL_D
     for (uint j = 0; j < MCQ_HALTON_D; ++j) {
         if (s->L[j] == 0) continue;
         uint v = s->v[j] + 1;
         if (v == s->bl[j]) v = 0;
         s->v[j] = v;
-        if (MCQ_HALTON_PERMUTED) {
-            for (uint m = 0; m < s->L[j]; ++m) {
-                uint p = s->pv[j][m] + 1;
-                if (p == s->pn[j][m]) p = 0;
-                s->pv[j][m] = p;
-            }
-        }
         uint e = s->ev[j][v];
         while (e != 0) {
             const uint l = (uint)__builtin_ctz(e);
@@ -385,7 +414,8 @@ MCQ_INLINE void mcq_halton_stream_point(mcq_halton_stream *s, mcq_ulong i, mcq_r
             y = mcq_halton_digits_coord(i, j, ctx);
         } else if (MCQ_HALTON_PERMUTED) {
             y = s->s_hi[j].v;
-            for (uint m = s->L[j]; m-- > 0;) y = s->tab[j][s->po[j][m] + s->pv[j][m]] + y;
+            const uint *pa = (const uint *)s->pa + s->pc0[j];
+            for (uint m = s->L[j]; m-- > 0;) y = s->tab[j][pa[m]] + y;
             y = mcq_clamp_unit(y);
         } else {
             y = s->tab[j][s->v[j]];
