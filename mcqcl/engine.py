@@ -551,23 +551,35 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
     # Per trial: the evaluated weights in index order. For each N the largest M(N) of
     # those below N are the top M(N) of all samples below N: N's own picks are among them,
     # and a sample outside every pick is 0 whenever fewer than M(N) were evaluated (a
-    # pick of maximum 0 means the M-th largest maximum is 0).
-    tails: dict[int, list[np.ndarray]] = {n: [] for n in ns}
-    for t in range(trials):
-        rows = slice(1 + bounds[t], 1 + bounds[t + 1])
-        index = ((keys[bounds[t]:bounds[t + 1]] - t * n_sub + sub_first)[:, None] * S
-                 + np.arange(S)).ravel()
-        v = vals[rows].ravel()                       # in index order (keys ascend)
-        for n in ns:
-            M = weights.tail_count(n)
-            seg = v[:np.searchsorted(index, n)]
-            if len(seg) > M:
-                seg = np.partition(seg, len(seg) - M)[len(seg) - M:]
-            top = np.sort(seg)[::-1]
-            if len(top) < M:
-                here = min(n, n_total, (sub_first + n_sub) * S) - sub_first * S
-                top = np.concatenate([top, np.zeros(min(M, here) - len(top))])
-            tails[n].append(top)
+    # pick of maximum 0 means the M-th largest maximum is 0). All trials at once: row t
+    # of `val` holds trial t's weights in index order, padded with -1 (below every
+    # weight, so never among the largest), `idx` their sample indices.
+    counts = np.diff(bounds)
+    width = int(counts.max(initial=0))
+    val = np.full((trials, width, S), -1.0)
+    idx = np.full((trials, width, S), np.iinfo(np.int64).max, dtype=np.int64)
+    if len(keys):
+        owner = np.repeat(np.arange(trials), counts)
+        pos = np.arange(len(keys)) - bounds[owner]
+        val[owner, pos] = vals[1:]
+        idx[owner, pos] = (keys - owner * n_sub + sub_first)[:, None] * S + np.arange(S)
+    val, idx = val.reshape(trials, -1), idx.reshape(trials, -1)
+    tails: dict[int, list[np.ndarray]] = {}
+    for n in ns:
+        M = weights.tail_count(n)
+        here = min(n, n_total, (sub_first + n_sub) * S) - sub_first * S
+        keep = min(M, here)                          # the tail's length (every trial)
+        # the picks that start below N (keys ascend per trial), then the samples below N
+        c = min(max(-(-n // S) - sub_first, 0), n_sub)
+        upto = np.searchsorted(keys, np.arange(trials) * n_sub + c)
+        seg_len = int((upto - bounds[:-1]).max(initial=0)) * S
+        seg = np.where(idx[:, :seg_len] < n, val[:, :seg_len], -1.0)
+        if seg_len > keep:
+            seg = np.partition(seg, seg_len - keep, axis=1)[:, seg_len - keep:]
+        elif seg_len < keep:
+            seg = np.concatenate([seg, np.full((trials, keep - seg_len), -1.0)], axis=1)
+        top = np.sort(seg, axis=1)[:, ::-1]          # descending (NaN first, as np.sort)
+        tails[n] = list(np.ascontiguousarray(np.where(top < 0, 0.0, top)))
     return tails
 
 
