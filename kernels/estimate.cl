@@ -29,10 +29,11 @@
  * compensated) additions in the lane: deterministic per block like every sum, and far
  * more accurate than a diagnostic needs. The max channel keeps c = 0 and the host
  * combines it by max (associative and exact, so the block tree's result is the same
- * whatever the lanes or slices). The lanes also write the maximum of every aligned
- * sub-block of 2^log2_sub samples to `submax`, from which the host picks the sub-blocks
- * that hold the largest weights; mcq_weights (below) evaluates just those again for the
- * Pareto tail fit (mcqcl/weights.py). */
+ * whatever the lanes or slices). The lanes also write the largest and the second largest
+ * weight of every aligned sub-block of 2^log2_sub samples to `submax` and `submax2`:
+ * the host knows the largest weights from them, and mcq_weights (below) evaluates again
+ * just the few sub-blocks whose second largest weight is among them too, for the Pareto
+ * tail fit (mcqcl/engine.py: _weight_tails, mcqcl/weights.py). */
 #ifdef MCQ_WEIGHT_DIAG
 #define MCQ_KW 4
 #else
@@ -61,8 +62,9 @@ MCQ_INLINE void mcq_sample_channels(mcq_stream *st, const mcq_ulong i, mcq_real 
 #ifdef MCQ_WEIGHT_DIAG
 /* The running maximum of the lanes' current sub-blocks and where they go. */
 typedef struct {
-    mcq_real sub;
+    mcq_real sub, sub2;     /* the largest and second largest weight of the sub-block */
     __global double *out;   /* submax + this work-item's first block (lane 0) */
+    __global double *out2;  /* submax2 likewise */
     uint log2_sub;
     uint n_blocks;          /* the launch's blocks: the stride between sub-block rows */
     uint lanes_valid;       /* lanes whose block is in the launch */
@@ -70,21 +72,27 @@ typedef struct {
 
 /* Row k >> log2_sub of submax holds that sub-block of every block, so the lanes'
  * (consecutive blocks') maxima are one vector store. */
-MCQ_INLINE void mcq_wdiag_store(mcq_wdiag *wd, const uint k)
+MCQ_INLINE void mcq_wdiag_row(__global double *row, const mcq_real v, const uint valid)
 {
-    __global double *row = wd->out + (size_t)(k >> wd->log2_sub) * wd->n_blocks;
 #if MCQ_W == 1
-    row[0] = wd->sub;
+    row[0] = v;
 #else
-    if (wd->lanes_valid == MCQ_W) {
-        MCQ_CAT(vstore, MCQ_W)(wd->sub, 0, row);
+    if (valid == MCQ_W) {
+        MCQ_CAT(vstore, MCQ_W)(v, 0, row);
     } else {
-        double v[MCQ_W];
-        MCQ_CAT(vstore, MCQ_W)(wd->sub, 0, v);
-        for (uint l = 0; l < wd->lanes_valid; ++l) row[l] = v[l];
+        double p[MCQ_W];
+        MCQ_CAT(vstore, MCQ_W)(v, 0, p);
+        for (uint l = 0; l < valid; ++l) row[l] = p[l];
     }
 #endif
-    wd->sub = (mcq_real)0.0;
+}
+
+MCQ_INLINE void mcq_wdiag_store(mcq_wdiag *wd, const uint k)
+{
+    const size_t at = (size_t)(k >> wd->log2_sub) * wd->n_blocks;
+    mcq_wdiag_row(wd->out + at, wd->sub, wd->lanes_valid);
+    mcq_wdiag_row(wd->out2 + at, wd->sub2, wd->lanes_valid);
+    wd->sub = wd->sub2 = (mcq_real)0.0;
 }
 #define MCQ_WDIAG_ARG , mcq_wdiag *wd
 #define MCQ_WDIAG_PASS , &wd
@@ -118,7 +126,11 @@ MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const
             s[MCQ_K + 1] += w * w;
             s[MCQ_K + 2] += ws * ws;
             s[MCQ_K + 3] = mcq_select_real(s[MCQ_K + 3], w, (mcq_mask)(w > s[MCQ_K + 3]));
-            wd->sub = mcq_select_real(wd->sub, w, (mcq_mask)(w > wd->sub));
+            /* the two largest: w above the first moves the first down */
+            const mcq_mask above = (mcq_mask)(w > wd->sub);
+            wd->sub2 = mcq_select_real(wd->sub2, mcq_select_real(w, wd->sub, above),
+                                       (mcq_mask)(w > wd->sub2));
+            wd->sub = mcq_select_real(wd->sub, w, above);
             if (((k + 1) & ((1u << wd->log2_sub) - 1u)) == 0) mcq_wdiag_store(wd, k);
         }
 #endif
@@ -139,7 +151,8 @@ __kernel void mcq_estimate(
     __global double *prefix        /* [trial][channel][MCQ_LOG2_BLOCK][2]: block 0 at 2^p */
 #ifdef MCQ_WEIGHT_DIAG
     , const uint log2_sub,         /* sub-blocks of 2^log2_sub samples (<= the block) */
-    __global double *submax        /* [trial][sub-block in block][n_blocks]: max w */
+    __global double *submax,       /* [trial][sub-block in block][n_blocks]: max w */
+    __global double *submax2       /* likewise: the second largest w */
 #endif
     )
 {
@@ -167,7 +180,7 @@ __kernel void mcq_estimate(
     const ulong remaining = n_total - first_index;
 #ifdef MCQ_WEIGHT_DIAG
     mcq_wdiag wd;
-    wd.sub = (mcq_real)0.0;
+    wd.sub = wd.sub2 = (mcq_real)0.0;
     wd.log2_sub = log2_sub;
     {
         const ulong b = first_block - block_first;
@@ -175,6 +188,7 @@ __kernel void mcq_estimate(
         wd.lanes_valid = (uint)(left < MCQ_W ? left : MCQ_W);
         wd.n_blocks = n_blocks;
         wd.out = submax + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * n_blocks + b;
+        wd.out2 = submax2 + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * n_blocks + b;
     }
 #endif
     if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {

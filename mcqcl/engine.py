@@ -334,7 +334,8 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     prefix_host = np.zeros((trials * K, LOG2_BLOCK, 2)) if at_zero else None
     roots = np.zeros((trials * K, size // m, 2))
     n_sub = (block_end - block_first) * subs_per_block
-    submax_host = np.zeros((trials, n_sub)) if diag else None
+    # the two largest weights of every sub-block, in index order
+    submax_host = np.zeros((2, trials, n_sub)) if diag else None
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
@@ -345,8 +346,9 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
         rows_max = max_rows_of(nt * K, K, integrand)
         extra = ()
         if diag:
-            submax = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * subs_per_block * 8)
-            extra = (np.uint32(log2_sub), submax)
+            submax = [cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * subs_per_block * 8)
+                      for _ in range(2)]
+            extra = (np.uint32(log2_sub), *submax)
         for li, b0 in enumerate(launches):
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
@@ -363,11 +365,12 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                 progress(nt * min(nb * BLOCK, n_total - b0 * BLOCK))
             if diag:   # the kernel's rows: (trial, sub-block in block, block)
                 sub_host = np.empty((nt, subs_per_block, m))
-                cl.enqueue_copy(queue, sub_host, submax)
                 at = (b0 - block_first) * subs_per_block
-                submax_host[tf:tf + nt, at:at + nb * subs_per_block] = (
-                    sub_host.reshape(-1)[:nt * subs_per_block * nb]
-                    .reshape(nt, subs_per_block, nb).transpose(0, 2, 1).reshape(nt, -1))
+                for which, buf in enumerate(submax):
+                    cl.enqueue_copy(queue, sub_host, buf)
+                    submax_host[which, tf:tf + nt, at:at + nb * subs_per_block] = (
+                        sub_host.reshape(-1)[:nt * subs_per_block * nb]
+                        .reshape(nt, subs_per_block, nb).transpose(0, 2, 1).reshape(nt, -1))
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[rows], prefix)
                 pre = prefix_host[rows]
@@ -390,7 +393,8 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     if diag:
         tails = _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k,
                               table, params, log2_sub, block_first * subs_per_block,
-                              submax_host, _tail_ns(n_total, tail_powers, tail_ns))
+                              submax_host[0], submax_host[1],
+                              _tail_ns(n_total, tail_powers, tail_ns))
     # launch roots (zero past the pass) up to the slice root
     upper = tree_levels(roots, max_rows_of(trials * K, K, integrand))
     edge = None
@@ -482,34 +486,39 @@ def _tail_ns(n_total: int, powers: bool, wanted) -> list[int]:
 
 
 def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, table,
-                  params, log2_sub, sub_first, submax, ns: list[int]) -> dict:
+                  params, log2_sub, sub_first, submax, submax2, ns: list[int]) -> dict:
     """N -> per trial the largest weights of a slice's samples below N (descending).
 
-    The largest M weights of a set lie in the M sub-blocks of the largest maxima: each
-    of those holds a weight >= the M-th largest maximum, and every other weight is <= it.
-    So for each N the host takes the top M(N) full sub-blocks below N (and the one that
-    N cuts, if any), mcq_weights evaluates them again, and the top M(N) of their weights
-    are the top M(N) of the slice's samples below N, exactly (ties: equal values). A
-    sub-block whose maximum is 0 holds zeros and is not evaluated."""
+    ``submax`` and ``submax2`` hold the largest and the second largest weight of every
+    sub-block of S samples. For each N, let tau be the M-th largest maximum of the
+    sub-blocks below N (M = tail_count(N); tau = 0 when there are at most M): M
+    sub-blocks hold a weight >= tau, so the M largest weights are all >= tau, and a
+    weight >= tau lies in a sub-block whose maximum is >= tau. Such a sub-block whose
+    second largest weight is < tau holds just one, its maximum, which is known; only those
+    whose second largest is >= tau (and > 0: the rest of a sub-block whose second largest
+    is 0 are zeros) are evaluated again by mcq_weights, and the one N cuts, if any. The
+    known maxima and the evaluated weights below N are samples below N that include
+    every weight >= tau: their top M are the top M of the slice's samples below N,
+    exactly (ties: equal values). For weights that are not too dependent within a
+    sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5 (S - 1) sub-blocks per N are evaluated again."""
     S = 1 << log2_sub
     trials, n_sub = submax.shape
     ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
-    chosen = np.zeros((trials, n_sub), dtype=bool)
+    chosen = np.zeros((trials, n_sub), dtype=bool)   # evaluated again
+    cands = {}   # N -> (trials, sub-blocks) of the maxima >= tau, when tau > 0
     for n in ns:
         M = weights.tail_count(n)
         full = min(n // S - sub_first, n_sub)
-        if full <= M:
-            chosen[:, :full] = True
-        else:
-            # the M largest maxima: those above the M-th largest, and ties in index order
+        if full > M:
             v = submax[:, :full]
-            tau = np.partition(v, full - M, axis=1)[:, full - M][:, None]
-            top = v >= tau
-            if (top.sum(axis=1) > M).any():    # ties at tau: the first ones suffice
-                tie = v == tau
-                need = M - (v > tau).sum(axis=1, keepdims=True)
-                top = (v > tau) | (tie & (np.cumsum(tie, axis=1) <= need))
-            chosen[:, :full] |= top
+            tau = np.partition(v, full - M, axis=1)[:, full - M]
+            rows, cols = np.nonzero(v >= tau[:, None])
+            second = submax2[rows, cols]
+            again = (second >= tau[rows]) & (second > 0)
+            chosen[rows[again], cols[again]] = True
+            cands[n] = rows, cols
+        elif full > 0:                               # tau = 0: every weight may count
+            chosen[:, :full] |= submax2[:, :full] > 0
         cut = n // S - sub_first
         if n % S and cut < n_sub:
             chosen[:, cut] = True
@@ -548,11 +557,10 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
                                    [t for t in range(trials) if bounds[t + 1] > bounds[t]],
                                    subs)])
         vals[1:] = host[real]
-    # Per trial: the evaluated weights in index order. For each N the largest M(N) of
-    # those below N are the top M(N) of all samples below N: N's own picks are among them,
-    # and a sample outside every pick is 0 whenever fewer than M(N) were evaluated (a
-    # pick of maximum 0 means the M-th largest maximum is 0). All trials at once: row t
-    # of `val` holds trial t's weights in index order, padded with -1 (below every
+    # For each N: the largest M(N) of the known maxima and the evaluated weights below N
+    # (a sample in neither is 0 whenever fewer than M(N) are: tau is 0 then, and every
+    # sub-block with a second weight > 0 was evaluated). All trials at once: row t of
+    # `val` holds trial t's evaluated weights in index order, padded with -1 (below every
     # weight, so never among the largest), `idx` their sample indices.
     counts = np.diff(bounds)
     width = int(counts.max(initial=0))
@@ -574,6 +582,18 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         upto = np.searchsorted(keys, np.arange(trials) * n_sub + c)
         seg_len = int((upto - bounds[:-1]).max(initial=0)) * S
         seg = np.where(idx[:, :seg_len] < n, val[:, :seg_len], -1.0)
+        full = max(0, min(n // S - sub_first, n_sub))
+        if full:   # the maxima that stand for their sub-blocks (those >= tau, if tau > 0)
+            if n in cands:
+                rows, cols = cands[n]
+                per = np.bincount(rows, minlength=trials)
+                kv = np.full((trials, int(per.max(initial=0))), -1.0)
+                kv[rows, np.arange(len(rows)) - np.repeat(np.cumsum(per) - per, per)] = (
+                    np.where(chosen[rows, cols], -1.0, submax[rows, cols]))
+            else:
+                kv = np.where(chosen[:, :full], -1.0, submax[:, :full])
+            seg = np.concatenate([kv, seg], axis=1)
+            seg_len = seg.shape[1]
         if seg_len > keep:
             seg = np.partition(seg, seg_len - keep, axis=1)[:, seg_len - keep:]
         elif seg_len < keep:

@@ -48,9 +48,9 @@ CHANNELS = 4
 SQUARE_SCALE = 2.0 ** -600
 """The device's second sum of squares sums (w SQUARE_SCALE)^2 (see estimate.cl)."""
 MAX_SUB_BLOCKS = 1 << 18
-"""Sub-block maxima a pass keeps per trial: sub-blocks of 2^2 .. 2^12 samples."""
+"""Sub-blocks a pass keeps per trial: sub-blocks of 2^3 .. 2^12 samples."""
 SMALL_PASS = 1 << 16
-"""Passes up to this N use sub-blocks of 4 samples, larger ones of 16 (or more)."""
+"""Passes up to this N use sub-blocks of 8 samples, larger ones of 16 (or more)."""
 
 
 def tail_count(n: int) -> int:
@@ -60,16 +60,18 @@ def tail_count(n: int) -> int:
 
 
 def log2_sub_block(n_total: int) -> int:
-    """log2 of the sub-block a pass of n_total points records maxima for.
+    """log2 of the sub-block S a pass of n_total points records its two largest weights
+    for.
 
-    The host re-evaluates about 1.7 x 3 sqrt(N) sub-blocks per trial over the N ladder, a
-    fraction ~5 S / sqrt(N) of the samples, while the lanes store a maximum every S
-    samples, which costs the pass itself (measured at N = 2^20: every 4 samples ~2x,
-    every 16 ~1.15x). So S = 4 up to :data:`SMALL_PASS` (at most ~16% re-evaluated at
-    N = 2^14, where the pass is short), 16 beyond (~8% at 2^20), and more where that
-    keeps at most :data:`MAX_SUB_BLOCKS` per trial (4096 at most, the summation block)."""
+    The lanes store two numbers every S samples, which costs the pass itself; the host
+    evaluates again the sub-blocks that hold two of the M largest weights of an N, about
+    (S - 1) M^2 / (2 N) ~ 4.5 (S - 1) of them per N for weights that are not too
+    dependent within a sub-block (everything for N <= ~9 S^2). So S = 8 up to
+    :data:`SMALL_PASS` (~250 samples again per N), 16 beyond (~1100 per N, ~2% of the
+    samples over the ladder at N = 2^20), and more where that keeps at most
+    :data:`MAX_SUB_BLOCKS` per trial (4096 at most, the summation block)."""
     if n_total <= SMALL_PASS:
-        return 2
+        return 3
     need = max(0, (int(n_total) - 1).bit_length() - MAX_SUB_BLOCKS.bit_length() + 1)
     return int(min(12, max(4, need)))
 
@@ -178,3 +180,4 @@ def unreliable(khat) -> bool:
 ADVICE = ("use a proposal with heavier tails than the integrand (a wider normal, or a "
           "Cauchy by change_of_variables), or a defensive mixture: mis with "
           "mode: one_sample and a uniform or wider second strategy")
+

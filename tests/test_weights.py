@@ -347,3 +347,23 @@ def test_importance_weights_study_holds_its_expectations(tmp_path):
     report = (out / "report.md").read_text()
     line = next(ln for ln in report.splitlines() if ln.startswith("**Importance weights**"))
     assert "unreliable" in line and "is:normal (light tails)" in line
+
+
+@pytest.mark.parametrize("sampler,randomize,n", [("random", "none", 1 << 12),
+                                                 ("sobol", "owen", (1 << 17) + 3),
+                                                 ("lattice", "shift", 1 << 14)])
+def test_tails_are_exact_with_ties_zeros_and_clustered_large_weights(dev, sampler,
+                                                                     randomize, n):
+    """Weights 0 (most), 1 and 3 (many equal values: every sub-block's two largest may
+    tie with the M-th largest) and a continuous part: the engine's largest weights, from
+    the known sub-block maxima and the few sub-blocks evaluated again, equal NumPy's at
+    every N of the ladder and at n, whatever the ties."""
+    spec = {"expr": "3.0 * step(0.97, x[0]) + step(0.9, x[0]) + step(0.6, x[0]) * x[0]"}
+    f = resolve_integrand(dict(spec, estimator=IS_UNIFORM), 1)
+    res = engine.run_pass(dev, sampler, randomize, f, 1, n, 2, SEED)
+    for t in range(2):
+        u = mcqcl.points(sampler, n, 1, randomize=randomize, seed=SEED, trial=t)[:, 0]
+        w = 3.0 * (u >= 0.97) + (u >= 0.9) + (u >= 0.6) * u
+        for m in sorted(res.tails):
+            top = np.sort(w[:m])[::-1][:weights.tail_count(m)]
+            np.testing.assert_array_equal(res.tails[m][t], top)
