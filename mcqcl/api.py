@@ -290,9 +290,10 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
             sec = timed.get(n_got)
             if sec is None:
                 sec = max(per_trial * n_got / n_pass, loglog_between(timed, n_got))
-            results[n_got] = (f.estimates(sums := res.sums[n_got], n_got), sec,
-                              f.extras(sums, n_got,
-                                       res.tails.get(n_got) if res.tails else None))
+            top = res.tails.get(n_got) if res.tails else None
+            low = res.residuals.get(n_got) if res.residuals else None
+            results[n_got] = (f.estimates(sums := res.sums[n_got], n_got, top, low), sec,
+                              f.extras(sums, n_got, top))
     rows = trial_rows(sampler, randomize, f, d, ns, {r: u.n for r, u in used.items()},
                       results, trials, build_seconds=build)
     warn_singular(rows, f, sampler, randomize, D, dev, seed, geometry)

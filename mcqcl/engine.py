@@ -104,6 +104,7 @@ class PassResult:
     seconds: float                # wall time of the pass (all trials)
     n_total: int
     tails: dict | None = None     # weight diagnostics: N -> per trial the largest weights
+    residuals: dict | None = None  # N -> what sums misses (merge_slices), with tails
 
 
 def table_buffer(dev: Device, sampler: str, d: int, design_table=None) -> cl.Buffer:
@@ -627,9 +628,13 @@ def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
     return out
 
 
-def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[int, np.ndarray]:
+def merge_slices(slices: list[BlockSlice], report_powers: bool = True,
+                 residuals: dict | None = None) -> dict[int, np.ndarray]:
     """Exact sums of a pass from its slices: N -> (trials,) float64, or (trials, K) for
-    an integrand of K > 1 channels.
+    an integrand of K > 1 channels. ``residuals``, when given, is filled alike with what
+    each double sum misses of the double-double one (sum + residual = hi + lo exactly;
+    0 where the sum is infinite): Pareto smoothing subtracts the largest weights from a
+    sum they may dominate by more than 2^53.
 
     The slices must share n_total, log2_blocks and trials and cover the pass's blocks
     (in any order); their roots are added in the pass's fixed block tree, so the sums
@@ -652,7 +657,14 @@ def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[i
 
     def value(pairs: np.ndarray) -> np.ndarray:
         hi = pairs[..., 0]
-        return np.where(np.isinf(hi), hi, hi + pairs[..., 1])
+        v = np.where(np.isinf(hi), hi, hi + pairs[..., 1])
+        if residuals is not None:   # Fast2Sum: |hi| >= |lo| in a double-double
+            with np.errstate(invalid="ignore"):
+                r = pairs[..., 1] - (v - hi)
+            pending.append(np.where(np.isfinite(v), r, 0.0))
+        return v
+
+    pending: list[np.ndarray] = []
 
     K = head.channels
     upper = tree_levels(roots, np.arange(roots.shape[0]) % K == K - 1
@@ -668,6 +680,9 @@ def merge_slices(slices: list[BlockSlice], report_powers: bool = True) -> dict[i
             if n >= n_total:
                 break
             sums[n] = value(head.edge[p] if p <= q else upper[p - q][:, 0])
+    if residuals is not None:
+        residuals.update({n: r.reshape(tr, K) if K > 1 else r
+                          for n, r in zip(sums, pending)})
     if K > 1:
         sums = {n: v.reshape(tr, K) for n, v in sums.items()}
     return sums
@@ -692,8 +707,9 @@ def run_pass(dev: Device, sampler: str, randomize: str, integrand: Integrand, d:
                        trial_first=trial_first, lanes=lanes,
                        max_blocks_per_launch=max_blocks_per_launch, local_size=local_size,
                        progress=progress, tail_powers=report_powers, tail_ns=tail_ns)
-    return PassResult(merge_slices([whole], report_powers), whole.seconds, n_total,
-                      merge_tails([whole]))
+    residuals = {} if whole.tails is not None else None
+    return PassResult(merge_slices([whole], report_powers, residuals), whole.seconds,
+                      n_total, merge_tails([whole]), residuals)
 
 
 def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *,

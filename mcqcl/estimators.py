@@ -506,6 +506,22 @@ def _diagnostics(spec, path: str) -> bool:
     return v
 
 
+def _smoothed(f: Integrand, spec, path: str) -> Integrand:
+    """An ``is`` or ``mis`` estimator with its ``smooth`` key: ``psis`` Pareto-smooths the
+    largest weights of each trial (mcqcl/weights.py; biased but consistent)."""
+    if "smooth" not in spec:
+        return f
+    v = spec["smooth"]
+    if v not in weights.SMOOTHERS:
+        raise McqclError(f"{path}.smooth: expected one of {', '.join(weights.SMOOTHERS)} "
+                         f"(Pareto-smoothed importance sampling), got {v!r}")
+    if not f.weight_diag:
+        raise McqclError(f"{path}.smooth: {v} smooths the largest weights, which "
+                         "diagnostics: false does not keep; drop one of the two keys")
+    label = f.estimator if spec.get("name") else f"{f.estimator}+{v}"
+    return dataclasses.replace(f, smooth=v, estimator=label)
+
+
 # ---- estimator types --------------------------------------------------------------------
 def _mc(base, spec, domain, xd, path):
     if domain.uniform is None:
@@ -523,12 +539,13 @@ def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
     diag = weighted and _diagnostics(spec, path)
     gen = _Gen(base, xd)
     wname, j, code = gen.warp({k: v for k, v in spec.items()
-                               if k not in ("type", "name", "diagnostics")}, domain, path)
+                               if k not in ("type", "name", "diagnostics", "smooth")}, domain,
+                               path)
     label = spec.get("name") or default_label or f"is:{wname}"
     if not code.draws:
         body = _single_value(CSource(), j, "mcq_integrand")
-        return _compose(base, label, gen.source(body), gen.data, code.uniforms,
-                        warps=(wname,), weight_diag=diag)
+        return _smoothed(_compose(base, label, gen.source(body), gen.data, code.uniforms,
+                                  warps=(wname,), weight_diag=diag), spec, path)
     # A rejection warp: a second channel sums the candidates each point used, so the
     # acceptance rate (accepted / drawn) is recorded per trial (trials.csv).
     body = _single_value(CSource(), j).define("MCQ_K", 2)
@@ -546,7 +563,7 @@ def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
 
     f = _compose(base, label, gen.source(body), gen.data, code.uniforms, channels=2,
                  finish=finish, warps=(wname,), weight_diag=diag)
-    return dataclasses.replace(f, diagnostics=diagnostics)
+    return _smoothed(dataclasses.replace(f, diagnostics=diagnostics), spec, path)
 
 
 def _antithetic(base, spec, domain, xd, path):
@@ -689,10 +706,10 @@ def _mis(base, spec, domain, xd, path):
     label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
                                  + "+".join(names))
-    return _compose(base, label, gen.source(body, helper), gen.data, U,
-                    warps=tuple(warp_names),
-                    smoothness="discontinuous" if mode == "one_sample" else "smooth",
-                    weight_diag=_diagnostics(spec, path))
+    return _smoothed(_compose(base, label, gen.source(body, helper), gen.data, U,
+                              warps=tuple(warp_names),
+                              smoothness="discontinuous" if mode == "one_sample" else "smooth",
+                              weight_diag=_diagnostics(spec, path)), spec, path)
 
 
 COEFFICIENTS = ("optimal", "cross")
@@ -823,9 +840,10 @@ WARP_KEYS = tuple(dict.fromkeys(k for w in WARPS.values() for k in w.params))
 
 ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
     EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
-    EstimatorType("is", ("name", "warp", "diagnostics") + WARP_KEYS, _is,
+    EstimatorType("is", ("name", "warp", "diagnostics", "smooth") + WARP_KEYS, _is,
                   "importance sampling: mean of f/p with a proposal warp"),
-    EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode", "diagnostics"),
+    EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode", "diagnostics",
+                          "smooth"),
                   _mis,
                   "multiple importance sampling (Veach): balance or power heuristic, "
                   "multi-sample or one-sample"),

@@ -237,12 +237,14 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
     reported = _reported(cell)
     for pi, p in enumerate(passes):
         ranges = by_pass.get(pi, {})
-        merged, tails, seconds, covered = [], [], 0.0, 0
+        merged, tails, lows, seconds, covered = [], [], [], 0.0, 0
         for t0 in sorted(ranges):
             if t0 != covered:
                 raise McqclError(f"cell {cell.cell_id}: pass {p.n} misses trials "
                                  f"{covered}..{t0 - 1}")
-            merged.append(engine.merge_slices(ranges[t0], report_powers=s.extensible))
+            lows.append({})
+            merged.append(engine.merge_slices(ranges[t0], report_powers=s.extensible,
+                                              residuals=lows[-1]))
             tails.append(engine.merge_tails(ranges[t0]))
             seconds += sum(x.seconds for x in ranges[t0])
             covered = t0 + ranges[t0][0].trials
@@ -256,7 +258,8 @@ def assemble_cell(cell: Cell, pieces: Iterable) -> pd.DataFrame:
                 sums = np.concatenate([m[n_got] for m in merged])
                 top = (None if tails[0] is None else
                        [w for tl in tails for w in tl[n_got]])
-                results[n_got] = (f.estimates(sums, n_got),
+                low = np.concatenate([r[n_got] for r in lows])
+                results[n_got] = (f.estimates(sums, n_got, top, low),
                                   seconds * n_got / p.n / cell.trials,
                                   f.extras(sums, n_got, top))
     # The rows of api.estimate, then run_cell's post-processing.

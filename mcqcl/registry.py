@@ -428,6 +428,9 @@ class Integrand:
     """A Metropolis estimator's :class:`mcqcl.metropolis.Chain` (burn-in, trace): the
     engine runs kernels/metropolis.cl, one chain per trial, instead of the fused
     estimator; None for every other integrand."""
+    smooth: str | None = None
+    """``psis``: the estimates are Pareto-smoothed (:func:`mcqcl.weights.psis_estimates`:
+    biased but consistent); needs ``weight_diag`` and the tails."""
 
     @property
     def total_channels(self) -> int:
@@ -454,12 +457,23 @@ class Integrand:
             out.update(self.chain.columns(self._own(sums), n, tails))
         return out
 
-    def estimates(self, sums: np.ndarray, n: int) -> np.ndarray:
-        """Per-trial estimates at N = n from the pass's sums."""
-        sums = self._own(sums)
-        if self.finish is not None:
-            return self.finish(sums, n)
-        return sums / n
+    def estimates(self, sums: np.ndarray, n: int, tails=None, residuals=None) -> np.ndarray:
+        """Per-trial estimates at N = n from the pass's sums (and, for a smoothed
+        estimator, the largest weights per trial, ``tails``, and what the double sums
+        miss, ``residuals``: :func:`mcqcl.engine.merge_slices`)."""
+        own = self._own(sums)
+        est = self.finish(own, n) if self.finish is not None else own / n
+        if self.smooth is not None:
+            if tails is None:
+                raise McqclError(
+                    f"estimator {self.estimator}: smooth: {self.smooth} needs the largest "
+                    "weights of every trial, which this caller does not keep (use "
+                    "mcqcl.estimate or a study)")
+            sums = np.asarray(sums, dtype=np.float64)
+            low = (np.zeros(len(sums)) if residuals is None
+                   else np.asarray(residuals, dtype=np.float64)[:, 0])
+            est = weights.psis_estimates(sums[:, 0], low, sums[:, self.channels], n, tails)
+        return est
 
     @property
     def structural_key(self) -> tuple:

@@ -16,6 +16,9 @@ PSIS uses. k-hat > 0.7: the weights' distribution has so heavy a tail that the e
 is not reliable at any practical N (the variance is infinite for k >= 1/2 and the mean
 itself for k >= 1); 0.5 < k-hat <= 0.7: convergence is slow.
 
+``smooth: psis`` (:func:`psis_estimates`) replaces the largest weights of a trial by the
+fitted GPD's quantiles (Pareto-smoothed importance sampling): biased, but consistent.
+
 References
 ----------
 Kish, L. (1965). Survey Sampling. Wiley.
@@ -181,3 +184,74 @@ ADVICE = ("use a proposal with heavier tails than the integrand (a wider normal,
           "Cauchy by change_of_variables), or a defensive mixture: mis with "
           "mode: one_sample and a uniform or wider second strategy")
 
+
+# ---- Pareto-smoothed importance sampling (an opt-in estimator variant) ------------------
+SMOOTHERS = ("psis",)
+"""The values of an estimator's ``smooth`` key."""
+SIGN_RTOL = 1e-9
+"""PSIS needs samples of one sign: |sum f/p| and sum |f/p| may differ by this much."""
+
+
+def gpd_quantile(p: np.ndarray, k: float, sigma: float) -> np.ndarray:
+    """The quantiles at probabilities ``p`` of the generalized Pareto distribution of
+    shape k and scale sigma (location 0): sigma ((1 - p)^-k - 1) / k, -sigma log(1 - p)
+    at k = 0. NaN where sigma <= 0."""
+    p = np.asarray(p, dtype=np.float64)
+    if not sigma > 0:
+        return np.full(p.shape, np.nan)
+    if abs(k) < np.finfo(float).eps:
+        return -np.log1p(-p) * sigma
+    return np.expm1(-k * np.log1p(-p)) / k * sigma
+
+
+def psis_tail(top: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pareto smoothing of the weights of N = n samples, from their largest
+    ``tail_count(n)`` (``top``, any order): the weights above the cutoff (the smallest of
+    them), ascending, and what replaces them: the cutoff plus the quantiles at
+    (z - 1/2) / M, z = 1 .. M, of the GPD fitted to their excesses (:func:`gpd_fit`, as
+    k-hat), truncated at the largest raw weight (Vehtari et al. 2024; ArviZ's psislw).
+    Both empty where there is no fit (fewer than :data:`MIN_TAIL` weights above the
+    cutoff, a k that is not finite): the weights stay raw, as in PSIS."""
+    none = np.zeros(0), np.zeros(0)
+    w = np.sort(np.asarray(top, dtype=np.float64))[::-1][:tail_count(n)]
+    if w.size < 2 or not np.isfinite(w).all() or not w[0] > 0:
+        return none
+    w0 = float(w[0])
+    x = w / w0                           # as _excess: scale-free
+    cutoff = max(float(x[-1]), float(np.finfo(float).tiny))
+    above = x > cutoff
+    if int(above.sum()) < MIN_TAIL:
+        return none
+    raw = np.sort(w[above])              # ascending, the weights themselves
+    tail = np.sort(x[above])
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        k, sigma = gpd_fit(tail - cutoff)
+        if not np.isfinite(k):
+            return none
+        q = gpd_quantile((np.arange(tail.size) + 0.5) / tail.size, k, sigma)
+    if np.isnan(q).any():
+        return none
+    # truncated at the largest raw weight (1 here; inf too)
+    return raw, w0 * np.minimum(cutoff + q, 1.0)
+
+
+def psis_estimates(total: np.ndarray, residual: np.ndarray, s1: np.ndarray, n: int,
+                   tails) -> np.ndarray:
+    """Per-trial PSIS estimates at N = n: the sum of the samples f/p, ``total`` (+
+    ``residual``, what the double sum misses), with the tail's weights replaced by their
+    smoothed values (:func:`psis_tail`), over n. The sum is exact enough even where
+    one weight is 2^53 times the rest (math.fsum of the double-double sum and the
+    weights). The weights are |f/p|, so the samples must have one sign: a trial whose
+    |sum f/p| and sum |f/p| (``s1``, the first diagnostic channel) differ by more than
+    :data:`SIGN_RTOL` (relative) has estimate NaN, as has one without its tail."""
+    total = np.asarray(total, dtype=np.float64)
+    out = np.full(total.shape, np.nan)
+    for t in range(len(total)):
+        if tails is None or not np.isfinite(total[t]) or not (
+                abs(abs(total[t]) - s1[t]) <= SIGN_RTOL * s1[t]):
+            continue
+        raw, smoothed = psis_tail(tails[t], n)
+        sign = 1.0 if total[t] >= 0 else -1.0
+        out[t] = math.fsum([float(total[t]), float(residual[t]), *(-sign * raw),
+                            *(sign * smoothed)]) / n
+    return out
