@@ -536,6 +536,11 @@ def _mc(base, spec, domain, xd, path):
 
 
 def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
+    if "defensive" in spec or "defensive_warp" in spec:
+        if "defensive" not in spec:
+            raise McqclError(f"{path}.defensive_warp: goes with defensive: <weight in "
+                             "(0, 1)>, the defensive component's share of the mixture")
+        return _defensive(base, spec, domain, xd, path)
     diag = weighted and _diagnostics(spec, path)
     gen = _Gen(base, xd)
     wname, j, code = gen.warp({k: v for k, v in spec.items()
@@ -564,6 +569,43 @@ def _is(base, spec, domain, xd, path, default_label=None, weighted=True):
     f = _compose(base, label, gen.source(body), gen.data, code.uniforms, channels=2,
                  finish=finish, warps=(wname,), weight_diag=diag)
     return _smoothed(dataclasses.replace(f, diagnostics=diagnostics), spec, path)
+
+
+DEFENSIVE_WARPS = {
+    "real_line": {"warp": "change_of_variables", "map": "tan(M_PI * (u[0] - 0.5))",
+                  "density": "1.0 / (M_PI * (1.0 + x[0] * x[0]))"},
+    "half_line": {"warp": "change_of_variables", "map": "tan(0.5 * M_PI * u[0])",
+                  "density": "2.0 / (M_PI * (1.0 + x[0] * x[0]))"},
+}
+"""The default defensive component of a domain without a uniform density: the standard
+(half-)Cauchy, whose tails are heavier than those of any integrand with f = O(x^-2)."""
+
+
+def _defensive(base, spec, domain, xd, path):
+    """``is`` with ``defensive: lambda``: the defensive mixture q = (1 - lambda) p +
+    lambda p0 (Hesterberg 1995), sampled by picking a component per point, each sample
+    weighted by f / q (one-sample MIS with the balance heuristic: unbiased, and f / q <=
+    f / (lambda p0)). p0 is ``defensive_warp`` (default: the domain's uniform density,
+    a Cauchy on the real line, a half-Cauchy on the half line)."""
+    lam = _num(spec, "defensive", path, low=0.0)
+    if lam >= 1.0:
+        raise McqclError(f"{path}.defensive: expected the defensive component's weight "
+                         f"in (0, 1), e.g. 0.1, got {spec['defensive']!r}")
+    comp = spec.get("defensive_warp")
+    if comp is None:
+        comp = ({"warp": domain.uniform} if domain.uniform is not None
+                else DEFENSIVE_WARPS[domain.name])
+    elif isinstance(comp, str):
+        comp = {"warp": comp}
+    elif not isinstance(comp, Mapping):
+        raise McqclError(f"{path}.defensive_warp: expected a warp name or {{warp, ...}}, "
+                         f"got {comp!r}")
+    main = {k: v for k, v in spec.items() if k not in (
+        "type", "name", "diagnostics", "smooth", "defensive", "defensive_warp")}
+    mis = {"type": "mis", "mode": "one_sample", "heuristic": "balance",
+           "strategies": [main, dict(comp)]}
+    mis.update({k: spec[k] for k in ("name", "diagnostics", "smooth") if k in spec})
+    return _mis(base, mis, domain, xd, path, defensive=lam)
 
 
 def _antithetic(base, spec, domain, xd, path):
@@ -615,7 +657,9 @@ def _mis_terms(gen: _Gen, S: int, beta: float) -> CSource:
     return src.line("")
 
 
-def _mis(base, spec, domain, xd, path):
+def _mis(base, spec, domain, xd, path, defensive: float | None = None):
+    """Multiple importance sampling; ``defensive`` (from :func:`_defensive`): one-sample
+    balance MIS of the two strategies with probabilities 1 - defensive and defensive."""
     strategies = spec.get("strategies")
     if not isinstance(strategies, list) or len(strategies) < 2:
         raise McqclError(f"{path}.strategies: expected a list of two or more strategies, "
@@ -634,7 +678,8 @@ def _mis(base, spec, domain, xd, path):
     gen = _Gen(base, xd)
     codes, counts, names, warp_names = [], [], [], []
     for i, st in enumerate(strategies):
-        sp = f"{path}.strategies[{i}]"
+        sp = (f"{path}.strategies[{i}]" if defensive is None else
+              path if i == 0 else f"{path}.defensive_warp")
         st = {"warp": st} if isinstance(st, str) else st
         if not isinstance(st, Mapping):
             raise McqclError(f"{sp}: expected a warp name or {{warp, count, ...}}")
@@ -648,7 +693,7 @@ def _mis(base, spec, domain, xd, path):
         warp_names.append(wname)
     S = len(codes)
     total = sum(counts)
-    fracs = [c / total for c in counts]
+    fracs = [c / total for c in counts] if defensive is None else [1.0 - defensive, defensive]
     weights = counts if mode == "multi_sample" else fracs
     helper = _mis_terms(gen, S, beta)
     wq = [gen.param(w) for w in weights]     # q_k = c_k p_k
@@ -706,6 +751,8 @@ def _mis(base, spec, domain, xd, path):
     label = spec.get("name") or (f"mis_{heuristic}{shown_beta}"
                                  f"{'_one' if mode == 'one_sample' else ''}:"
                                  + "+".join(names))
+    if defensive is not None and not spec.get("name"):
+        label = f"is:{names[0]}+defensive({defensive:g})"
     return _smoothed(_compose(base, label, gen.source(body, helper), gen.data, U,
                               warps=tuple(warp_names),
                               smoothness="discontinuous" if mode == "one_sample" else "smooth",
@@ -840,7 +887,8 @@ WARP_KEYS = tuple(dict.fromkeys(k for w in WARPS.values() for k in w.params))
 
 ESTIMATORS: Mapping[str, EstimatorType] = {e.name: e for e in [
     EstimatorType("mc", ("name",), _mc, "plain Monte Carlo: the domain's uniform density"),
-    EstimatorType("is", ("name", "warp", "diagnostics", "smooth") + WARP_KEYS, _is,
+    EstimatorType("is", ("name", "warp", "diagnostics", "smooth", "defensive",
+                         "defensive_warp") + WARP_KEYS, _is,
                   "importance sampling: mean of f/p with a proposal warp"),
     EstimatorType("mis", ("name", "strategies", "heuristic", "beta", "mode", "diagnostics",
                           "smooth"),

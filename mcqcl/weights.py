@@ -181,8 +181,9 @@ def unreliable(khat) -> bool:
 
 
 ADVICE = ("use a proposal with heavier tails than the integrand (a wider normal, or a "
-          "Cauchy by change_of_variables), or a defensive mixture: mis with "
-          "mode: one_sample and a uniform or wider second strategy")
+          "Cauchy by change_of_variables), or a defensive mixture: defensive: 0.1 in the "
+          "is estimator (or mis with mode: one_sample and a uniform or wider second "
+          "strategy)")
 
 
 # ---- Pareto-smoothed importance sampling (an opt-in estimator variant) ------------------
