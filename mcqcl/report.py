@@ -549,7 +549,24 @@ def _weights(study: _Study, summary, slopes) -> list[str]:
         line = (head + f"**unreliable** (k-hat > 0.7, status `unreliable_weights`) in "
                 f"{cells}: those estimates cannot be trusted whatever their error bars; use "
                 "a proposal with heavier tails or a defensive mixture (docs/estimators.md).")
+    smoothed = sorted({k[4] for k in last if k[4] in _psis_labels(study) or
+                       k[4].endswith("+psis")})
+    if smoothed:
+        line += (" Pareto-smoothed (`smooth: psis`: biased but consistent; k-hat is the raw "
+                 f"weights'): {', '.join(_md(e) for e in smoothed)}.")
     return [line, ""]
+
+
+def _psis_labels(study: _Study) -> set:
+    """The names the study gives to estimators with ``smooth: psis``."""
+    specs = []
+    for holder in [study.data, *(study.data.get("integrands") or [])]:
+        if isinstance(holder, dict):
+            for key in ("estimators", "estimator"):
+                v = holder.get(key)
+                specs += v if isinstance(v, list) else [v]
+    return {e["name"] for e in specs if isinstance(e, dict) and e.get("smooth") == "psis"
+            and isinstance(e.get("name"), str)}
 
 
 def _chains(study: _Study, summary) -> list[str]:

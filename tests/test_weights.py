@@ -342,11 +342,20 @@ def test_importance_weights_study_holds_its_expectations(tmp_path):
     assert len(checks) >= 14 and checks.passed.all(), checks[~checks.passed].to_string()
     slopes = pd.read_csv(out / "slopes.csv")
     flagged = slopes[slopes.status == "unreliable_weights"]
-    assert set(flagged.estimator) == {"is:normal (light tails)"}
+    # Pareto smoothing keeps the raw weights' k-hat: the corner stays flagged
+    assert set(flagged.estimator) == {"is:normal (light tails)", "is:normal+psis (smoothed)"}
     assert set(flagged.randomize) == {"none"} and set(flagged.sampler) == {"sobol", "halton"}
+    trials = pd.read_csv(out / "trials.csv")
+    corner = trials[(trials.sampler == "sobol") & (trials.randomize == "none")
+                    & (trials.n == trials.n.max())].set_index("estimator").estimate
+    assert corner["is:normal (light tails)"] > 1e150                 # the issue's number
+    assert np.isfinite(corner["is:normal+psis (smoothed)"]).all()    # smoothed: finite
+    assert (np.abs(corner["is:normal+defensive(0.1)"] / 3.5449077018110318 - 1) < 0.01).all()
     report = (out / "report.md").read_text()
     line = next(ln for ln in report.splitlines() if ln.startswith("**Importance weights**"))
     assert "unreliable" in line and "is:normal (light tails)" in line
+    assert "Pareto-smoothed (`smooth: psis`: biased but consistent" in line
+    assert line.rstrip().endswith("is:normal+psis (smoothed).")
 
 
 @pytest.mark.parametrize("sampler,randomize,n", [("random", "none", 1 << 12),
