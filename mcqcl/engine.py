@@ -334,9 +334,10 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     # Rows t * K + q (trial t, channel q), as the kernel writes them.
     prefix_host = np.zeros((trials * K, LOG2_BLOCK, 2)) if at_zero else None
     roots = np.zeros((trials * K, size // m, 2))
-    n_sub = (block_end - block_first) * subs_per_block
-    # the two largest weights of every sub-block, in index order
-    submax_host = np.zeros((2, trials, n_sub)) if diag else None
+    # the two largest weights of every sub-block, in the kernel's layout: (trial, sub-block
+    # in its block, block); sub-block j of the slice is [:, j % spb, j // spb]
+    submax_host = (np.zeros((2, trials, subs_per_block, block_end - block_first))
+                   if diag else None)
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
@@ -365,13 +366,15 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
             if progress is not None:
                 progress(nt * min(nb * BLOCK, n_total - b0 * BLOCK))
             if diag:   # the kernel's rows: (trial, sub-block in block, block)
-                sub_host = np.empty((nt, subs_per_block, m))
-                at = (b0 - block_first) * subs_per_block
+                at = b0 - block_first
+                whole = nt == trials and nb == submax_host.shape[3]
                 for which, buf in enumerate(submax):
-                    cl.enqueue_copy(queue, sub_host, buf)
-                    submax_host[which, tf:tf + nt, at:at + nb * subs_per_block] = (
-                        sub_host.reshape(-1)[:nt * subs_per_block * nb]
-                        .reshape(nt, subs_per_block, nb).transpose(0, 2, 1).reshape(nt, -1))
+                    if whole:                        # one launch: straight into place
+                        cl.enqueue_copy(queue, submax_host[which], buf)
+                    else:
+                        sub_host = np.empty((nt, subs_per_block, nb))
+                        cl.enqueue_copy(queue, sub_host, buf)
+                        submax_host[which, tf:tf + nt, :, at:at + nb] = sub_host
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[rows], prefix)
                 pre = prefix_host[rows]
@@ -503,29 +506,65 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
     exactly (ties: equal values). For weights that are not too dependent within a
     sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5 (S - 1) sub-blocks per N are evaluated again."""
     S = 1 << log2_sub
-    trials, n_sub = submax.shape
+    trials, spb, nblk = submax.shape                 # the kernel's layout (_sum_blocks)
+    n_sub = spb * nblk
     ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
-    chosen = np.zeros((trials, n_sub), dtype=bool)   # evaluated again
-    cands = {}   # N -> (trials, sub-blocks) of the maxima >= tau, when tau > 0
+
+    def prefix(F: int, cond):
+        """(trial, sub-block j, maximum) of the sub-blocks j < F where cond(max, second),
+        trials ascending: the whole blocks below F, then the part of the next."""
+        fb, fs = divmod(F, spb)
+        out = []
+        for a1, a2, jb in ((submax[:, :, :fb], submax2[:, :, :fb], None),
+                           (submax[:, :fs, fb:fb + 1], submax2[:, :fs, fb:fb + 1], fb)):
+            if a1.size:
+                t, si, bi = np.nonzero(cond(a1, a2))
+                out.append((t, (bi if jb is None else jb) * spb + si, a1[t, si, bi]))
+        t, j, v = (np.concatenate(x) for x in zip(*out)) if out else (
+            np.zeros(0, dtype=np.intp),) * 2 + (np.zeros(0),)
+        if len(out) > 1:
+            o = np.argsort(t, kind="stable")
+            t, j, v = t[o], j[o], v[o]
+        return t, j, v
+
+    def region(F: int) -> np.ndarray:
+        """The maxima of the sub-blocks j < F, (trials, F) in any order."""
+        fb, fs = divmod(F, spb)
+        a = submax[:, :, :fb].reshape(trials, -1)
+        return a if not fs else np.concatenate([a, submax[:, :fs, fb]], axis=1)
+
+    again = [np.zeros(0, dtype=np.intp)]             # t * n_sub + j, evaluated again
+    cands = {}   # N -> (trial, j, maximum) of the sub-blocks that may hold the largest
     for n in ns:
         M = weights.tail_count(n)
         full = min(n // S - sub_first, n_sub)
         if full > M:
-            v = submax[:, :full]
-            tau = np.partition(v, full - M, axis=1)[:, full - M]
-            rows, cols = np.nonzero(v >= tau[:, None])
-            second = submax2[rows, cols]
-            again = (second >= tau[rows]) & (second > 0)
-            chosen[rows[again], cols[again]] = True
-            cands[n] = rows, cols
+            # tau, the M-th largest maximum: below a lower bound, the M-th largest of
+            # every 4th block's (a subset's), few maxima remain (~4 M), and tau is theirs
+            fb = full // spb
+            sub = submax[:, :, :fb:4].reshape(trials, -1)
+            if sub.shape[1] >= 2 * M:
+                low = np.partition(sub, sub.shape[1] - M, axis=1)[:, sub.shape[1] - M]
+                t, j, v = prefix(full, lambda a1, a2, low=low.reshape(-1, 1, 1): a1 >= low)
+                tau = np.partition(_packed(t, v, trials), -M, axis=1)[:, -M]
+                keep = v >= tau[t]
+                t, j, v = cands[n] = t[keep], j[keep], v[keep]
+            else:
+                tau = np.partition(region(full), full - M, axis=1)[:, full - M]
+                big = tau.reshape(-1, 1, 1)
+                t, j, v = cands[n] = prefix(full, lambda a1, a2, big=big: a1 >= big)
+            second = submax2[t, j % spb, j // spb]
+            pick = (second >= tau[t]) & (second > 0)
+            again.append(t[pick] * n_sub + j[pick])
         elif full > 0:                               # tau = 0: every weight may count
-            chosen[:, :full] |= submax2[:, :full] > 0
+            t, j, _ = prefix(full, lambda a1, a2: a2 > 0)
+            again.append(t * n_sub + j)
         cut = n // S - sub_first
         if n % S and cut < n_sub:
-            chosen[:, cut] = True
-    chosen &= submax > 0                             # zeros need no evaluation
+            again.append(np.arange(trials) * n_sub + cut)
+    keys = np.unique(np.concatenate(again))
+    keys = keys[submax[keys // n_sub, keys % n_sub % spb, keys % n_sub // spb] > 0]
     # Work-items of `lanes` sub-blocks of one trial, ascending (padded with the last).
-    keys = np.flatnonzero(chosen)                    # t * n_sub + j, sorted
     trial_of, subs = [], []
     bounds = np.searchsorted(keys, np.arange(trials + 1) * n_sub)
     for t in range(trials):
@@ -585,15 +624,9 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         seg = np.where(idx[:, :seg_len] < n, val[:, :seg_len], -1.0)
         full = max(0, min(n // S - sub_first, n_sub))
         if full:   # the maxima that stand for their sub-blocks (those >= tau, if tau > 0)
-            if n in cands:
-                rows, cols = cands[n]
-                per = np.bincount(rows, minlength=trials)
-                kv = np.full((trials, int(per.max(initial=0))), -1.0)
-                kv[rows, np.arange(len(rows)) - np.repeat(np.cumsum(per) - per, per)] = (
-                    np.where(chosen[rows, cols], -1.0, submax[rows, cols]))
-            else:
-                kv = np.where(chosen[:, :full], -1.0, submax[:, :full])
-            seg = np.concatenate([kv, seg], axis=1)
+            t, j, v = cands[n] if n in cands else prefix(full, lambda a1, a2: np.ones(a1.shape, bool))
+            v = np.where(np.isin(t * n_sub + j, keys), -1.0, v)   # those evaluated again
+            seg = np.concatenate([_packed(t, v, trials), seg], axis=1)
             seg_len = seg.shape[1]
         if seg_len > keep:
             seg = np.partition(seg, seg_len - keep, axis=1)[:, seg_len - keep:]
@@ -602,6 +635,15 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         top = np.sort(seg, axis=1)[:, ::-1]          # descending (NaN first, as np.sort)
         tails[n] = list(np.ascontiguousarray(np.where(top < 0, 0.0, top)))
     return tails
+
+
+def _packed(t: np.ndarray, v: np.ndarray, trials: int) -> np.ndarray:
+    """Values ``v`` of trials ``t`` (ascending) as rows of a (trials, most) array padded
+    with -1 (below every weight)."""
+    per = np.bincount(t, minlength=trials)
+    out = np.full((trials, int(per.max(initial=0))), -1.0)
+    out[t, np.arange(len(t)) - np.repeat(np.cumsum(per) - per, per)] = v
+    return out
 
 
 def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
