@@ -125,13 +125,17 @@ MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const
             s[MCQ_K] += w;
             s[MCQ_K + 1] += w * w;
             s[MCQ_K + 2] += ws * ws;
-            s[MCQ_K + 3] = mcq_select_real(s[MCQ_K + 3], w, (mcq_mask)(w > s[MCQ_K + 3]));
             /* the two largest: w above the first moves the first down */
             const mcq_mask above = (mcq_mask)(w > wd->sub);
             wd->sub2 = mcq_select_real(wd->sub2, mcq_select_real(w, wd->sub, above),
                                        (mcq_mask)(w > wd->sub2));
             wd->sub = mcq_select_real(wd->sub, w, above);
-            if (((k + 1) & ((1u << wd->log2_sub) - 1u)) == 0) mcq_wdiag_store(wd, k);
+            if (((k + 1) & ((1u << wd->log2_sub) - 1u)) == 0) {
+                /* max w: the sub-blocks' maxima, taken as they close */
+                s[MCQ_K + 3] = mcq_select_real(s[MCQ_K + 3], wd->sub,
+                                               (mcq_mask)(wd->sub > s[MCQ_K + 3]));
+                mcq_wdiag_store(wd, k);
+            }
         }
 #endif
         mcq_stream_next(st, k + 1, ctx);
@@ -211,17 +215,27 @@ __kernel void mcq_estimate(
                 for (uint q = 0; q < MCQ_KT; ++q) {
                     __global double *out =
                         prefix + (((size_t)t * MCQ_KT + q) * MCQ_LOG2_BLOCK + p) * 2;
+                    mcq_real v = s[q];
+#ifdef MCQ_WEIGHT_DIAG
+                    /* max w so far: the closed sub-blocks' and the open one's */
+                    if (q == MCQ_K + 3)
+                        v = mcq_select_real(v, wd.sub, (mcq_mask)(wd.sub > v));
+#endif
 #if MCQ_W == 1
-                    out[0] = s[q]; out[1] = c[q];
+                    out[0] = v; out[1] = c[q];
 #else
-                    out[0] = s[q].s0; out[1] = c[q].s0;
+                    out[0] = v.s0; out[1] = c[q].s0;
 #endif
                 }
             }
         }
 #ifdef MCQ_WEIGHT_DIAG
         /* the sub-block that holds n_total, cut short (its later samples count as 0) */
-        if (steps & ((1u << log2_sub) - 1u)) mcq_wdiag_store(&wd, steps - 1);
+        if (steps & ((1u << log2_sub) - 1u)) {
+            s[MCQ_K + 3] = mcq_select_real(s[MCQ_K + 3], wd.sub,
+                                           (mcq_mask)(wd.sub > s[MCQ_K + 3]));
+            mcq_wdiag_store(&wd, steps - 1);
+        }
 #endif
     }
 
