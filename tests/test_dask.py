@@ -154,6 +154,9 @@ def test_split_cells_equal_run_cell(dev, sampler):
      "coefficient": "cross"},           # four channels, beta pooled over all trials
     {"type": "mis", "strategies": ["uniform", {"warp": "power", "exponent": 0.5}],
      "mode": "one_sample"},
+    # Pareto smoothing needs the merged tails and the double-double sums' residuals
+    {"type": "is", "warp": "power", "exponent": 0.5, "smooth": "psis"},
+    {"type": "is", "warp": "power", "exponent": 0.5, "defensive": 0.2},
 ])
 def test_split_estimator_cells_equal_run_cell(dev, estimator):
     """Channelled sums merge across trial ranges and block slices, and an estimator that
