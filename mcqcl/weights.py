@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from .errors import McqclValueError
+
 COLUMNS = ("weight_ess", "weight_max_share", "weight_khat")
 """The trials.csv columns, NaN for estimators that do not weight their samples."""
 
@@ -244,13 +246,18 @@ def psis_estimates(total: np.ndarray, residual: np.ndarray, s1: np.ndarray, n: i
     one weight is 2^53 times the rest (math.fsum of the double-double sum and the
     weights). The weights are |f/p|, so the samples must have one sign: a trial whose
     |sum f/p| and sum |f/p| (``s1``, the first diagnostic channel) differ by more than
-    :data:`SIGN_RTOL` (relative) has estimate NaN, as has one without its tail."""
+    :data:`SIGN_RTOL` (relative) raises McqclValueError; one without its tail or with a
+    sum that is not finite has estimate NaN."""
     total = np.asarray(total, dtype=np.float64)
     out = np.full(total.shape, np.nan)
     for t in range(len(total)):
-        if tails is None or not np.isfinite(total[t]) or not (
-                abs(abs(total[t]) - s1[t]) <= SIGN_RTOL * s1[t]):
+        if tails is None or not np.isfinite(total[t]):
             continue
+        if not abs(abs(total[t]) - s1[t]) <= SIGN_RTOL * s1[t]:
+            raise McqclValueError(
+                f"smooth: psis needs samples f/p of one sign (it smooths the weights "
+                f"|f/p|), but at N = {n} trial {t} has sum f/p = {total[t]:.6g} and sum "
+                f"|f/p| = {s1[t]:.6g}; drop smooth: psis for a signed integrand")
         raw, smoothed = psis_tail(tails[t], n)
         sign = 1.0 if total[t] >= 0 else -1.0
         out[t] = math.fsum([float(total[t]), float(residual[t]), *(-sign * raw),

@@ -133,13 +133,14 @@ def test_psis_tames_the_issue_case(dev):
 
 
 # ---- one sign --------------------------------------------------------------------------
-def test_negative_samples_are_smoothed_by_magnitude_and_mixed_signs_are_nan(dev):
+def test_negative_samples_are_smoothed_by_magnitude_and_mixed_signs_refused(dev):
     neg = dict(GAUSS, expr="-exp(-0.25*x[0]*x[0])", exact=-GAUSS["exact"])
     kw = dict(d=1, n=[4096], trials=3, seed=SEED, estimator=PSIS, device=dev)
     pos = mcqcl.estimate(GAUSS, "random", **kw)
     assert (mcqcl.estimate(neg, "random", **kw).estimate == -pos.estimate).all()
     mixed = dict(GAUSS, expr="x[0] * exp(-0.25*x[0]*x[0])", exact=0.0)
-    assert mcqcl.estimate(mixed, "random", **kw).estimate.isna().all()
+    with pytest.raises(McqclError, match=r"smooth: psis needs samples f/p of one sign"):
+        mcqcl.estimate(mixed, "random", **kw)
 
 
 # ---- keys ------------------------------------------------------------------------------
