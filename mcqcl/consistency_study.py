@@ -26,7 +26,7 @@ import pandas as pd
 
 from . import consistency as cs
 from .errors import StudyError, short
-from .lecture import (
+from .lecture_schema import (
     check_keys,
     expect_list,
     expectations,

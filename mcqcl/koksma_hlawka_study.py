@@ -21,7 +21,7 @@ import pandas as pd
 from . import genz
 from . import koksma_hlawka as kh
 from .errors import McqclError, StudyError, short
-from .lecture import (
+from .lecture_schema import (
     check_keys,
     expect_list,
     expectations,
