@@ -82,7 +82,7 @@ import numpy as np
 from scipy.stats import qmc
 
 import mcqcl
-from mcqcl import genz
+from mcqcl.catalog import genz
 
 D, A, U = 8, 5.0, 0.5
 SPEC = {"name": "genz_gaussian", "a": A, "u": U}
@@ -279,7 +279,7 @@ def sampler_rows(args, tp: Throughput) -> None:
     samples = trials * 2**m
     exact = genz.exact("genz_gaussian", *genz.broadcast_params("genz_gaussian", D, A, U))
     contenders = {"scipy+numpy": lambda s: scipy_pipeline(m, trials, s)}
-    from mcqcl.registry import SAMPLERS
+    from mcqcl.catalog.registry import SAMPLERS
     for label, sampler, randomize, _ in ROWS:
         if sampler not in SAMPLERS:  # an older mcqcl, measured for a before/after table
             print(f"(row {label}: no sampler {sampler!r} in this mcqcl; skipped)")
@@ -365,7 +365,7 @@ def peer(args, dev) -> None:
     rng = np.random.default_rng(7)
     # Joe & Kuo's Sobol as qmctoolscl wants it: (r, d, mmax) generating matrix columns of
     # tmax = 64 bits (the same direction numbers mcqcl uses)
-    from mcqcl import tables
+    from mcqcl.catalog import tables
     mmax = 32
     C = np.ascontiguousarray(tables.sobol_direction_numbers(d).reshape(1, d, 64)[:, :, :mmax])
     gvec = np.ascontiguousarray(tables.lattice_generating_vector(d).reshape(1, d))

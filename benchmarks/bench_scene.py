@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from mcqcl import engine, scene
+from mcqcl import engine
+from mcqcl.catalog import scene
 from mcqcl.device import get_device
 
 BASE = {

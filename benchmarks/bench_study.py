@@ -4,7 +4,7 @@ Runs ``mcqcl run <config> --quiet`` for each config in a fresh subprocess, twice
 a cold kernel cache (an empty ``POCL_CACHE_DIR`` and ``MCQCL_CACHE_DIR``: mcqcl keeps
 no program binaries of its own, only PoCL's kernel cache and the scene references in
 ``MCQCL_CACHE_DIR``), then warm (the same cache directories, now filled). It prints the
-phase breakdown that :data:`mcqcl.progress.CLOCK` recorded in the child:
+phase breakdown that :data:`mcqcl.execute.progress.CLOCK` recorded in the child:
 
 - import: interpreter start-up and the imports before the study is planned (the parent's
   wall time less the child's time inside ``main``, plus the runner's imports);
@@ -47,7 +47,7 @@ _CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
 from mcqcl.cli import main
-from mcqcl.progress import CLOCK
+from mcqcl.execute.progress import CLOCK
 t1 = time.perf_counter()
 rc = main(["run", sys.argv[1], "--out", sys.argv[2], "--quiet"])
 t2 = time.perf_counter()

@@ -26,7 +26,7 @@ must stop at mcqcl's n exactly, since the rule is the same and only the point se
 (generating vector, direction numbers, randomization) differ between the first two.
 
 Integrands: Genz Gaussian and continuous (kink), a = 1, u = 0.5, d = 2 and 8, QMCPy's
-g from mcqcl.genz.evaluate (the NumPy oracle of mcqcl's kernels). Each pair runs
+g from mcqcl.catalog.genz.evaluate (the NumPy oracle of mcqcl's kernels). Each pair runs
 ``--seeds`` independent seeds, interleaved in one process after one warm-up call each
 (kernel builds and imports out of the timings); the table shows median n, median
 seconds and how many runs met the tolerance (|error| <= tol against the exact value).
@@ -43,8 +43,8 @@ import warnings
 import numpy as np
 
 import mcqcl
-from mcqcl import genz
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog import genz
+from mcqcl.catalog.integrands import resolve_integrand
 
 try:
     import qmcpy as qp

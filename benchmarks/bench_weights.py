@@ -1,4 +1,4 @@
-"""Benchmark: the cost of the importance-weight diagnostics (mcqcl/weights.py), before and
+"""Benchmark: the cost of the importance-weight diagnostics (mcqcl/catalog/weights.py), before and
 after a change of their design, side by side in one run.
 
 Each case runs the same estimator with ``diagnostics: true`` (the default: four more

@@ -33,7 +33,7 @@
  * weight of every aligned sub-block of 2^log2_sub samples to `submax` and `submax2`:
  * the host knows the largest weights from them, and mcq_weights (below) evaluates again
  * just the few sub-blocks whose second largest weight is among them too, for the Pareto
- * tail fit (mcqcl/engine.py: _weight_tails, mcqcl/weights.py). */
+ * tail fit (mcqcl/engine.py: _weight_tails, mcqcl/catalog/weights.py). */
 #ifdef MCQ_WEIGHT_DIAG
 #define MCQ_KW 4
 #else

@@ -1,6 +1,6 @@
 /* integrand_expr.h: a user integrand, an expression in x[0] .. x[d-1] and d (d = MCQ_XD):
  * MCQ_USER_EXPR, defined by the generated prelude from the expression's parse tree
- * (mcqcl/expr.py; or trusted raw OpenCL C), with the helper functions it calls in
+ * (mcqcl/catalog/expr.py; or trusted raw OpenCL C), with the helper functions it calls in
  * MCQ_USER_HELPERS. The expression is evaluated over lane vectors. */
 #ifndef MCQ_INTEGRAND_EXPR_H
 #define MCQ_INTEGRAND_EXPR_H

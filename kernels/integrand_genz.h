@@ -1,7 +1,7 @@
 /* integrand_genz.h: Genz's six test families on [0,1]^d (Genz 1984, "Testing
  * multidimensional integration routines"), chosen by one -D MCQ_GENZ_<FAMILY>.
  * params: a[0..d-1] (difficulty) then u[0..d-1] (offset). Exact integrals are computed
- * on the host (mcqcl/genz.py), which is also the NumPy oracle of these formulas.
+ * on the host (mcqcl/catalog/genz.py), which is also the NumPy oracle of these formulas.
  * exp is mcq_exp (inline; see mcq_common.h), not the builtin; cos (oscillatory) is
  * still the builtin. */
 #ifndef MCQ_INTEGRAND_GENZ_H
@@ -11,7 +11,7 @@
 #ifndef MCQ_D
 #error "integrand_genz.h needs the compile-time dimension MCQ_D"
 #endif
-/* The integrand's dimension: the point's, unless an estimator (mcqcl/estimators.py)
+/* The integrand's dimension: the point's, unless an estimator (mcqcl/catalog/estimators.py)
  * composes it with a warp and defines it. */
 #ifndef MCQ_XD
 #define MCQ_XD MCQ_D

@@ -19,7 +19,7 @@
  * `random` sampler in dimension MCQ_MH_U for trial t (Philox4x32-10, philox.h), so
  * mcqcl.points("random", ...) gives a NumPy reference the same random numbers.
  *
- * The generated code before this file (mcqcl/estimators.py, mcqcl/metropolis.py) defines
+ * The generated code before this file (mcqcl/catalog/estimators.py, mcqcl/catalog/metropolis.py) defines
  *   MCQ_XD        the state's coordinates x[0 .. MCQ_XD - 1]
  *   MCQ_MH_U      uniforms per step: the proposal's, then u[MCQ_MH_U - 1] for the test
  *   MCQ_MH_PRM    offset in params of the chain's numbers: step, start[MCQ_XD]

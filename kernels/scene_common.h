@@ -1,5 +1,5 @@
 /* scene_common.h: vectors, frames and guarded arithmetic shared by the generated scene
- * integrands (mcqcl/scene.py). Written once over the lane types of mcq_common.h, like
+ * integrands (mcqcl/catalog/scene.py). Written once over the lane types of mcq_common.h, like
  * warps.h: every branch on a lane's value is a select, so lanes stay in lockstep.
  *
  * Conventions. A ray is p + t w with w a unit vector. "No hit" is t = MCQ_NO_HIT, the

@@ -1,5 +1,5 @@
 /* scene_disk.h: rays against a disk, parameters q = (centre x, y, z, unit normal x, y, z,
- * radius): the geometry of disk lights and opaque disks (mcqcl/scene.py). */
+ * radius): the geometry of disk lights and opaque disks (mcqcl/catalog/scene.py). */
 #ifndef MCQ_SCENE_DISK_H
 #define MCQ_SCENE_DISK_H
 #include "scene_common.h"

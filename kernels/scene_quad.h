@@ -1,6 +1,6 @@
 /* scene_quad.h: rays against a rectangle, parameters q = (corner o x, y, z, edge e1,
  * edge e2, unit normal n = e1 x e2 / |e1 x e2|, 1 / |e1|^2, 1 / |e2|^2): the geometry of
- * quad lights and opaque rectangles (mcqcl/scene.py). The edges are perpendicular, so the
+ * quad lights and opaque rectangles (mcqcl/catalog/scene.py). The edges are perpendicular, so the
  * coordinates of a point of the plane are its projections on them. */
 #ifndef MCQ_SCENE_QUAD_H
 #define MCQ_SCENE_QUAD_H

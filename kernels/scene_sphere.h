@@ -1,5 +1,5 @@
 /* scene_sphere.h: rays against a sphere, parameters q = (centre x, y, z, radius): the
- * geometry of sphere lights and opaque spheres (mcqcl/scene.py). */
+ * geometry of sphere lights and opaque spheres (mcqcl/catalog/scene.py). */
 #ifndef MCQ_SCENE_SPHERE_H
 #define MCQ_SCENE_SPHERE_H
 #include "scene_common.h"

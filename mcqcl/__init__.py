@@ -7,9 +7,13 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+from . import aliases  # noqa: E402  (the modules' former flat paths, e.g. mcqcl.scene)
+
+aliases.install()
+
 from .api import estimate, points  # noqa: E402
-from .errors import (McqclError, McqclTypeError, McqclValueError,  # noqa: E402
-                     SingularWarning, WeightWarning)
+from .errors import (McqclError, McqclTypeError, McqclValueError, SingularWarning,  # noqa: E402
+                     WeightWarning)
 from .integrate import IntegrationResult, integrate  # noqa: E402
 
 __all__ = ["estimate", "points", "integrate", "IntegrationResult", "run_study", "discrepancy",
@@ -20,7 +24,7 @@ __all__ = ["estimate", "points", "integrate", "IntegrationResult", "run_study", 
 def __getattr__(name):
     # The runner pulls in matplotlib and the analysis stack: import it on first use.
     if name == "run_study":
-        from .runner import run_study
+        from .execute.runner import run_study
 
         return run_study
     if name in ("discrepancy", "power_spectrum"):

@@ -12,16 +12,18 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from . import engine, limits, metropolis, results_schema
+from . import engine, limits
+from .catalog import metropolis
+from .results import schema as results_schema
 from .device import get_device
 from .errors import McqclError, McqclTypeError, McqclValueError, SingularWarning, short
-from .integrands import resolve_integrand
-from .registry import SAMPLERS, Design, design_for, plan_passes  # noqa: F401 (api.plan_passes)
-from .metropolis import COLUMNS as CHAIN_COLUMNS
-from .weights import COLUMNS as WEIGHT_COLUMNS
+from .catalog.integrands import resolve_integrand
+from .catalog.registry import SAMPLERS, Design, design_for, plan_passes  # noqa: F401 (api.plan_passes)
+from .catalog.metropolis import COLUMNS as CHAIN_COLUMNS
+from .catalog.weights import COLUMNS as WEIGHT_COLUMNS
 
 TRIAL_COLUMNS = results_schema.ESTIMATE_COLUMNS
-"""The columns of :func:`estimate`'s frame (:mod:`mcqcl.results_schema`)."""
+"""The columns of :func:`estimate`'s frame (:mod:`mcqcl.results.schema`)."""
 
 STANDALONE_ALL_N = 1 << 8
 """Every N up to this of a one-pass ladder (below the pass's N) is timed by a stand-alone
@@ -38,7 +40,7 @@ interpolated log-log, never below pro rata."""
 INDEX_LIMIT = 1 << 64
 """Point indices, seeds and starts are 64-bit unsigned in the kernels."""
 MAX_D = 21201
-"""The widest point set (mcqcl.config.MAX_D)."""
+"""The widest point set (mcqcl.study.config.MAX_D)."""
 
 
 def _sampler(name: str):
@@ -161,10 +163,10 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
         or an expression ``{"expr": "1.0 + cos(2*M_PI*x[0]) * x[1]", "exact": 1.0}``
         (mcqcl's expression language, ``docs/expressions.md``; ``exact`` may be an
         expression in ``d`` or a mapping from d; a bad expression raises
-        :class:`mcqcl.expr.ExpressionError` before any device work), optionally on
+        :class:`mcqcl.catalog.expr.ExpressionError` before any device work), optionally on
         another ``domain`` (``{"expr": "x[2]", "domain": "hemisphere",
         "exact": math.pi}``: the integral of cos(theta) over the hemisphere in solid
-        angle; see :data:`mcqcl.estimators.DOMAINS`). Raw OpenCL C (trusted code) goes
+        angle; see :data:`mcqcl.catalog.estimators.DOMAINS`). Raw OpenCL C (trusted code) goes
         under ``{"opencl": "...", "exact": ...}`` instead of ``expr``.
     sampler : str
         A sampler name (``mcqcl list``).
@@ -183,7 +185,7 @@ def estimate(integrand, sampler: str, *, d: int, n, trials: int = 1, randomize: 
     randomize, seed : str, int
         As in :func:`points`.
     estimator : str or dict, optional
-        How points become samples (:mod:`mcqcl.estimators`): ``"mc"`` (default),
+        How points become samples (:mod:`mcqcl.catalog.estimators`): ``"mc"`` (default),
         ``{"type": "is", "warp": "cosine_hemisphere"}``, ``{"type": "mis", "strategies":
         [...], "heuristic": "power"}``, ``{"type": "control_variate", "g": {"expr": ...,
         "exact": ...}, "coefficient": "optimal"}``, ``"antithetic"``. Overrides an
@@ -386,7 +388,7 @@ def point_dim(spec, f, d: int) -> int:
     """The sampler's dimension for integrand ``f`` at domain dimension d (checked)."""
     domain = spec.get("domain", "cube") if isinstance(spec, dict) else "cube"
     if domain != "cube":
-        from .estimators import DOMAINS
+        from .catalog.estimators import DOMAINS
 
         dom = DOMAINS[domain]
         if d != dom.uniforms:
@@ -425,7 +427,7 @@ def warn_weights(df: pd.DataFrame, stacklevel: int = 2) -> None:
     import warnings
 
     from .errors import WeightWarning
-    from .weights import ADVICE, KHAT_UNRELIABLE, unreliable
+    from .catalog.weights import ADVICE, KHAT_UNRELIABLE, unreliable
 
     top = df[df["n"] == df["n"].max()]
     if not unreliable(top["weight_khat"]):

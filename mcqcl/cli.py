@@ -27,13 +27,13 @@ def _positive(kind, what: str):
 
 
 def _cmd_run(args) -> int:
-    from .progress import CLOCK, StudyProgress
+    from .execute.progress import CLOCK, StudyProgress
 
     with CLOCK.timed("import"):
-        from .config import load_study
-        from .runner import run_study
+        from .study.config import load_study
+        from .execute.runner import run_study
 
-    from .lecture import file_kind
+    from .execute.lecture import file_kind
 
     if file_kind(args.study) is not None:  # a study with a 'kind' (docs/lecture.md)
         return _run_kind(args)
@@ -48,12 +48,12 @@ def _cmd_run(args) -> int:
         raise
     planning.close()
     if args.dry_run:
-        from .dryrun import dry_run_table
+        from .study.dryrun import dry_run_table
 
         print(dry_run_table(study, probe=args.probe, device=args.device))
         return 0
     if not args.quiet:
-        from .dryrun import remapped_cells
+        from .study.dryrun import remapped_cells
 
         moved = remapped_cells(study)
         if moved:
@@ -64,7 +64,7 @@ def _cmd_run(args) -> int:
     out = run_study(study, args.out, device=args.device, resume=args.resume,
                     quiet=args.quiet, scheduler=args.scheduler, force=args.force,
                     max_samples=args.max_samples, max_memory=memory)
-    from .check import check_results, format_checks
+    from .analysis.check import check_results, format_checks
 
     with CLOCK.timed("report"):
         checks = check_results(out)
@@ -78,10 +78,10 @@ def _cmd_run(args) -> int:
 
 
 def _run_kind(args) -> int:
-    """``mcqcl run`` of a study with a ``kind`` (mcqcl.lecture): no cells to plan, resume
+    """``mcqcl run`` of a study with a ``kind`` (mcqcl.execute.lecture): no cells to plan, resume
     or distribute."""
-    from .check import check_results, format_checks
-    from .lecture import run
+    from .analysis.check import check_results, format_checks
+    from .execute.lecture import run
 
     for flag, given in (("--dry-run", args.dry_run), ("--resume", args.resume),
                         ("--scheduler", args.scheduler is not None)):
@@ -119,7 +119,7 @@ def _write_output(target: str, text: str) -> None:
 def _cmd_check(args) -> int:
     import json
 
-    from .check import check_results, format_checks, junit_xml, verdict_json
+    from .analysis.check import check_results, format_checks, junit_xml, verdict_json
 
     checks = check_results(args.dir)
     doc = verdict_json(args.dir, checks)
@@ -134,18 +134,18 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import write_report
+    from .report.markdown import write_report
 
     print(write_report(args.dir))
     if args.html:
-        from .htmlreport import write_html_report
+        from .report.html import write_html_report
 
         print(write_html_report(args.dir))
     return 0
 
 
 def _list_samplers() -> None:
-    from .registry import SAMPLERS
+    from .catalog.registry import SAMPLERS
 
     print("samplers:")
     for s in SAMPLERS.values():
@@ -155,7 +155,7 @@ def _list_samplers() -> None:
 
 
 def _list_randomizations() -> None:
-    from .registry import RANDOMIZATIONS
+    from .catalog.registry import RANDOMIZATIONS
 
     print("randomizations:")
     for r in RANDOMIZATIONS.values():
@@ -163,7 +163,7 @@ def _list_randomizations() -> None:
 
 
 def _list_integrands() -> None:
-    from .registry import EXPR_PARAMS, INTEGRAND_FAMILIES
+    from .catalog.registry import EXPR_PARAMS, INTEGRAND_FAMILIES
 
     print("integrands:")
     for f in INTEGRAND_FAMILIES.values():
@@ -174,7 +174,7 @@ def _list_integrands() -> None:
 
 
 def _list_domains() -> None:
-    from .estimators import DOMAINS
+    from .catalog.estimators import DOMAINS
 
     print("domains (an expression's 'domain'):")
     for dom in DOMAINS.values():
@@ -182,7 +182,7 @@ def _list_domains() -> None:
 
 
 def _list_estimators() -> None:
-    from .estimators import ESTIMATORS
+    from .catalog.estimators import ESTIMATORS
 
     print("estimators:")
     for e in ESTIMATORS.values():
@@ -190,7 +190,7 @@ def _list_estimators() -> None:
 
 
 def _list_warps() -> None:
-    from .estimators import WARPS
+    from .catalog.estimators import WARPS
 
     print("warps (proposals of is, mis, control_variate, antithetic):")
     for w in WARPS.values():
@@ -200,7 +200,7 @@ def _list_warps() -> None:
 
 
 def _list_scenes() -> None:
-    from . import scene
+    from .catalog import scene
 
     print("scenes (an integrand {name, scene, strategy}; see docs/scenes.md):")
     print(f"  strategies: {', '.join(scene.STRATEGIES)}")
@@ -260,7 +260,7 @@ def _cmd_points(args) -> int:
     pts = points(args.sampler, args.n, args.d, randomize=args.randomize, seed=args.seed,
                  trial=args.trial, start=args.start, device=args.device)
     if args.plot:
-        from .plots import point_set_plot
+        from .report.plots import point_set_plot
 
         point_set_plot(pts, path=args.plot, title=f"{args.sampler}/{args.randomize}, n={args.n}")
     if args.out and args.out.endswith(".npy"):
@@ -319,7 +319,7 @@ def _cell_rows(study) -> list[list[str]]:
 
 
 def _cmd_list_cells(args) -> int:
-    from .config import load_study
+    from .study.config import load_study
 
     study = load_study(args.study, trusted_code=args.trusted_code)
     header = ["cell", "sampler", "randomize", "integrand", "d", "estimator", "trials",
@@ -333,8 +333,8 @@ def _cmd_list_cells(args) -> int:
 
 def _cmd_source(args) -> int:
     from . import codegen
-    from .config import load_study
-    from .integrands import resolve_integrand
+    from .study.config import load_study
+    from .catalog.integrands import resolve_integrand
 
     study = load_study(args.study, trusted_code=args.trusted_code)
     cells = study.cells_in_yaml_order()
@@ -383,7 +383,7 @@ TRUSTED_HELP = ("allow raw OpenCL C ('opencl' keys) in the study: it runs inside
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .registry import RANDOMIZATIONS, SAMPLERS
+    from .catalog.registry import RANDOMIZATIONS, SAMPLERS
 
     p = Parser(prog="mcqcl", description="OpenCL convergence studies of "
                                 "Monte Carlo, quasi-Monte Carlo and quadrature.",
@@ -529,7 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the table as CSV (full precision)")
     q.set_defaults(func=_cmd_quality)
 
-    from .cli_plots import add_commands as add_plot_commands
+    from .report.cli_plots import add_commands as add_plot_commands
 
     add_plot_commands(sub)  # plot-points, plot-spectrum, gallery
 

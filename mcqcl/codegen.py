@@ -15,9 +15,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import tables
+from .catalog import tables
 from .csource import CSource
-from .registry import RANDOMIZATIONS, SAMPLERS, Integrand
+from .catalog.registry import RANDOMIZATIONS, SAMPLERS, Integrand
 
 LOG2_BLOCK = 12
 """log2 of the summation block: every block of 4096 consecutive indices is summed in one
@@ -27,11 +27,33 @@ BUILD_OPTIONS = ["-cl-std=CL1.2", "-cl-mad-enable"]
 
 
 def kernel_dir() -> Path:
+    """The kernels folder: entry points (``*.cl``) on top, headers in its rooms."""
     here = Path(__file__).resolve().parent
     for cand in (here / "kernels", here.parent / "kernels"):
-        if (cand / "mcq_common.h").is_file():
+        if cand.is_dir() and any(cand.rglob("mcq_common.h")):
             return cand
     raise FileNotFoundError("mcqcl kernels not found next to the package")
+
+
+@functools.lru_cache(maxsize=1)
+def kernel_files() -> dict[str, Path]:
+    """Every kernel file by its name (names are unique across the rooms: an include
+    names a file, not a path)."""
+    out: dict[str, Path] = {}
+    for p in sorted(kernel_dir().rglob("*")):
+        if p.is_file() and p.suffix in (".h", ".cl"):
+            if p.name in out:
+                raise FileExistsError(f"two kernel files named {p.name}: {out[p.name]}, {p}")
+            out[p.name] = p
+    return out
+
+
+def kernel_path(name: str) -> Path:
+    """The path of kernel file ``name`` (``warps.h``, ``estimate.cl``)."""
+    try:
+        return kernel_files()[name]
+    except KeyError:
+        raise FileNotFoundError(f"no kernel file {name!r} in {kernel_dir()}") from None
 
 
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.M)
@@ -39,7 +61,7 @@ _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.M)
 
 @functools.lru_cache(maxsize=None)
 def _read(name: str) -> str:
-    return (kernel_dir() / name).read_text()
+    return kernel_path(name).read_text()
 
 
 def expand(name: str, seen: set[str] | None = None) -> str:
@@ -60,8 +82,9 @@ def expand_text(text: str, seen: set[str] | None = None) -> str:
 @functools.lru_cache(maxsize=1)
 def kernels_version() -> str:
     h = hashlib.sha256()
-    for p in sorted(kernel_dir().glob("*.[ch]*")):
-        h.update(p.name.encode())
+    # by file name, in name order: the same version whichever room a file sits in
+    for name, p in sorted(kernel_files().items()):
+        h.update(name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
@@ -101,7 +124,7 @@ class Variant:
             src.define(k, v)
         if self.integrand is not None and self.integrand[2] is not None:
             src.define("MCQ_USER_EXPR", f"({self.integrand[2]})")
-            if self.integrand[4]:  # one generated line (mcqcl.expr): reductions
+            if self.integrand[4]:  # one generated line (mcqcl.catalog.expr): reductions
                 src.define("MCQ_USER_HELPERS", self.integrand[4])
         return src
 
@@ -137,7 +160,7 @@ class Variant:
 
 KERNEL_FILES = {"estimate": "estimate.cl", "metropolis": "metropolis.cl"}
 """The kernel file of an estimation variant: the fused estimator, or Metropolis chains
-(an integrand with a ``chain``, mcqcl/metropolis.py)."""
+(an integrand with a ``chain``, mcqcl/catalog/metropolis.py)."""
 
 
 def estimate_variant(sampler: str, randomize: str, integrand: Integrand, d: int,

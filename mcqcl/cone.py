@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import engine
-from .registry import Integrand
+from .catalog.registry import Integrand
 
 R_LAG = 4
 """r: the bound reads the coefficients in the map's block [2^(m-r-1), 2^(m-r))."""

@@ -3,7 +3,7 @@ variance per N (``bias_variance.csv``): the lecture's contrast between unbiased 
 Carlo and progressive photon mapping.
 
 Two estimators, each compiled into the fused kernel as a generated integrand (OpenCL
-text in :attr:`mcqcl.registry.Integrand.code`; the engine sums its channels like any
+text in :attr:`mcqcl.catalog.registry.Integrand.code`; the engine sums its channels like any
 other, bit-identical whatever the lanes or launches):
 
 ``snis``
@@ -37,7 +37,7 @@ other, bit-identical whatever the lanes or launches):
 
 The study file (``kind: bias_variance``, :func:`parse`) and the tables
 (:func:`decompose`, :func:`fit_components`) are documented in docs/lecture.md; the run
-itself (run.json, checks.csv) is :mod:`mcqcl.lecture`'s.
+itself (run.json, checks.csv) is :mod:`mcqcl.execute.lecture`'s.
 """
 from __future__ import annotations
 
@@ -49,9 +49,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from . import expr as expr_lang
+from .catalog import expr as expr_lang
 from .errors import StudyError
-from .registry import Integrand
+from .catalog.registry import Integrand
 
 __all__ = ["ESTIMATOR_TYPES", "ConsistentEstimator", "parse_estimator", "snis_theory",
            "density_theory", "run_estimator", "reference_estimates", "decompose",

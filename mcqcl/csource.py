@@ -1,7 +1,7 @@
 """The one way mcqcl writes OpenCL C: a line builder and a parameter buffer.
 
 Generated code (a variant's prelude in :mod:`mcqcl.codegen`, an estimator's strategies
-in :mod:`mcqcl.estimators`, a scene's radiance in :mod:`mcqcl.scene`) is built with
+in :mod:`mcqcl.catalog.estimators`, a scene's radiance in :mod:`mcqcl.catalog.scene`) is built with
 :class:`CSource`: lines, comments, defines, includes and brace blocks, indented by
 nesting. Numbers do not go into that text: :class:`Params` appends them to the kernel's
 ``__global const double *prm`` buffer and returns the C that reads them, so programs

@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 import pyopencl as cl
 
-from . import codegen, weights
+from . import codegen
+from .catalog import weights
 from .codegen import LOG2_BLOCK
 from .device import Device, get_device, require_fp64
 from .errors import McqclBuildError, McqclError
-from .registry import SAMPLERS, Integrand
+from .catalog.registry import SAMPLERS, Integrand
 
 BLOCK = 1 << LOG2_BLOCK
 DEFAULT_LANES = 16
@@ -234,7 +235,7 @@ class BlockSlice:
     channels: int = 1                 # row t * channels + q: channel q of trial t
     tails: dict | None = None
     """Weight diagnostics: N -> per trial (a list) the largest weights among this
-    slice's samples below N, descending, at most :func:`mcqcl.weights.tail_count` (N)."""
+    slice's samples below N, descending, at most :func:`mcqcl.catalog.weights.tail_count` (N)."""
     trace: np.ndarray | None = None
     """Metropolis chains: g at this slice's samples, (trials, samples), in chain order."""
 
@@ -648,7 +649,7 @@ def _packed(t: np.ndarray, v: np.ndarray, trials: int) -> np.ndarray:
 
 def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
     """The weight tails of a pass from its slices (those of one trial range): per N the
-    top :func:`mcqcl.weights.tail_count` (N) of the slices' tails, descending; for
+    top :func:`mcqcl.catalog.weights.tail_count` (N) of the slices' tails, descending; for
     Metropolis chains the trace, N -> its first N samples (trials, N)."""
     if slices and slices[0].trace is not None:
         # a Metropolis chain's trace: N -> the first N samples (views)

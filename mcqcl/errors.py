@@ -90,4 +90,4 @@ def short(value, limit: int = 80) -> str:
 class WeightWarning(UserWarning):
     """An estimator's importance weights are unreliable (Pareto k-hat > 0.7 in most
     trials): the estimate may be far off with nothing else to show it. The message names
-    the estimator and the diagnostic and says what to change (mcqcl.weights)."""
+    the estimator and the diagnostic and says what to change (mcqcl.catalog.weights)."""

@@ -20,13 +20,13 @@ import numpy as np
 
 from . import cone, engine
 from .api import point_dim
-from .criteria import (CONE_CRITERIA, CONE_POINT_SETS, CRITERIA,  # noqa: F401 (public)
-                       check_criterion, criteria_for, is_randomized)
+from .catalog.criteria import (CONE_CRITERIA, CONE_POINT_SETS, CRITERIA, check_criterion,  # noqa: F401 (public)
+                               criteria_for, is_randomized)
 from .csource import CSource
 from .device import get_device
 from .errors import McqclValueError
-from .integrands import resolve_integrand
-from .registry import SAMPLERS, Integrand
+from .catalog.integrands import resolve_integrand
+from .catalog.registry import SAMPLERS, Integrand
 
 BLOCK = engine.BLOCK
 

@@ -36,7 +36,7 @@ PRODUCT_FAMILIES = ("genz_gaussian", "genz_continuous", "genz_product_peak",
 
 
 def _params(name: str, d: int, a, u):
-    from . import genz
+    from .catalog import genz
 
     if name not in PRODUCT_FAMILIES:
         raise McqclError(f"integrand: {name!r} has no closed-form Hardy–Krause variation "
@@ -78,7 +78,7 @@ def factors(name: str, d: int, a=None, u=None) -> list[tuple[float, float]]:
 
 def hardy_krause_variation(name: str, d: int, a=None, u=None) -> float:
     """V_HK of the Genz product family ``name`` in dimension ``d`` with parameters ``a``,
-    ``u`` (as :func:`mcqcl.genz.broadcast_params`): prod_j (V(g_j) + |g_j(1)|) -
+    ``u`` (as :func:`mcqcl.catalog.genz.broadcast_params`): prod_j (V(g_j) + |g_j(1)|) -
     prod_j |g_j(1)| (module docstring)."""
     f = factors(name, d, a, u)
     return float(np.prod([v + e for v, e in f]) - np.prod([e for _, e in f]))
@@ -106,8 +106,8 @@ def koksma_hlawka(name: str, d: int, sampler: str, ns, *, a=None, u=None,
 
     For every N in ``ns`` and trial t (``mcqcl.points(sampler, N, d, randomize=...,
     seed=seed, trial=t)``): the error Q_N - I of the equal-weight rule on those points
-    (the Genz integrand evaluated by :func:`mcqcl.genz.evaluate`, I from
-    :func:`mcqcl.genz.exact`), and for the first ``star_trials`` trials (default all) the
+    (the Genz integrand evaluated by :func:`mcqcl.catalog.genz.evaluate`, I from
+    :func:`mcqcl.catalog.genz.exact`), and for the first ``star_trials`` trials (default all) the
     star discrepancy by :func:`mcqcl.quality.star_discrepancy` (exact while the critical
     grid has at most ``max_cells`` cells, else a *lower bound*, and then V_HK D* is no
     bound at all: ``star_kind`` says which).
@@ -122,7 +122,7 @@ def koksma_hlawka(name: str, d: int, sampler: str, ns, *, a=None, u=None,
         trial, with a relative slack of 1e-12 for rounding; NA where a D* was a lower
         bound) and ``ratio`` (bound over rmse).
     """
-    from . import genz
+    from .catalog import genz
     from .api import points
     from .quality import star_discrepancy
 

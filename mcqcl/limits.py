@@ -7,7 +7,7 @@ block-tree arrays) and the per-trial rows of the tables.
 """
 from __future__ import annotations
 
-from . import metropolis
+from .catalog import metropolis
 from .codegen import LOG2_BLOCK
 from .errors import McqclValueError
 
@@ -28,7 +28,7 @@ def pass_host_bytes(n_total: int, trials: int, channels: int = 1,
     """Host bytes :func:`mcqcl.engine.run_blocks` allocates for a whole pass: the launch
     roots and their tree, block 0's prefix record and tree edge, per trial and channel;
     and ``per_sample`` bytes per sample and trial (a Metropolis chain's trace,
-    :data:`mcqcl.metropolis.TRACE_HOST_BYTES`)."""
+    :data:`mcqcl.catalog.metropolis.TRACE_HOST_BYTES`)."""
     blocks = max(1, -(-n_total // (1 << LOG2_BLOCK)))
     size = 1 << max(0, (blocks - 1).bit_length())
     m = min(max_blocks_per_launch, size)
@@ -55,8 +55,8 @@ def check_pass_memory(n_pass: int, trials: int, channels: int, rows: int, where:
 
 
 def expected_passes(cell):
-    """(N of each pass, rows) of a cell, as :func:`mcqcl.registry.plan_passes` runs it."""
-    from .registry import SAMPLERS, plan_passes
+    """(N of each pass, rows) of a cell, as :func:`mcqcl.catalog.registry.plan_passes` runs it."""
+    from .catalog.registry import SAMPLERS, plan_passes
 
     used, passes = plan_passes(SAMPLERS[cell.sampler], cell.ns, cell.sampler_d, cell.n_max)
     rows = len({u.n for u in used.values()}) * cell.trials

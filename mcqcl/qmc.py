@@ -54,9 +54,10 @@ from typing import ClassVar
 import numpy as np
 from scipy.stats import qmc as _scipy_qmc
 
-from . import api, tables
+from . import api
+from .catalog import tables
 from .errors import McqclError
-from .registry import SAMPLERS
+from .catalog.registry import SAMPLERS
 
 __all__ = ["Sobol", "Halton", "LatinHypercube"]
 
@@ -79,7 +80,7 @@ def _draw_seed(rng) -> int:
 class _DeviceEngine(_scipy_qmc.QMCEngine):
     """Base class of the engines: a scipy QMCEngine over :func:`mcqcl.points`.
 
-    A subclass sets :attr:`sampler` (a name in :data:`mcqcl.registry.SAMPLERS`) and
+    A subclass sets :attr:`sampler` (a name in :data:`mcqcl.catalog.registry.SAMPLERS`) and
     :attr:`default_randomize` (what ``scramble=True`` means), calls :meth:`_setup` from
     its ``__init__`` and, if the sampler has limits or warnings of its own, overrides
     :meth:`_random` (calling :meth:`_points` for the values).

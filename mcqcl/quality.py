@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 import pyopencl as cl
 
-from . import codegen, tables
+from . import codegen
+from .catalog import tables
 from .device import get_device, require_fp64
 from .errors import McqclError
 
@@ -284,7 +285,7 @@ def sobol_generator_matrices(s: int, m: int) -> np.ndarray:
     numpy.ndarray, shape (s, m, m), uint8
         C[j, r, k] is digit r of dimension j (r = 0 the most significant, weight 1/2)
         contributed by digit k of the index (k = 0 the least significant): column k is the
-        top m bits of the direction number V[j, k] of :func:`mcqcl.tables.sobol_direction_numbers`.
+        top m bits of the direction number V[j, k] of :func:`mcqcl.catalog.tables.sobol_direction_numbers`.
         The first 2^m points are x_j(a) = sum_r (C_j a)_r 2^(-r-1) over a = 0 .. 2^m - 1
         (in Gray-code order, the same set).
     """

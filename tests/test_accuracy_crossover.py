@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from mcqcl import analysis
-from mcqcl.config import parse_study
+from mcqcl.study.config import parse_study
 from mcqcl.errors import StudyError
 
 KEYS = ["sampler", "randomize", "integrand", "d", "estimator"]

@@ -535,7 +535,7 @@ def test_check_expectations_heavy_tail_and_status():
 
 
 def test_study_file_validates_new_conditions():
-    from mcqcl.config import StudyError, parse_study
+    from mcqcl.study.config import StudyError, parse_study
 
     base = {"name": "x", "n": [16, 64], "samplers": ["random"], "integrands": ["genz_gaussian"]}
     parse_study(dict(base, expect=[{"heavy_tail": True}, {"status": ["ok", "plateau"]}]))

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from mcqcl import runner
-from mcqcl.config import parse_study
+from mcqcl.execute import runner
+from mcqcl.study.config import parse_study
 from mcqcl.device import Device, get_device
 from mcqcl.errors import McqclValueError
 

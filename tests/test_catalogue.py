@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from mcqcl.analysis.theory import FAMILIES, KINDS, theory_rate
-from mcqcl.estimators import ESTIMATORS, WARPS
-from mcqcl.integrands import resolve_integrand
-from mcqcl.registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, SMOOTHNESS
+from mcqcl.catalog.estimators import ESTIMATORS, WARPS
+from mcqcl.catalog.integrands import resolve_integrand
+from mcqcl.catalog.registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, SMOOTHNESS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,7 +107,7 @@ def test_scene_integrands_declare_their_smoothness():
     uniforms; light sampling of an unoccluded light is as smooth as its map; an
     occluder's shadow edge
     is a jump for every strategy (configs/rendering.yaml's cells)."""
-    from mcqcl.config import load_study
+    from mcqcl.study.config import load_study
 
     study = load_study(ROOT / "configs" / "rendering.yaml")
     by_name = {c.integrand: c.smoothness for c in study.cells}

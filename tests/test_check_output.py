@@ -142,7 +142,7 @@ def test_expectations_are_evaluated_once_into_checks_csv(finished, tmp_path):
     import shutil
 
     from mcqcl import analysis
-    from mcqcl.check import CHECKS_FILE, check_results, read_checks
+    from mcqcl.analysis.check import CHECKS_FILE, check_results, read_checks
 
     _, out = finished
     stored = read_checks(out)
@@ -168,7 +168,7 @@ def test_expectations_are_evaluated_once_into_checks_csv(finished, tmp_path):
 
 def test_checks_csv_keeps_names_as_written(dev, tmp_path):
     """Integrand names that pandas would read as NA or a number come back as text."""
-    from mcqcl.check import read_checks
+    from mcqcl.analysis.check import read_checks
 
     study = dict(TINY, samplers=["random"], integrands=[
         {"name": "NA", "expr": "x[0]", "exact": 0.5},

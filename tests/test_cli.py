@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from mcqcl import cli, executor
+from mcqcl import cli
+from mcqcl.execute import executor
 
 SMALL = {
     "name": "small", "seed": 3, "trials": 8, "n": {"powers_of_two": [4, 10]},

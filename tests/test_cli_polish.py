@@ -15,7 +15,7 @@ import yaml
 
 import mcqcl
 from mcqcl import cli
-from mcqcl.config import load_study
+from mcqcl.study.config import load_study
 from mcqcl.quality import star_discrepancy
 
 ROOT = Path(__file__).resolve().parents[1]

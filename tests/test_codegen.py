@@ -10,10 +10,11 @@ import pyopencl as cl
 import pytest
 
 import mcqcl
-from mcqcl import codegen, scene
+from mcqcl import codegen
+from mcqcl.catalog import scene
 from mcqcl.csource import CSource, Params
 from mcqcl.device import get_device
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 HALF = {"expr": "x[0] * exp(-x[0])", "domain": "half_line", "exact": 1.0}
 REAL = {"expr": "exp(-x[0] * x[0] / 4.0)", "domain": "real_line",

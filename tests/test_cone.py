@@ -8,9 +8,10 @@ import pytest
 import scipy.linalg
 
 import mcqcl
-from mcqcl import cone, engine, genz
+from mcqcl import cone, engine
+from mcqcl.catalog import genz
 from mcqcl.errors import McqclValueError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 from mcqcl.integrate import CONE_CRITERIA
 
 GAUSS = {"name": "genz_gaussian", "a": 2.0, "u": 0.5}
@@ -279,7 +280,7 @@ STUDY = {"name": "cone", "seed": 3, "trials": 2, "n": [1024], "dims": [2],
     (["clt"], r"tolerances.criteria\[0\]: 'clt' applies to none.*iid points"),
 ])
 def test_study_criterion_that_applies_to_no_cell(criteria, match):
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
     from mcqcl.errors import StudyError
 
     with pytest.raises(StudyError, match=match):

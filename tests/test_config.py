@@ -3,7 +3,7 @@ allowed values; valid studies plan the cells the README describes."""
 import pytest
 import yaml
 
-from mcqcl.config import StudyError, parse_study
+from mcqcl.study.config import StudyError, parse_study
 
 BASE = {
     "name": "t", "seed": 1, "trials": 4, "n": {"powers_of_two": [4, 8]}, "dims": [2, 3],
@@ -25,7 +25,7 @@ def study(**changes):
 def test_quickstart_plans_cells():
     from pathlib import Path
 
-    from mcqcl.config import load_study
+    from mcqcl.study.config import load_study
 
     s = load_study(Path(__file__).parents[1] / "configs" / "quickstart.yaml")
     assert len(s.cells) == 4 * 3 * 2
@@ -50,7 +50,7 @@ def test_deterministic_cells_get_one_trial():
     (dict(integrands=[{"name": "genz_gaussian", "b": 1}]), r"integrands\[0\].b: unknown key"),
     (dict(integrands=[{"name": "genz_gaussian", "a": [1, 2, 3, 4]}]), r"integrands\[0\].*'a'"),
     (dict(integrands=[{"name": "w", "expr": ""}]), r"integrands\[0\].expr: expected a non-empty"),
-    # a string exact is an expression in d (mcqcl.expr)
+    # a string exact is an expression in d (mcqcl.catalog.expr)
     (dict(integrands=[{"name": "w", "expr": "x[0]", "exact": "one"}]), r"integrands\[0\].exact: unknown name 'one'"),
     (dict(integrands=[{"name": "w", "expr": "x[0]", "exact": [1.0]}]), r"integrands\[0\].exact: expected a number, an expression in d"),
     (dict(trials=0), r"trials: expected an integer >= 1"),
@@ -93,7 +93,7 @@ def test_entry_overrides_narrow_axes():
 def test_deterministic_randomizations_run_one_trial():
     """faure's permutations are the same for every trial (a structural choice): like
     'none', the cell runs one trial instead of repeating identical ones."""
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
 
     st = parse_study({"name": "f", "n": [16, 64], "trials": 8, "samplers": [
         {"name": "halton", "randomize": "faure"}, {"name": "halton", "randomize": "owen"},

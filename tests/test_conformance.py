@@ -1,5 +1,5 @@
 """One conformance suite for the whole sampler catalogue (scipy's ``QMCEngineTests`` is the
-model): every (sampler, randomize) pair of :data:`mcqcl.registry.SAMPLERS` goes through
+model): every (sampler, randomize) pair of :data:`mcqcl.catalog.registry.SAMPLERS` goes through
 the same checks, so a new catalogue entry is covered the moment it is registered.
 
 - bounds: points are finite and in [0, 1) (a closed quadrature rule's nodes in [0, 1]);
@@ -38,9 +38,10 @@ import pytest
 from scipy import stats
 
 import mcqcl
-from mcqcl import codegen, engine, genz, quadrature
+from mcqcl import codegen, engine
+from mcqcl.catalog import genz, quadrature
 from mcqcl.errors import McqclError
-from mcqcl.registry import RANDOMIZATIONS, SAMPLERS
+from mcqcl.catalog.registry import RANDOMIZATIONS, SAMPLERS
 
 PAIRS = [(name, rnd) for name, s in SAMPLERS.items() for rnd in s.randomizations]
 BLOCK = 1 << codegen.LOG2_BLOCK
@@ -235,7 +236,7 @@ def test_mean_over_trials_is_unbiased(dev, sampler, randomize):
 # ---- estimate = mean of the points -------------------------------------------------------------
 def _tensor_weights(sampler: str, n: int, d: int) -> np.ndarray:
     """Weights of a tensor rule's points, point i = sum_j i_j k^j (dimension 0 fastest),
-    from the rule's own 1-D weights (mcqcl.quadrature)."""
+    from the rule's own 1-D weights (mcqcl.catalog.quadrature)."""
     design = SAMPLERS[sampler].design(n, d)
     _, w = quadrature.RULES[sampler].sizes(design.size)
     assert len(w) == design.k and design.n == n

@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 from scipy import integrate, special, stats
 
-from mcqcl import api, cli, lecture
+from mcqcl import api, cli
+from mcqcl.execute import lecture
 from mcqcl import consistency as cs
 from mcqcl.errors import StudyError
 

@@ -12,10 +12,11 @@ import pandas as pd
 import pytest
 import yaml
 
-from mcqcl import cli, engine, executor, runner
-from mcqcl.config import StudyError, parse_study
-from mcqcl.integrands import resolve_integrand
-from mcqcl.results_schema import TIMING_COLUMNS
+from mcqcl import cli, engine
+from mcqcl.execute import executor, runner
+from mcqcl.study.config import StudyError, parse_study
+from mcqcl.catalog.integrands import resolve_integrand
+from mcqcl.results.schema import TIMING_COLUMNS
 
 KEYS = ["sampler", "randomize", "integrand", "d", "n", "trial"]
 EXACT = ["n_requested", "estimate", "exact", "error"]

@@ -11,9 +11,9 @@ import pytest
 from scipy.special import ndtri
 
 import mcqcl
-from mcqcl import weights
+from mcqcl.catalog import weights
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 SEED = 31
 GAUSS = {"expr": "exp(-0.25*x[0]*x[0])", "exact": 2 * math.sqrt(math.pi),

@@ -65,7 +65,7 @@ def test_python_block_runs(path, line, code, dev, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("path, line, code", _cases("yaml", "study"))
 def test_study_block_is_a_valid_study(path, line, code):
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
 
     study = parse_study(yaml.safe_load(code))
     assert study.cells

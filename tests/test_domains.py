@@ -13,7 +13,7 @@ from scipy import integrate
 
 import mcqcl
 from mcqcl.analysis import theory_rate
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 from mcqcl.safeyaml import load_yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "domains.yaml"

@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from mcqcl import dryrun
-from mcqcl.config import Cell, load_study, parse_study
+from mcqcl.study import dryrun
+from mcqcl.study.config import Cell, load_study, parse_study
 from mcqcl.errors import McqclError, StudyError
-from mcqcl.quadrature import RULES
-from mcqcl.registry import SAMPLERS, design_for
+from mcqcl.catalog.quadrature import RULES
+from mcqcl.catalog.registry import SAMPLERS, design_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import genz
+from mcqcl.catalog import genz
 from mcqcl.errors import McqclError
 
 FAMILIES = list(genz.FAMILIES)

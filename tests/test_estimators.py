@@ -1,4 +1,4 @@
-"""Estimators (mcqcl/estimators.py): each against a NumPy oracle on the same points,
+"""Estimators (mcqcl/catalog/estimators.py): each against a NumPy oracle on the same points,
 unbiasedness at a fixed seed, the zero-variance case, the control-variate variance ratio,
 and the errors a user sees."""
 from __future__ import annotations
@@ -10,9 +10,10 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import engine, estimators
+from mcqcl import engine
+from mcqcl.catalog import estimators
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 SEED = 11
 HEMI_Z2 = {"name": "z2", "expr": "x[2] * x[2]", "domain": "hemisphere",
@@ -343,7 +344,7 @@ STUDY = {
 
 
 def test_study_with_estimators(tmp_path):
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
 
     study = parse_study(STUDY)
     assert {(c.integrand, c.estimator) for c in study.cells} == {
@@ -371,7 +372,7 @@ def test_study_with_estimators(tmp_path):
     ({"estimator": "mc"}, "give 'estimator' or 'estimators', not both"),
 ])
 def test_study_estimator_errors(patch, match):
-    from mcqcl.config import StudyError, parse_study
+    from mcqcl.study.config import StudyError, parse_study
 
     bad = dict(STUDY, **patch)
     with pytest.raises(StudyError, match=match):
@@ -379,7 +380,7 @@ def test_study_estimator_errors(patch, match):
 
 
 def test_domain_key_errors():
-    from mcqcl.config import StudyError, parse_study
+    from mcqcl.study.config import StudyError, parse_study
 
     bad = dict(STUDY, integrands=[{"name": "x", "expr": "1.0", "domain": "torus"}])
     with pytest.raises(StudyError, match=r"integrands\[0\]\.domain: unknown domain 'torus'"):
@@ -441,7 +442,7 @@ def test_variance_reduction_study_holds_its_expectations(tmp_path):
     plateau of a pdf with a hole, infinite variance flagged, MC and CV rates)."""
     from pathlib import Path
 
-    from mcqcl.check import check_results
+    from mcqcl.analysis.check import check_results
 
     path = Path(__file__).resolve().parent.parent / "configs" / "variance_reduction.yaml"
     out = mcqcl.run_study(path, tmp_path / "vr", quiet=True, make_plots=False)
@@ -480,7 +481,7 @@ def test_mcqcl_source_prints_the_program_the_engine_builds(tmp_path, capsys):
 
     path = tmp_path / "vr.yaml"
     path.write_text(yaml.safe_dump(STUDY))
-    from mcqcl.config import load_study
+    from mcqcl.study.config import load_study
 
     cells = load_study(path).cells
     k = next(i for i, c in enumerate(cells) if c.estimator.startswith("mis"))

@@ -1,4 +1,4 @@
-"""Review of mcqcl/estimators.py: NumPy oracles for the cases tests/test_estimators.py
+"""Review of mcqcl/catalog/estimators.py: NumPy oracles for the cases tests/test_estimators.py
 does not reach (three or more MIS strategies, counts > 1, one-sample selection with
 unequal counts, beta != 2, control variates under a non-uniform proposal, antithetic on
 a non-cube warp, rejection / tabulated / power / change_of_variables warps inside MIS),
@@ -13,9 +13,9 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import estimators
+from mcqcl.catalog import estimators
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 # shared with tests/test_estimators.py: its seed, N, integrands, point and estimate helpers
 from test_estimators import (CV_G, EXP2, HEMI_Z2, N, SEED,  # noqa: E402
@@ -282,7 +282,7 @@ def test_compositions_do_not_depend_on_lanes(spec, estimator, d):
 
 # ---- dimension bookkeeping in a study ----------------------------------------------------
 def test_study_sampler_dimension_of_three_strategy_and_one_sample_mis():
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
 
     study = parse_study({
         "name": "dims", "trials": 2, "n": [64], "dims": [2, 3], "samplers": ["random"],
@@ -415,7 +415,7 @@ def test_beta_without_the_power_heuristic_is_refused():
 
 
 def test_study_estimator_errors_name_the_key_once():
-    from mcqcl.config import StudyError, parse_study
+    from mcqcl.study.config import StudyError, parse_study
 
     base = {"name": "x", "n": [16, 64], "samplers": ["random"],
             "integrands": [{"name": "e", "expr": "x[0]", "exact": 0.5}]}

@@ -1,4 +1,4 @@
-"""The expression language (mcqcl.expr): parser, checks, generated OpenCL C against a
+"""The expression language (mcqcl.catalog.expr): parser, checks, generated OpenCL C against a
 NumPy evaluation of the same tree, and every hostile expression of issue 15 refused with
 exit code 2 before anything is compiled or written."""
 import math
@@ -10,12 +10,13 @@ import pytest
 import yaml
 
 import mcqcl
-from mcqcl import cli, codegen, expr
-from mcqcl.config import parse_study
+from mcqcl import cli, codegen
+from mcqcl.catalog import expr
+from mcqcl.study.config import parse_study
 from mcqcl.errors import McqclError, StudyError
-from mcqcl.expr import (FUNCTIONS, CONSTANTS, ExpressionError, Scope, compile_expr, evaluate,
-                        exact_value, point_scope)
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.expr import (FUNCTIONS, CONSTANTS, ExpressionError, Scope, compile_expr,
+                                evaluate, exact_value, point_scope)
+from mcqcl.catalog.integrands import resolve_integrand
 
 
 def host(text, d=3, x=None):

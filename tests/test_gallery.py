@@ -1,4 +1,4 @@
-"""``mcqcl gallery OUTDIR`` (mcqcl.gallery): every listed PNG is written and decodes at a
+"""``mcqcl gallery OUTDIR`` (mcqcl.report.gallery): every listed PNG is written and decodes at a
 sensible size, a bad OUTDIR is refused with exit 2, and the numbers behind the pictures
 against NumPy/SciPy oracles (strata, pixel counts, the radical inverse, the worst anchored
 box against the exact star discrepancy, the exponential's mean and law, the disk and
@@ -11,7 +11,8 @@ from PIL import Image
 from scipy import stats
 from scipy.stats import qmc
 
-from mcqcl import cli, gallery, quality
+from mcqcl import cli, quality
+from mcqcl.report import gallery
 from mcqcl.errors import McqclError
 
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -1,4 +1,4 @@
-"""Tests for mcqcl.genz: exact integrals, reference evaluation, validation.
+"""Tests for mcqcl.catalog.genz: exact integrals, reference evaluation, validation.
 
 The oracles are independent of the formulas under test: adaptive quadrature
 (scipy.integrate.quad) on hand-written integrands in d = 1, tensor-product
@@ -16,8 +16,8 @@ import pytest
 from scipy import integrate
 from scipy.stats import qmc
 
-from mcqcl import genz
-from mcqcl.genz import FAMILIES, PARAMS, broadcast_params, evaluate, exact
+from mcqcl.catalog import genz
+from mcqcl.catalog.genz import FAMILIES, PARAMS, broadcast_params, evaluate, exact
 
 
 # ---------------------------------------------------------------------------

@@ -21,7 +21,8 @@ import pytest
 import yaml
 
 import mcqcl
-from mcqcl import cli, executor
+from mcqcl import cli
+from mcqcl.execute import executor
 from mcqcl.errors import (EXIT_DEVICE, EXIT_FAIL, EXIT_INCOMPLETE, EXIT_INTERRUPTED,
                           EXIT_OK, EXIT_USAGE, McqclDeviceError, McqclTypeError,
                           McqclValueError)

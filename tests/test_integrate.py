@@ -15,7 +15,7 @@ from mcqcl import engine
 from mcqcl.errors import McqclValueError
 from mcqcl.integrate import (PointStream, guaranteed_halfwidth, guaranteed_n,
                              kurtosis_bound, pilot_for_kurtosis)
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 GAUSS = {"name": "genz_gaussian", "a": 2.0, "u": 0.5}
 HEAVY = {"name": "heavy", "expr": "pow(1.0 - x[0], -0.8)", "exact": 5.0}
@@ -226,7 +226,7 @@ def test_rqmc_t_needs_power_of_two_n_init_and_two_replications():
 
 
 # ---- studies: the tolerances key -------------------------------------------------------
-from mcqcl.config import TOLERANCE_CRITERIA, parse_study  # noqa: E402
+from mcqcl.study.config import TOLERANCE_CRITERIA, parse_study  # noqa: E402
 from mcqcl.errors import StudyError  # noqa: E402
 from mcqcl.integrate import CRITERIA  # noqa: E402
 
@@ -294,7 +294,7 @@ def test_study_writes_tolerance_tables(dev, tmp_path):
     assert "rqmc_t does not apply to sobol with randomize none (deterministic)" in set(
         skipped["reason"])
     assert "## Integration to a tolerance" in (out / "report.md").read_text()
-    from mcqcl.tolerance import write_tolerance_plots
+    from mcqcl.report.tolerance import write_tolerance_plots
 
     paths = write_tolerance_plots(s, tmp_path / "plots")
     assert [p.name for p in paths] == ["tolerance_coverage.png",
@@ -303,7 +303,7 @@ def test_study_writes_tolerance_tables(dev, tmp_path):
 
 
 def test_coverage_interval_is_clopper_pearson():
-    from mcqcl.tolerance import coverage_interval
+    from mcqcl.analysis.tolerance import coverage_interval
 
     lo, hi = coverage_interval(190, 200)
     # the defining tail probabilities of the exact interval

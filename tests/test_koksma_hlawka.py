@@ -9,7 +9,8 @@ import pytest
 from scipy import special
 from scipy.stats import qmc
 
-from mcqcl import genz, quality
+from mcqcl.catalog import genz
+from mcqcl import quality
 from mcqcl import koksma_hlawka as kh
 from mcqcl.errors import McqclError
 

@@ -11,7 +11,8 @@ import yaml
 from scipy import special
 from scipy.stats import qmc
 
-from mcqcl import cli, lecture, quality
+from mcqcl import cli, quality
+from mcqcl.execute import lecture
 from mcqcl import koksma_hlawka as kh
 from mcqcl.errors import McqclError, StudyError
 
@@ -112,7 +113,7 @@ def test_study_table_against_scipy(tmp_path, dev):
     ({"colour": 1}, r"colour: unknown key"),
 ])
 def test_bad_studies(tmp_path, change, match):
-    from mcqcl.koksma_hlawka_study import parse
+    from mcqcl.execute.koksma_hlawka_study import parse
 
     data = dict(STUDY, **change)
     if match is None:

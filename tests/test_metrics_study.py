@@ -12,8 +12,9 @@ import yaml
 from scipy.stats import qmc
 
 import mcqcl
-from mcqcl import cli, metrics, quality
-from mcqcl.config import StudyError, parse_study
+from mcqcl import cli, quality
+from mcqcl.execute import metrics
+from mcqcl.study.config import StudyError, parse_study
 
 BASE = {
     "name": "q", "seed": 5, "trials": 6, "n": {"powers_of_two": [4, 9]}, "dims": [2],
@@ -198,7 +199,7 @@ def test_plot_spectrum_cli(dev, tmp_path, capsys):
 
 
 def test_spectrum_plot_averages_trials(dev):
-    from mcqcl.qualityplots import sampler_sets, spectrum_plot
+    from mcqcl.report.qualityplots import sampler_sets, spectrum_plot
 
     sets = sampler_sets("random", 64, 2, trials=4, device=dev)
     assert len(sets) == 4 and not np.array_equal(sets[0], sets[1])
@@ -231,7 +232,7 @@ def test_halton_projection_correlation(dev):
 
 
 def test_projections_validate_pairs():
-    from mcqcl.qualityplots import projections
+    from mcqcl.report.qualityplots import projections
 
     with pytest.raises(ValueError, match=r"pairs: \(2, 3\) is outside 0 \.\. 2"):
         projections(np.random.default_rng(0).random((10, 3)), [(2, 3)])

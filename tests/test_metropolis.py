@@ -1,4 +1,4 @@
-"""Metropolis-Hastings chains (mcqcl/metropolis.py, kernels/metropolis.cl).
+"""Metropolis-Hastings chains (mcqcl/catalog/metropolis.py, kernels/metropolis.cl).
 
 Oracles: a NumPy chain with the same random numbers (the random sampler's points, which
 mcqcl.points gives), step for step; the acceptance rate of a Gaussian random walk on a
@@ -13,9 +13,10 @@ import pytest
 from scipy import integrate, special, stats
 
 import mcqcl
-from mcqcl import engine, metropolis
+from mcqcl import engine
+from mcqcl.catalog import metropolis
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 GAUSS = "exp(-0.5 * x[0] * x[0])"
 X2 = {"expr": "x[0] * x[0]", "exact": 1.0, "domain": "real_line"}
@@ -308,7 +309,7 @@ def test_unbiased_and_rmse_inflated_by_the_autocorrelation_time(dev):
 
 
 def test_study_refuses_other_samplers_and_checks_expectations():
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
     from mcqcl.errors import StudyError
 
     base = {"name": "m", "n": [64, 128], "samplers": ["random", {"name": "sobol",
@@ -364,7 +365,7 @@ def test_metropolis_study_holds_its_expectations(tmp_path):
     sampling, (RMSE ratio)^2 = IAT, the step-size trade-off; the report's line."""
     from pathlib import Path
 
-    from mcqcl.check import check_results
+    from mcqcl.analysis.check import check_results
 
     path = Path(__file__).resolve().parent.parent / "configs" / "metropolis.yaml"
     out = mcqcl.run_study(path, tmp_path / "mh", quiet=True, make_plots=True)
@@ -380,9 +381,9 @@ def test_metropolis_study_holds_its_expectations(tmp_path):
 def test_split_cells_equal_run_cell(dev):
     """The Dask executor's units (trial ranges, block slices that replay their chains)
     give a metropolis cell's trials.csv rows bit for bit, diagnostics included."""
-    from mcqcl import executor
-    from mcqcl.config import parse_study
-    from mcqcl.results_schema import TIMING_COLUMNS
+    from mcqcl.execute import executor
+    from mcqcl.study.config import parse_study
+    from mcqcl.results.schema import TIMING_COLUMNS
     import pandas as pd
 
     data = {"name": "m", "seed": 4, "trials": 3, "n": {"powers_of_two": [0, 14]},
@@ -408,7 +409,7 @@ def test_trace_counts_in_the_memory_limit(dev):
 
 
 def test_raw_opencl_target_only_as_trusted_code(dev):
-    from mcqcl.config import parse_study
+    from mcqcl.study.config import parse_study
     from mcqcl.errors import StudyError
 
     est = chain_spec(step=2.0, target={"opencl": "exp(-0.5 * x[0] * x[0])"})
@@ -430,7 +431,7 @@ def test_raw_opencl_target_only_as_trusted_code(dev):
 
 def test_chain_plot(tmp_path):
     import pandas as pd
-    from mcqcl import plots
+    from mcqcl.report import plots
 
     rows = [{"sampler": "random", "randomize": "none", "integrand": "a", "d": 1, "n": n,
              "estimator": e, "rmse": 0.1, "acceptance_rate": acc, "chain_iat": iat}

@@ -1,4 +1,4 @@
-"""Tests of mcqcl.plots on a small synthetic study (no OpenCL needed)."""
+"""Tests of mcqcl.report.plots on a small synthetic study (no OpenCL needed)."""
 import subprocess
 import sys
 
@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mcqcl import analysis, plots
+from mcqcl import analysis
+from mcqcl.report import plots
 from mcqcl.errors import McqclValueError
 
 # (sampler, randomize, error exponent p)
@@ -230,7 +231,7 @@ def test_sanitize():
 
 
 def test_import_leaves_pyplot_alone():
-    code = ("import sys, mcqcl.plots; "
+    code = ("import sys, mcqcl.report.plots; "
             "assert 'matplotlib.pyplot' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -263,7 +264,7 @@ def test_plot_workers(monkeypatch):
 
 
 def test_importing_plots_does_not_import_matplotlib():
-    code = ("import sys, mcqcl.plots, mcqcl.report; "
+    code = ("import sys, mcqcl.report.plots, mcqcl.report; "
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -102,7 +102,7 @@ def test_every_kernel_file_compiles_alone(dev):
             src = '#include "randomize_none.h"\n' + src
         if path.name == "render.cl":
             # the render kernel needs a scene's generated code: the smallest scene
-            from mcqcl import scene
+            from mcqcl.catalog import scene
 
             sc = scene.parse_scene({"point": {"position": [0, 0, 0], "normal": [0, 0, 1]},
                                     "bsdf": {"type": "lambert", "albedo": 0.5},
@@ -110,7 +110,7 @@ def test_every_kernel_file_compiles_alone(dev):
             src = scene.render_source("random", "none", sc, "bsdf")
         if path.name == "metropolis.cl":
             # the chain kernel needs a target and a proposal: the smallest estimator
-            from mcqcl.integrands import resolve_integrand
+            from mcqcl.catalog.integrands import resolve_integrand
 
             f = resolve_integrand({"expr": "x[0]", "exact": 0.0, "domain": "real_line",
                                    "estimator": {"type": "metropolis",

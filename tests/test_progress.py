@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl.progress import StudyProgress
+from mcqcl.execute.progress import StudyProgress
 
 GAUSS = {"name": "genz_gaussian", "a": 2.0}
 
@@ -53,7 +53,7 @@ def test_study_phases_on_stderr_and_quiet(dev, tmp_path, capsys):
 def test_counted_phase_in_a_log_is_rate_limited(monkeypatch):
     stream = io.StringIO()               # not a terminal
     clock = iter(np.arange(0.0, 100.0, 0.5))
-    monkeypatch.setattr("mcqcl.progress.time.perf_counter", lambda: next(clock))
+    monkeypatch.setattr("mcqcl.execute.progress.time.perf_counter", lambda: next(clock))
     p = StudyProgress(stream=stream)
     for k in range(1, 11):
         p.step("plots", k, 10)

@@ -1,4 +1,4 @@
-"""Scores of 2-D projections (mcqcl.qualityplots.projection_scores / worst_projections),
+"""Scores of 2-D projections (mcqcl.report.qualityplots.projection_scores / worst_projections),
 the figure of the worst ones and `mcqcl plot-points --worst`; Sobol' at d = 21201 against
 scipy."""
 import numpy as np
@@ -7,7 +7,7 @@ from scipy.stats import qmc
 
 import mcqcl
 from mcqcl import cli
-from mcqcl import qualityplots as qp
+from mcqcl.report import qualityplots as qp
 from mcqcl.quality import QualityError, sobol_generator_matrices, t_value
 
 PNG = b"\x89PNG\r\n\x1a\n"

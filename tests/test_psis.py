@@ -1,4 +1,4 @@
-"""Pareto-smoothed importance sampling (``smooth: psis``, mcqcl/weights.py): the estimate
+"""Pareto-smoothed importance sampling (``smooth: psis``, mcqcl/catalog/weights.py): the estimate
 against a NumPy implementation of PSIS written from the paper (log weights, as ArviZ's
 psislw) on the same weights, the issue-21 case (finite, and near 2 sqrt(pi) at
 N = 2^20), one-signed samples, the keys' errors."""
@@ -11,9 +11,10 @@ import pytest
 from scipy.special import ndtri
 
 import mcqcl
-from mcqcl import engine, weights
+from mcqcl import engine
+from mcqcl.catalog import weights
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 SEED = 29
 GAUSS = {"expr": "exp(-0.25*x[0]*x[0])", "exact": 2 * math.sqrt(math.pi),

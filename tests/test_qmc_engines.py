@@ -18,7 +18,7 @@ from scipy.stats import qmc
 import mcqcl
 import mcqcl.engine
 import mcqcl.qmc as mq
-from mcqcl import genz
+from mcqcl.catalog import genz
 
 scipy_test_qmc = pytest.importorskip("scipy.stats.tests.test_qmc")
 QMCEngineTests = scipy_test_qmc.QMCEngineTests

@@ -6,8 +6,8 @@ import pytest
 
 import mcqcl
 from mcqcl.analysis import fit_slopes
-from mcqcl.quadrature import RULES
-from mcqcl.registry import SAMPLERS
+from mcqcl.catalog.quadrature import RULES
+from mcqcl.catalog.registry import SAMPLERS
 
 
 def monomial(powers):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.special import roots_legendre
 
-from mcqcl.quadrature import RULES, gauss_legendre_unit
+from mcqcl.catalog.quadrature import RULES, gauss_legendre_unit
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 20, 64, 255, 1000])

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from mcqcl import config, engine, executor, scene
+from mcqcl.study import config
+from mcqcl import engine
+from mcqcl.execute import executor
+from mcqcl.catalog import scene
 
 STUDY = {
     "name": "refs",

@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import cli, report
+from mcqcl import cli
+from mcqcl.report import markdown as report
 
 TINY = {
     "name": "tiny_report", "description": "two samplers on a Gaussian", "seed": 5,

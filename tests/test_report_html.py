@@ -16,7 +16,7 @@ import pytest
 
 import mcqcl
 from mcqcl import cli
-from mcqcl.htmlreport import build_html_report
+from mcqcl.report.html import build_html_report
 
 STUDY = {
     "name": "tiny_html", "description": "two samplers, two dimensions <on a Gaussian>",

@@ -16,9 +16,10 @@ import pytest
 from scipy.stats import qmc
 
 import mcqcl
-from mcqcl import codegen, tables
+from mcqcl import codegen
+from mcqcl.catalog import tables
 from mcqcl.errors import McqclError
-from mcqcl.registry import SAMPLERS, cmj_columns
+from mcqcl.catalog.registry import SAMPLERS, cmj_columns
 
 M64 = (1 << 64) - 1
 

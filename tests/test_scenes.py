@@ -1,4 +1,4 @@
-"""Scenes (mcqcl/scene.py, kernels/scene*.h, kernels/render.cl): validation errors name
+"""Scenes (mcqcl/catalog/scene.py, kernels/scene*.h, kernels/render.cl): validation errors name
 the key path; generated kernels hold only the effects a scene has; the analytic
 references agree with NumPy Monte Carlo and quadrature oracles; every strategy is
 unbiased on the analytic scenes; the balance heuristic obeys Veach's variance bound;
@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
-from mcqcl import codegen, engine, scene
-from mcqcl.config import StudyError, parse_study
+from mcqcl import codegen, engine
+from mcqcl.catalog import scene
+from mcqcl.study.config import StudyError, parse_study
 from mcqcl.errors import McqclError
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 STRATEGIES = tuple(scene.STRATEGIES)
 LAMBERT = {"type": "lambert", "albedo": 0.8}

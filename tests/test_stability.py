@@ -16,7 +16,7 @@ from scipy.stats import qmc
 
 import mcqcl
 from mcqcl.errors import McqclError
-from mcqcl.registry import SAMPLERS
+from mcqcl.catalog.registry import SAMPLERS
 
 
 # ---- accumulation ---------------------------------------------------------------------
@@ -105,7 +105,7 @@ def _radical_inverse_exact(i: int, b: int) -> Fraction:
 def test_radical_inverse_large_index_and_bases(dev, start):
     d = 1000  # bases up to 7919
     pts = mcqcl.points("halton", 3, d, start=start, device=dev)
-    from mcqcl.tables import first_primes
+    from mcqcl.catalog.tables import first_primes
 
     bases = first_primes(d)
     for row, i in zip(pts, range(start, start + 3)):
@@ -390,7 +390,7 @@ def test_stability_study_expectations_hold(dev, tmp_path):
     expectation matches a cell and passes, as `mcqcl check` would report (~10 s)."""
     from pathlib import Path
 
-    from mcqcl.check import check_results
+    from mcqcl.analysis.check import check_results
 
     study = Path(__file__).resolve().parents[1] / "configs" / "stability.yaml"
     out = mcqcl.run_study(study, tmp_path / "stability", device=dev, quiet=True,

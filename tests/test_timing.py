@@ -14,9 +14,10 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import api, engine, results_schema
+from mcqcl import api, engine
+from mcqcl.results import schema as results_schema
 from mcqcl.device import get_device
-from mcqcl.integrands import resolve_integrand
+from mcqcl.catalog.integrands import resolve_integrand
 
 ROOT = Path(__file__).resolve().parents[1]
 GAUSS = {"name": "genz_gaussian", "a": 5.0, "u": 0.5}

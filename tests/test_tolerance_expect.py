@@ -4,9 +4,9 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl.config import EXPECT_TOLERANCE_CONDITIONS, parse_study
+from mcqcl.study.config import EXPECT_TOLERANCE_CONDITIONS, parse_study
 from mcqcl.errors import StudyError
-from mcqcl.tolerance import CONDITIONS, check_tolerance_expectations
+from mcqcl.analysis.tolerance import CONDITIONS, check_tolerance_expectations
 
 GAUSS = {"name": "genz_gaussian", "a": 2.0, "u": 0.5}
 SPIKE = {"name": "spike", "expr": "exp(-40000.0 * ((x[0] - 0.3) * (x[0] - 0.3) "
@@ -102,7 +102,7 @@ def test_expectations_are_evaluated_into_checks_csv(dev, tmp_path):
     out = mcqcl.run_study(study, tmp_path / "out", device=dev, quiet=True,
                           make_plots=False)
     summary = pd.read_csv(out / "tolerance_summary.csv")
-    from mcqcl.check import check_results, format_checks
+    from mcqcl.analysis.check import check_results, format_checks
 
     checks = check_results(out)
     assert sorted(set(checks["expectation"])) == [0, 1, 2, 3, 4]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from mcqcl import estimators
+from mcqcl.catalog import estimators
 
 
 def _reference(trials, seed=0, n_boot=2000, confidence=0.95):

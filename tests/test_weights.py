@@ -1,4 +1,4 @@
-"""Importance-weight diagnostics (mcqcl/weights.py, the weight channels of estimate.cl and
+"""Importance-weight diagnostics (mcqcl/catalog/weights.py, the weight channels of estimate.cl and
 the engine's tails): k-hat against an independent NumPy implementation of the same fit
 and against known shapes, Kish ESS and the max share against NumPy on the same weights,
 the exact largest weights, lane and slice identity, unchanged estimates, the warning and
@@ -13,8 +13,9 @@ import pandas as pd
 import pytest
 
 import mcqcl
-from mcqcl import analysis, engine, weights
-from mcqcl.integrands import resolve_integrand
+from mcqcl import analysis, engine
+from mcqcl.catalog import weights
+from mcqcl.catalog.integrands import resolve_integrand
 
 SEED = 23
 GAUSS = {"expr": "exp(-0.25*x[0]*x[0])", "exact": 2 * math.sqrt(math.pi),
@@ -334,7 +335,7 @@ def test_importance_weights_study_holds_its_expectations(tmp_path):
     not; the report says so."""
     from pathlib import Path
 
-    from mcqcl.check import check_results
+    from mcqcl.analysis.check import check_results
 
     path = Path(__file__).resolve().parent.parent / "configs" / "importance_weights.yaml"
     out = mcqcl.run_study(path, tmp_path / "iw", quiet=True, make_plots=False)

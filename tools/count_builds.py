@@ -15,8 +15,8 @@ import sys
 import time
 
 from mcqcl import codegen, engine
-from mcqcl.config import load_study
-from mcqcl.integrands import resolve_integrand
+from mcqcl.study.config import load_study
+from mcqcl.catalog.integrands import resolve_integrand
 
 
 def count(path: str) -> dict:

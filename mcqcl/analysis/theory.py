@@ -1,18 +1,24 @@
 """The RMSE rate theory expects for a cell, from what its catalogue entries declare.
 
 Inputs are the catalogue's own classes, never names: a sampler's ``family`` and
-``digital_net`` flag and its ``theory`` hook (:class:`mcqcl.registry.Sampler`), a
-randomization's ``kind`` (:class:`mcqcl.registry.Randomization`), and the smoothness class
+``digital_net`` flag and its ``theory`` hook (:class:`mcqcl.catalog.registry.Sampler`), a
+randomization's ``kind`` (:class:`mcqcl.catalog.registry.Randomization`), and the smoothness class
 of the function of the uniforms the sampler sees: the integrand family's ``smoothness``
 made rougher by what the estimator's warps do to it
-(:attr:`mcqcl.registry.Integrand.smoothness`). A new catalogue entry gets its theory by
+(:attr:`mcqcl.catalog.registry.Integrand.smoothness`). A new catalogue entry gets its theory by
 declaring these; ``tests/test_catalogue.py`` fails for an entry that does not.
 """
 from __future__ import annotations
 
 import math
 
-from ..registry import INTEGRAND_FAMILIES, RANDOMIZATIONS, SAMPLERS, SMOOTHNESS, rougher
+from ..catalog.registry import (
+    INTEGRAND_FAMILIES,
+    RANDOMIZATIONS,
+    SAMPLERS,
+    SMOOTHNESS,
+    rougher,
+)
 
 __all__ = ["RATE_TABLE", "theory_rate", "label_smoothness"]
 
@@ -50,7 +56,7 @@ KINDS = ("none", "rqmc", "scramble")
 
 def _rule_rate(sampler: str, smooth: str, d: int) -> tuple[float, str]:
     """Tensor rules: O(N^-r/d) for smooth f; spectral rules have no power law."""
-    from ..quadrature import RULES
+    from ..catalog.quadrature import RULES
 
     rule = RULES[sampler]
     if smooth not in ("smooth", "kink"):
@@ -78,7 +84,7 @@ def label_smoothness(estimator) -> str:
     ``mis_balance_one:a+b``, ``antithetic:w``), read through the warp catalogue. A
     label the user chose says nothing: pass ``smoothness=`` to :func:`theory_rate`
     (studies do, from the resolved integrand)."""
-    from ..estimators import warp_of_label
+    from ..catalog.estimators import warp_of_label
 
     if not isinstance(estimator, str) or ":" not in estimator:
         return "smooth"
@@ -107,8 +113,8 @@ def theory_rate(sampler: str, randomize: str, integrand: str, d: int, *,
         ``smoothness`` is not given.
     smoothness : str, optional
         The smoothness class of the function of the uniforms
-        (:attr:`mcqcl.registry.Integrand.smoothness`, one of
-        :data:`mcqcl.registry.SMOOTHNESS`); default: the integrand family's, made rougher
+        (:attr:`mcqcl.catalog.registry.Integrand.smoothness`, one of
+        :data:`mcqcl.catalog.registry.SMOOTHNESS`); default: the integrand family's, made rougher
         by the estimator label's warps.
 
     Returns
