@@ -40,10 +40,11 @@ def test_randomization_declares_its_kind(name):
 
 
 def test_every_randomization_has_its_hooks_header_and_no_header_is_orphaned():
-    """One kernels/randomize_<name>.h per catalogue entry (codegen includes exactly that
-    one), each implementing randomize.h's contract; no header without an entry."""
-    kdir = ROOT / "kernels"
-    headers = {p.name for p in kdir.glob("randomize_*.h")}
+    """One kernels/randomize/randomize_<name>.h per catalogue entry (codegen includes
+    exactly that one), each implementing randomize.h's contract; no header without an
+    entry."""
+    kdir = ROOT / "kernels" / "randomize"
+    headers = {p.name for p in (ROOT / "kernels").rglob("randomize_*.h")}
     assert headers == {r.header for r in RANDOMIZATIONS.values()}
     for r in RANDOMIZATIONS.values():
         text = (kdir / r.header).read_text()

@@ -19,6 +19,8 @@ def test_every_source_package_is_listed_in_pyproject():
              for p in (ROOT / "mcqcl").rglob("__init__.py")}
     assert found <= listed, f"not shipped by pip install: {sorted(found - listed)}"
     globs = cfg["package-data"]["mcqcl.kernels"]
-    kernels = {p.name for p in (ROOT / "kernels").iterdir() if p.is_file()}
-    shipped = {k for k in kernels if any(Path(k).match(g) for g in globs)}
+    kernels = {p.relative_to(ROOT / "kernels").as_posix()
+               for p in (ROOT / "kernels").rglob("*") if p.is_file()}
+    shipped = {k for k in kernels if any(Path(k).match(g) and len(Path(k).parts) ==
+                                         len(Path(g).parts) for g in globs)}
     assert shipped == kernels, f"kernel files not shipped: {sorted(kernels - shipped)}"

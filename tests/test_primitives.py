@@ -84,7 +84,6 @@ def test_hash_permutation_is_a_permutation(dev, l):
 def test_every_kernel_file_compiles_alone(dev):
     """Each header and .cl builds on its own (with the include path), as the design asks;
     headers that need a structural choice get the smallest one."""
-    kdir = codegen.kernel_dir()
     prelude = {"integrand_genz.h": "#define MCQ_D 3\n#define MCQ_GENZ_GAUSSIAN 1\n",
                "integrand_expr.h": "#define MCQ_D 3\n",
                "stream_direct.h": '#define MCQ_D 3\n#include "sampler_halton.h"\n',
@@ -93,7 +92,8 @@ def test_every_kernel_file_compiles_alone(dev):
                               '#include "integrand_expr.h"\n',
                "values.cl": '#define MCQ_D 2\n#include "sampler_random.h"\n'
                             '#include "integrand_expr.h"\n'}
-    files = sorted(kdir.glob("*.h")) + sorted(kdir.glob("*.cl"))
+    files = sorted(codegen.kernel_files().values(), key=lambda p: (p.suffix != ".h", p.name))
+    include = [f"-I{room}" for room in sorted({p.parent for p in files})]
     assert len(files) >= 10
     for path in files:
         src = prelude.get(path.name, "") + f'#include "{path.name}"\n'
@@ -117,4 +117,4 @@ def test_every_kernel_file_compiles_alone(dev):
                                                  "target": "exp(-x[0] * x[0])"}}, 1)
             src = codegen.estimate_variant("random", "none", f, f.dim, 1).source()
         src += "__kernel void mcq_probe(__global double *o) { o[0] = 0.0; }\n"
-        cl.Program(dev.context, src).build(options=codegen.BUILD_OPTIONS + [f"-I{kdir}"])
+        cl.Program(dev.context, src).build(options=codegen.BUILD_OPTIONS + include)

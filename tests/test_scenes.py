@@ -1,4 +1,4 @@
-"""Scenes (mcqcl/catalog/scene.py, kernels/scene*.h, kernels/render.cl): validation errors name
+"""Scenes (mcqcl/catalog/scene.py, kernels/scene*.h, kernels/scene/render.cl): validation errors name
 the key path; generated kernels hold only the effects a scene has; the analytic
 references agree with NumPy Monte Carlo and quadrature oracles; every strategy is
 unbiased on the analytic scenes; the balance heuristic obeys Veach's variance bound;

@@ -1,4 +1,4 @@
-"""The warps of kernels/warps.h (through the test kernels of kernels/warptest.cl) against
+"""The warps of kernels/integrands/warps.h (through the test kernels of kernels/test/warptest.cl) against
 SciPy: every pdf integrates to one, warped uniforms follow the target law (KS and
 chi-square tests at a fixed seed), sample/invert round trips, the normal inverse CDF
 against scipy.special.ndtri, the documented limits and clamps, the rejection samplers
@@ -15,7 +15,7 @@ from scipy import integrate, special, stats
 from mcqcl import codegen
 
 WARPS = {m[1].lower(): int(m[2]) for m in re.finditer(
-    r"#define MCQ_WARP_(\w+) (\d+)", (codegen.kernel_dir() / "warptest.cl").read_text())}
+    r"#define MCQ_WARP_(\w+) (\d+)", codegen.kernel_path("warptest.cl").read_text())}
 PARAMS = {"exponential": (1.7, 0.0), "affine": (-2.0, 3.0), "uniform_cone": (0.6, 0.0),
           "power": (-0.4, 0.0)}
 ONE_D = ("exponential", "affine", "normal", "power")

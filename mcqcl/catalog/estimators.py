@@ -15,7 +15,7 @@ u in [0, 1)^D into samples whose mean is that integral:
 - ``antithetic``: the mean of the samples at u and 1 - u.
 
 Each estimator compiles into the integrand the fused kernel sums (generated OpenCL text in
-:attr:`Integrand.code`, calling the warps of ``kernels/warps.h``), so only the estimator a
+:attr:`Integrand.code`, calling the warps of ``kernels/integrands/warps.h``), so only the estimator a
 cell uses is in its program, and the engine stays one loop. A new warp is one entry in
 :data:`WARPS` plus its functions in ``warps.h``; a new estimator one entry in
 :data:`ESTIMATORS`.

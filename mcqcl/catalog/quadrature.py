@@ -1,6 +1,6 @@
 """One-dimensional quadrature rules on [0, 1]: nodes, weights and orders.
 
-The tensor-product kernel (``kernels/sampler_tensor.h``) takes a rule's 1-D nodes and
+The tensor-product kernel (``kernels/samplers/sampler_tensor.h``) takes a rule's 1-D nodes and
 weights from here and forms the s-dimensional product on the device. Weights sum to one
 (the volume of [0, 1]). Gauss–Legendre nodes come from Newton's method on the
 three-term recurrence, started from Tricomi's asymptotic approximation, accurate to a

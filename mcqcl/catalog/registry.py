@@ -47,7 +47,7 @@ class Randomization:
 
     @property
     def header(self) -> str:
-        """Its kernel header: the randomization hooks (kernels/randomize.h) it implements."""
+        """Its kernel header: the randomization hooks (kernels/randomize/randomize.h) it implements."""
         return f"randomize_{self.name}.h"
 
 

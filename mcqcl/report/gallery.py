@@ -1,8 +1,8 @@
 """The lecture's pictures, reproducible: ``mcqcl gallery OUTDIR`` (:func:`write_gallery`).
 
 Every point comes from mcqcl's own samplers on the device (:func:`mcqcl.points`), every
-warp from ``kernels/warps.h`` on the device (the ``mcq_warp_apply`` kernel of
-``kernels/warptest.cl``, :func:`warp`); the figures use matplotlib's object-oriented API
+warp from ``kernels/integrands/warps.h`` on the device (the ``mcq_warp_apply`` kernel of
+``kernels/test/warptest.cl``, :func:`warp`); the figures use matplotlib's object-oriented API
 on an Agg canvas, as :mod:`mcqcl.report.plots` and :mod:`mcqcl.report.qualityplots` do. Each figure
 function draws one PNG and returns the numbers behind it (the tests check those against
 NumPy/SciPy oracles). The whole gallery takes 12 s on 2 cores with PoCL's kernel cache
@@ -89,12 +89,12 @@ def _warp_ids() -> dict[str, int]:
 
     from .. import codegen
 
-    text = (codegen.kernel_dir() / "warptest.cl").read_text()
+    text = codegen.kernel_path("warptest.cl").read_text()
     return {m[1].lower(): int(m[2]) for m in re.finditer(r"#define MCQ_WARP_(\w+) (\d+)", text)}
 
 
 def warp(name: str, u, *, param: float = 0.0, device=None) -> np.ndarray:
-    """Apply the warp ``name`` of ``kernels/warps.h`` on the device to uniforms ``u``
+    """Apply the warp ``name`` of ``kernels/integrands/warps.h`` on the device to uniforms ``u``
     (n, 2) (or (n,) for the 1-D exponential): returns (n, 4) = x, y, z and the warp's
     pdf at the sample (``param``: the exponential's rate)."""
     import pyopencl as cl
