@@ -3,9 +3,10 @@
 Data and meaning only: nothing here runs a device or reads a study. A user's integrand
 spec becomes an :class:`Integrand` in :mod:`mcqcl.catalog.integrands`.
 
-One registry entry here plus one kernel header in ``kernels/`` adds a sampler or an
-integrand family; the config validator, the CLI's ``mcqcl list``, the planner and the
-code generator all read these tables and nothing else.
+A registry entry here and a kernel header in ``kernels/samplers/`` (or
+``kernels/integrands/``) add a sampler or an integrand family, with an oracle and a docs
+row (docs/ARCHITECTURE.md, "Adding a sampler"); the config validator, the CLI's ``mcqcl
+list``, the planner and the code generator all read these tables and nothing else.
 """
 from __future__ import annotations
 
