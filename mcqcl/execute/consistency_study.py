@@ -25,10 +25,19 @@ from pathlib import Path
 import pandas as pd
 
 from .. import consistency as cs
-from ..errors import StudyError, short
-from ..study.kinds import (check_keys, expect_list, expectations, n_values, pos_int,
-                           sampler_entry)
+from ..errors import short
 from ..results.store import atomic_csv
+from ..study.kinds import (
+    check_keys,
+    expect_list,
+    expectations,
+    fit_window,
+    n_values,
+    pos_int,
+    sampler_entry,
+    seed_value,
+)
+from ..study.kinds import field_error as _err
 
 TOP_KEYS = ("name", "kind", "description", "seed", "trials", "n", "sampler", "fit",
             "estimators", "expect", "bootstrap")
@@ -36,27 +45,16 @@ ENTRY_KEYS = ("trials", "n")
 MAX_SAMPLES = 10 ** 10
 
 
-def _err(path: str, msg: str) -> StudyError:
-    return StudyError(f"{path}: {msg}")
-
-
 def parse(data: dict) -> dict:
     """Validate a bias_variance study mapping; StudyError naming the key."""
     check_keys(data, TOP_KEYS)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
-        raise _err("seed", f"expected an integer in 0 .. 2^64 - 1, got {short(seed)}")
+    seed = seed_value(data)
     trials = pos_int(data.get("trials", 64), "trials", 2, 1 << 16)
     if "n" not in data:
         raise _err("n", "missing; a list of sizes or {powers_of_two: [lo, hi]}")
     ns = n_values(data["n"])
     sampler, randomize = sampler_entry(data.get("sampler", "random"))
-    fit = data.get("fit") or {}
-    if not isinstance(fit, dict):
-        raise _err("fit", f"expected {{n_min, n_max}}, got {short(fit)}")
-    check_keys(fit, ("n_min", "n_max"), "fit")
-    for k, v in fit.items():
-        pos_int(v, f"fit.{k}")
+    fit = fit_window(data)
     boot = pos_int(data.get("bootstrap", 1000), "bootstrap", 100, 100_000)
     raw = data.get("estimators")
     if not isinstance(raw, list) or not raw:

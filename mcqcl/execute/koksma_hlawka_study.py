@@ -18,12 +18,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..catalog import genz
 from .. import koksma_hlawka as kh
-from ..errors import McqclError, StudyError, short
-from ..study.kinds import (check_keys, expect_list, expectations, n_values, pos_int,
-                           sampler_entry)
+from ..catalog import genz
+from ..errors import McqclError, short
 from ..results.store import atomic_csv
+from ..study.kinds import (
+    check_keys,
+    expect_list,
+    expectations,
+    fit_window,
+    n_values,
+    pos_int,
+    sampler_entry,
+    seed_value,
+)
+from ..study.kinds import field_error as _err
 
 TOP_KEYS = ("name", "kind", "description", "seed", "trials", "n", "dims", "samplers",
             "integrands", "max_cells", "bound_cells", "fit", "expect")
@@ -35,18 +44,12 @@ MAX_N = 1 << 16
 MAX_CELLS = 1 << 26
 
 
-def _err(path: str, msg: str) -> StudyError:
-    return StudyError(f"{path}: {msg}")
-
-
 def parse(data: dict) -> dict:
     """Validate a koksma_hlawka study mapping; StudyError naming the key."""
     from ..catalog.registry import SAMPLERS
 
     check_keys(data, TOP_KEYS)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
-        raise _err("seed", f"expected an integer in 0 .. 2^64 - 1, got {short(seed)}")
+    seed = seed_value(data)
     trials = pos_int(data.get("trials", 8), "trials", 1, 1024)
     if "n" not in data:
         raise _err("n", "missing; a list of sizes or {powers_of_two: [lo, hi]}")
@@ -58,12 +61,7 @@ def parse(data: dict) -> dict:
     max_cells = pos_int(data.get("max_cells", 1 << 24), "max_cells", 1 << 10, MAX_CELLS)
     bound_cells = pos_int(data.get("bound_cells", 1 << 21), "bound_cells", 1 << 6,
                           MAX_CELLS)
-    fit = data.get("fit") or {}
-    if not isinstance(fit, dict):
-        raise _err("fit", f"expected {{n_min, n_max}}, got {short(fit)}")
-    check_keys(fit, ("n_min", "n_max"), "fit")
-    for k, v in fit.items():
-        pos_int(v, f"fit.{k}")
+    fit = fit_window(data)
     raw = data.get("samplers")
     if not isinstance(raw, list) or not raw:
         raise _err("samplers", "expected a non-empty list of names or {name, randomize}")

@@ -20,6 +20,25 @@ def check_keys(data: dict, allowed, path: str = "") -> None:
             raise field_error(where, f"unknown key; the keys are {', '.join(allowed)}")
 
 
+def seed_value(data: dict) -> int:
+    """``seed``: an integer in 0 .. 2^64 - 1 (default 0)."""
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
+        raise field_error("seed", f"expected an integer in 0 .. 2^64 - 1, got {short(seed)}")
+    return int(seed)
+
+
+def fit_window(data: dict) -> dict:
+    """``fit``: an optional {n_min, n_max} of positive integers."""
+    fit = data.get("fit") or {}
+    if not isinstance(fit, dict):
+        raise field_error("fit", f"expected {{n_min, n_max}}, got {short(fit)}")
+    check_keys(fit, ("n_min", "n_max"), "fit")
+    for k, v in fit.items():
+        pos_int(v, f"fit.{k}")
+    return fit
+
+
 def pos_int(v, path: str, minimum: int = 1, maximum: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum or (
             maximum is not None and v > maximum):
