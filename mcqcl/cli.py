@@ -64,10 +64,16 @@ def _cmd_run(args) -> int:
     out = run_study(study, args.out, device=args.device, resume=args.resume,
                     quiet=args.quiet, scheduler=args.scheduler, force=args.force,
                     max_samples=args.max_samples, max_memory=memory)
+    with CLOCK.timed("report"):
+        return _verdict(out, args)
+
+
+def _verdict(out, args) -> int:
+    """After a run: print where the results are and the expectations' table (unless
+    --quiet); exit 1 with --check when one fails."""
     from .analysis.check import check_results, format_checks
 
-    with CLOCK.timed("report"):
-        checks = check_results(out)
+    checks = check_results(out)
     if not args.quiet:
         print(f"results: {out}")
         if not checks.empty:
@@ -80,7 +86,6 @@ def _cmd_run(args) -> int:
 def _run_kind(args) -> int:
     """``mcqcl run`` of a study with a ``kind`` (mcqcl.execute.lecture): no cells to plan, resume
     or distribute."""
-    from .analysis.check import check_results, format_checks
     from .execute.lecture import run
 
     for flag, given in (("--dry-run", args.dry_run), ("--resume", args.resume),
@@ -89,14 +94,7 @@ def _run_kind(args) -> int:
             raise McqclError(f"{flag}: not available for a study with a 'kind' (it has no "
                              "cells); run it without")
     out = run(args.study, args.out, device=args.device, force=args.force, quiet=args.quiet)
-    checks = check_results(out)
-    if not args.quiet:
-        print(f"results: {out}")
-        if not checks.empty:
-            print(format_checks(checks))
-    if args.check and not checks.empty and not bool(checks.passed.all()):
-        return EXIT_FAIL
-    return 0
+    return _verdict(out, args)
 
 
 def _write_output(target: str, text: str) -> None:
