@@ -1,8 +1,11 @@
-"""variance_table groups the trials once, with arrays (issue 18): its table is, bit for
-bit, the one a cell-by-cell pandas grouping gives with the same bootstrap draws."""
+"""variance_table groups the trials once, with arrays, and computes the resamples'
+variances from sums (issue 18): its table is, bit for bit, the one a cell-by-cell pandas
+grouping with np.var gives with the same bootstrap draws, except the interval's ends, which
+are the same resamples' quantiles to a few ulps."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import pandas as pd
 
 from mcqcl.catalog import estimators
@@ -78,9 +81,34 @@ def _trials():
     return df
 
 
-def test_variance_table_is_the_cell_by_cell_table_bit_for_bit():
+def test_variance_table_is_the_cell_by_cell_table():
     trials = _trials()
-    got = estimators.variance_table(trials, seed=11, n_boot=300)
+    got = estimators.variance_table(trials, seed=11, n_boot=300).reset_index(drop=True)
     want = _reference(trials, seed=11, n_boot=300)
     assert len(got) == len(want) > 0
-    pd.testing.assert_frame_equal(got.reset_index(drop=True), want, check_exact=True)
+    ends = ["ratio_ci_low", "ratio_ci_high"]
+    pd.testing.assert_frame_equal(got.drop(columns=ends), want.drop(columns=ends),
+                                  check_exact=True)
+    assert want[ends].notna().sum().sum() > 20
+    pd.testing.assert_frame_equal(got[ends], want[ends], check_exact=False, rtol=1e-13,
+                                  atol=0)
+
+
+@pytest.mark.parametrize("T", [2, 3, 5, 16, 256])
+def test_resample_variances_is_np_var(T):
+    rng = np.random.default_rng(T)
+    idx = rng.integers(0, T, size=(500, T))
+    cases = [1.0 + 1e-7 * rng.standard_normal(T),             # a large mean, a small spread
+             rng.standard_normal(T) * 1e3,
+             np.round(rng.random(T) * 3) / 16,                   # ties: many exact zeros
+             np.full(T, 0.1)]                                    # no spread at all
+    for x in cases:
+        want = np.var(x[idx], axis=1, ddof=1)
+        got = estimators.resample_variances(x, idx)
+        zero = want == 0
+        assert np.array_equal(got == 0, zero)                    # zeros exactly
+        np.testing.assert_allclose(got[~zero], want[~zero], rtol=1e-12, atol=0)
+    bad = np.where(np.arange(T) == 1, np.inf, 1.0)               # overflow, NaN as np.var
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(estimators.resample_variances(bad, idx),
+                                      np.var(bad[idx], axis=1, ddof=1))

@@ -946,6 +946,33 @@ VARIANCE_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "estimator", 
 PLAIN_MC = ("random", "none", "mc")
 
 
+def resample_variances(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """The unbiased variance of each bootstrap resample ``x[idx[r]]`` (rows of ``idx``),
+    as ``np.var(x[idx], axis=1, ddof=1)`` but in about a third of its time: from the sums
+    of y and y^2 of the resampled y = x - mean(x) (two gathers and two sums instead of a
+    gather and np.var's four passes). Centering keeps the one-pass formula accurate (its
+    terms are of the size of the variance, not of the mean's square): it differs from
+    np.var by a few ulps relative (tests/test_variance_table_grouping.py). A resample whose
+    result is within rounding of zero (equal values drawn) is computed again by np.var,
+    so a zero variance is exactly zero, as np.var gives it."""
+    x = np.asarray(x, dtype=np.float64)
+    T = idx.shape[1]
+    if T < 2:
+        return np.full(idx.shape[0], np.nan)
+    y = x - np.mean(x)
+    with np.errstate(over="ignore", invalid="ignore"):
+        s1 = np.take(y, idx).sum(axis=1)
+        s2 = np.take(y * y, idx).sum(axis=1)
+        v = (s2 - s1 * s1 / T) / (T - 1)
+        # the one-pass form's rounding is ~log2(T) eps s2 (absolute): a few ulps of v
+        # where v (T - 1) is near s2, as it is unless the draws cluster away from the
+        # mean. Where v (T - 1) < 1e-6 s2 (ties; NaN; an overflow) np.var decides.
+        again = ~(v * (T - 1) > 1e-6 * s2)
+    if again.any():
+        v[again] = np.var(x[idx[again]], axis=1, ddof=1)
+    return v
+
+
 def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
                    confidence: float = 0.95, on_group=None):
     """Per (sampler, randomize, estimator) x integrand x d x N: the variance of the
@@ -1025,12 +1052,11 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
                         eff_ratio = float("inf")
                     if np.array_equal(ta, tb):
                         idx = rng.integers(0, T, size=(n_boot, T))
-                        va = np.var(est[idx], axis=1, ddof=1)
-                        vbb = np.var(b[idx], axis=1, ddof=1)
+                        va, vbb = resample_variances(est, idx), resample_variances(b, idx)
                     else:
-                        va = np.var(est[rng.integers(0, T, size=(n_boot, T))], axis=1, ddof=1)
-                        vbb = np.var(b[rng.integers(0, len(b), size=(n_boot, len(b)))],
-                                     axis=1, ddof=1)
+                        va = resample_variances(est, rng.integers(0, T, size=(n_boot, T)))
+                        vbb = resample_variances(
+                            b, rng.integers(0, len(b), size=(n_boot, len(b))))
                     with np.errstate(divide="ignore", invalid="ignore"):
                         r = va / vbb
                     r = r[np.isfinite(r)]

@@ -418,6 +418,8 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
                 continue
         todo.append(cell)
 
+    bodies: dict[str, str] = {}   # cell id -> its CSV rows (this run's cells)
+
     def combined() -> pd.DataFrame:
         # Plan order, whatever order the cells completed (or were resumed) in.
         return pd.concat([frames[c.cell_id] for c in study.cells if c.cell_id in frames],
@@ -448,11 +450,16 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
             if cell.cell_id in build_of:   # measured on this host before the run
                 df["build_seconds"] = build_of[cell.cell_id]
             with CLOCK.timed("io"):
-                store.write_cell(cells_dir, cell.cell_id, df)
+                text = store.write_cell(cells_dir, cell.cell_id, df)
                 frames[cell.cell_id] = df
+                if list(df.columns) == TRIAL_COLUMNS:   # its rows, formatted once
+                    bodies[cell.cell_id] = text.partition("\n")[2]
                 with open(trials_path, "a") as fh:
-                    df.reindex(columns=TRIAL_COLUMNS).to_csv(fh, header=False, index=False,
-                                                             float_format="%.17g")
+                    if cell.cell_id in bodies:
+                        fh.write(bodies[cell.cell_id])
+                    else:
+                        df.reindex(columns=TRIAL_COLUMNS).to_csv(
+                            fh, header=False, index=False, float_format=store.FLOAT_FORMAT)
             done += 1
             if bar is not None:
                 bar.set_description(f"cells {done}/{len(study.cells)}")
@@ -463,7 +470,13 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
     executor.close()  # free the workers before the analysis
     with CLOCK.timed("io"):
         trials = combined()
-        atomic_csv(out / "trials.csv", trials)
+        if all(c.cell_id in bodies for c in study.cells):
+            # the cells' own rows in plan order: the bytes to_csv of `trials` writes
+            # (tests/test_runner_io.py), without formatting every number again
+            atomic_write_text(out / "trials.csv", ",".join(TRIAL_COLUMNS) + "\n" + "".join(
+                bodies[c.cell_id] for c in study.cells))
+        else:
+            atomic_csv(out / "trials.csv", trials)
     progress.phase("summary")
     jobs = []
 

@@ -248,12 +248,15 @@ def _replacement(out: Path, what: str) -> Target:
 
 
 # ---- cells -----------------------------------------------------------------------------
-def write_cell(cells_dir: Path, cell_id: str, frame: pd.DataFrame) -> None:
-    """``cells/<cell_id>.csv`` and its sidecar (rows, SHA-256), each atomically."""
+def write_cell(cells_dir: Path, cell_id: str, frame: pd.DataFrame) -> str:
+    """``cells/<cell_id>.csv`` and its sidecar (rows, SHA-256), each atomically. Returns
+    the CSV's text (the runner's trials.csv reuses its rows instead of formatting them
+    again)."""
     text = csv_text(frame)
     digest = atomic_write_text(cells_dir / f"{cell_id}.csv", text)
     meta = {"rows": len(frame), "sha256": digest, "columns": list(frame.columns)}
     atomic_write_text(cells_dir / f"{cell_id}.json", json.dumps(meta))
+    return text
 
 
 def remove_cell(cells_dir: Path, cell_id: str) -> None:
