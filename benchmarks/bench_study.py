@@ -53,10 +53,12 @@ rc = main(["run", sys.argv[1], "--out", sys.argv[2], "--quiet"])
 t2 = time.perf_counter()
 import resource
 ru = resource.getrusage(resource.RUSAGE_SELF)
-rc_ = resource.getrusage(resource.RUSAGE_CHILDREN)   # the plot worker processes
+rc_ = resource.getrusage(resource.RUSAGE_CHILDREN)   # child processes (the fork server's
+from mcqcl.report.plots import worker_cpu_seconds   # workers are not: they report theirs)
 json.dump({"rc": rc, "cli_import": t1 - t0, "main": t2 - t1, "times": CLOCK.times,
            "cpu": CLOCK.cpu, "cpu_total": ru.ru_utime + ru.ru_stime,
-           "cpu_workers": rc_.ru_utime + rc_.ru_stime}, open(sys.argv[3], "w"))
+           "cpu_workers": rc_.ru_utime + rc_.ru_stime + worker_cpu_seconds()},
+          open(sys.argv[3], "w"))
 """
 
 

@@ -556,3 +556,30 @@ def test_theory_rate_knows_what_an_estimator_does_to_smoothness():
     assert theory_rate("sobol", "owen", "f", 2, estimator="is:uniform_hemisphere")[0] == -1.5
     assert theory_rate("sobol", "owen", "f", 2) == theory_rate("sobol", "owen", "f", 2,
                                                                estimator="mc")
+
+
+def test_t_and_normal_quantiles_are_scipy_stats_own():
+    # the analysis avoids importing scipy.stats (issue 18) by calling the special
+    # functions scipy.stats' t and norm are made of: the same numbers, bit for bit
+    from scipy import special, stats
+
+    from mcqcl.analysis.slopes import t_ppf, t_sf
+
+    for df in (1, 2, 3, 5, 17, 120, 1e6):
+        for q in (1e-9, 0.005, 0.025, 0.5, 0.8, 0.975, 0.995):
+            assert t_ppf(q, df) == float(stats.t.ppf(q, df))
+        for x in (0.0, 0.3, 1.96, 7.5, 40.0):
+            assert t_sf(x, df) == float(stats.t.sf(x, df))
+    for q in (1e-12, 1e-4, 0.01, 0.05, 0.4):
+        assert float(-special.ndtri(q)) == float(stats.norm.isf(q))
+
+
+def test_a_study_start_does_not_import_scipy_stats():
+    import subprocess
+    import sys
+
+    code = ("import sys; from mcqcl.cli import main; import mcqcl.execute.runner; "
+            "print('scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special
 
 from ..catalog import weights
 from .summary import (
@@ -56,6 +56,17 @@ SLOPE_COLUMNS = [
 # ----------------------------------------------------------------------------
 # fit_slopes
 # ----------------------------------------------------------------------------
+def t_ppf(q: float, df: float) -> float:
+    """Student's t quantile: scipy.stats.t.ppf(q, df) for 0 < q < 1, df > 0, which is
+    scipy.special.stdtrit(df, q), without importing scipy.stats (0.4 s of a study's start)."""
+    return float(special.stdtrit(df, q))
+
+
+def t_sf(x: float, df: float) -> float:
+    """Student's t survival function: scipy.stats.t.sf(x, df) = stdtr(df, -x)."""
+    return float(special.stdtr(df, -x))
+
+
 def _ols(x: np.ndarray, y: np.ndarray):
     """Slope, intercept and r^2 of y on x (own closed form, no warnings)."""
     xm, ym = x.mean(), y.mean()
@@ -332,8 +343,10 @@ def _fit_cell(row: dict, sub, key: tuple, *, n_boot: int, seed: int, q_lo: float
     if cnt_use.max() == 1:
         # deterministic cell: log|error| (== log RMSE for one trial)
         row["method"] = "ols"
+        from scipy import stats   # deferred: scipy.stats is slow to import (0.4 s)
+
         lr = stats.linregress(x, y)
-        t = stats.t.ppf(q_hi, k_use - 2)
+        t = t_ppf(q_hi, k_use - 2)
         row["ci_low"] = slope - t * lr.stderr
         row["ci_high"] = slope + t * lr.stderr
         if k_use >= 4:
@@ -346,7 +359,7 @@ def _fit_cell(row: dict, sub, key: tuple, *, n_boot: int, seed: int, q_lo: float
             cov = s2 * np.linalg.inv(design.T @ design)
             se_c = math.sqrt(max(cov[2, 2], 0.0))
             if se_c > 0:
-                p = 2.0 * stats.t.sf(abs(coef[2]) / se_c, dof)
+                p = 2.0 * t_sf(abs(coef[2]) / se_c, dof)
                 shape_sig = bool(p < 1.0 - SHAPE_LEVEL)
             else:
                 shape_sig = bool(abs(coef[2]) > 1e-9)   # exact data: any curvature

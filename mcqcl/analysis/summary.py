@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import special
 
 from ..catalog.metropolis import COLUMNS as CHAIN_COLUMNS
 from ..catalog.weights import COLUMNS as WEIGHT_COLUMNS
@@ -115,7 +115,9 @@ def kurtosis_z(b2, n):
 
 def tail_z_threshold(tests: int = 1) -> float:
     """One-sided normal quantile of the heavy-tail test at level HEAVY_TAIL_ALPHA / tests."""
-    return float(stats.norm.isf(HEAVY_TAIL_ALPHA / max(int(tests), 1)))
+    # scipy.stats.norm.isf(q) is -ndtri(q): the same number without importing scipy.stats
+    # (0.4 s of every study's start; tests/test_analysis.py checks it)
+    return float(-special.ndtri(HEAVY_TAIL_ALPHA / max(int(tests), 1)))
 
 
 def cell_rng(seed: int, key: tuple) -> np.random.Generator:

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 KEYS = ["sampler", "randomize", "integrand", "d", "estimator"]
 
@@ -24,6 +23,8 @@ SKIP_COLUMNS = KEYS + ["criterion", "tolerance_kind", "reason"]
 
 def coverage_interval(covered: int, runs: int, level: float = 0.95) -> tuple[float, float]:
     """Clopper-Pearson interval of a binomial proportion."""
+    from scipy import stats   # deferred: scipy.stats is slow to import (0.4 s)
+
     a = (1 - level) / 2
     lo = 0.0 if covered == 0 else float(stats.beta.ppf(a, covered, runs - covered + 1))
     hi = 1.0 if covered == runs else float(stats.beta.ppf(1 - a, covered + 1, runs - covered))

@@ -328,10 +328,21 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
     target = store.choose_target(out, store.study_hash(study.resolved()), resume=resume,
                                  force=force)
     spec = executor_spec(study, scheduler)
+    # The plot workers start now, while the programs build and the cells run, not after.
+    pool = None
+    if make_plots:
+        with CLOCK.timed("plots"):
+            pairs = len({(c.integrand, c.d) for c in study.cells})
+            pool = plots.PlotPool(plots.plot_workers(plots.expected_plots(pairs)))
     # Connect (or start the cluster) before anything is written: a missing Dask or an
     # unreachable scheduler leaves no trace.
-    with CLOCK.timed("setup"):
-        executor = make_executor(spec, device)
+    try:
+        with CLOCK.timed("setup"):
+            executor = make_executor(spec, device)
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
     try:
         # Every program is built (and first launched) before the output directory is
         # touched: a kernel that does not compile leaves no trace, and no cell's
@@ -344,7 +355,7 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
         with CLOCK.timed("device"):   # estimated scene references: device passes
             run_references(pending, executor, quiet)
         try:
-            _run(study, target, executor, quiet, make_plots, builds)
+            _run(study, target, executor, quiet, make_plots, builds, pool)
         except BaseException:
             target.abandon()
             raise
@@ -353,6 +364,9 @@ def run_study(study, out: str | Path | None = None, *, device=None, resume: bool
         return target.out
     finally:
         executor.close()
+        if pool is not None:
+            with CLOCK.timed("plots"):
+                pool.close()
 
 
 def _mark(work: Path, run: dict, status: str, exc: BaseException | None = None) -> None:
@@ -367,7 +381,7 @@ def _mark(work: Path, run: dict, status: str, exc: BaseException | None = None) 
 
 
 def _run(study: Study, target, executor, quiet: bool, make_plots: bool,
-         builds: tuple[dict, dict] = ({}, {})) -> Path:
+         builds: tuple[dict, dict] = ({}, {}), pool=None) -> Path:
     out = target.work
     resume = target.mode == "resume"
     cells_dir = out / "cells"
@@ -393,7 +407,8 @@ def _run(study: Study, target, executor, quiet: bool, make_plots: bool,
                     store.remove_cell(cells_dir, stale.stem)
             if study.source:
                 atomic_write_text(out / "study.yaml", study.source)
-        return _run_cells(study, out, executor, quiet, make_plots, resume, run, builds[0])
+        return _run_cells(study, out, executor, quiet, make_plots, resume, run, builds[0],
+                          pool)
     except KeyboardInterrupt as exc:
         _mark(out, run, "interrupted", exc)
         raise
@@ -403,7 +418,7 @@ def _run(study: Study, target, executor, quiet: bool, make_plots: bool,
 
 
 def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
-               resume: bool, run: dict, build_of: dict) -> Path:
+               resume: bool, run: dict, build_of: dict, pool=None) -> Path:
     cells_dir = out / "cells"
     frames: dict[str, pd.DataFrame] = {}
     todo: list[Cell] = []
@@ -486,7 +501,7 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
             jobs.append(plots.start_study_plots(
                 summary, slopes, out / "plots",
                 integrand_params={g["name"]: plots.integrand_params(g)
-                                  for g in study.integrands}))
+                                  for g in study.integrands}, pool=pool))
 
     try:
         with CLOCK.timed("analysis"):

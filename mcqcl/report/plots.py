@@ -556,30 +556,133 @@ def plot_workers(n_plots: int) -> int:
     return max(0, min(4, os.cpu_count() or 1, n_plots // 2))
 
 
+_PRELOAD = ["mcqcl.report.plots", "matplotlib.figure", "matplotlib.backends.backend_agg"]
+"""What a plot worker imports before its first figure (~1 s of CPU)."""
+
+
+_WORKER_CPU = [0.0]
+"""CPU seconds the plot workers reported (:func:`worker_cpu_seconds`)."""
+
+
+def _warm() -> float:
+    """A worker's first task: the imports of :data:`_PRELOAD` (done already where the
+    fork server preloaded them) and matplotlib's font cache. Returns the worker's CPU
+    seconds so far."""
+    import importlib
+    import time
+
+    for name in _PRELOAD:
+        importlib.import_module(name)
+    from matplotlib import font_manager
+
+    font_manager.findfont("DejaVu Sans")
+    return time.process_time()
+
+
+def _render_timed(job: tuple) -> tuple[Path | None, float]:
+    """:func:`_render` in a worker, and the CPU seconds it took there."""
+    import time
+
+    t = time.process_time()
+    path = _render(job)
+    return path, time.process_time() - t
+
+
+def worker_cpu_seconds() -> float:
+    """CPU seconds of this process's plot workers so far (what they reported, and the
+    fork server's own where /proc shows it): their processes are not this process's
+    children, so its resource usage does not count them (benchmarks/bench_study.py)."""
+    total = _WORKER_CPU[0]
+    try:
+        from multiprocessing import forkserver
+
+        pid = getattr(forkserver._forkserver, "_forkserver_pid", None)
+        if pid:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, ImportError, AttributeError):
+        pass
+    return total
+
+
+def _plot_context():
+    """Processes for plot workers: forked from a fork server that imported matplotlib
+    once (each worker then starts in milliseconds instead of importing it again), or
+    spawned where there is no fork server. Never a fork of this process: it has an
+    OpenCL runtime's threads in it."""
+    import multiprocessing
+
+    try:
+        ctx = multiprocessing.get_context("forkserver")
+    except ValueError:                                  # (no fork server on this platform)
+        return multiprocessing.get_context("spawn")
+    ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
+
+
+class PlotPool:
+    """Worker processes for figures, started ahead of them: the runner starts one
+    before the device runs the cells, so the workers' start-up overlaps the cells
+    instead of following them (:func:`start_study_plots`'s ``pool``). ``close()`` (or
+    a ``with`` block) stops them."""
+
+    def __init__(self, workers: int):
+        import concurrent.futures as cf
+
+        self.workers = workers
+        self.executor = None
+        self._warming = []
+        if workers <= 0:
+            return
+        try:
+            self.executor = cf.ProcessPoolExecutor(max_workers=workers,
+                                                   mp_context=_plot_context())
+            self._warming = [self.executor.submit(_warm) for _ in range(workers)]
+        except (OSError, RuntimeError, ImportError):   # no processes here: draw inline
+            self.close()
+
+    def close(self) -> None:
+        if self.executor is not None:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+            self.executor = None
+            for f in self._warming:
+                if f.done() and not f.cancelled() and f.exception() is None:
+                    _WORKER_CPU[0] += f.result()
+            self._warming = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 class PlotJob:
     """Figures being rendered (:func:`start_study_plots`); :meth:`wait` collects them."""
 
-    def __init__(self, jobs: list[tuple], workers: int):
+    def __init__(self, jobs: list[tuple], workers: int, pool: PlotPool | None = None):
         self.jobs = jobs
         self._pool = None
+        self._own = pool is None                     # a pool of its own: closed here
         self._futures = []
-        if workers > 0 and jobs:
-            import concurrent.futures as cf
-            import multiprocessing
-
+        if not jobs:
+            return
+        if pool is None and workers > 0:
+            pool = PlotPool(workers)
+        if pool is not None and pool.executor is not None:
+            self._pool = pool
             try:
-                # spawn: a fresh interpreter, never a fork of a process with an OpenCL
-                # runtime's threads in it
-                self._pool = cf.ProcessPoolExecutor(
-                    max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-                self._futures = [self._pool.submit(_render, j) for j in jobs]
-            except (OSError, RuntimeError, ImportError):   # no processes here: draw inline
-                self._shutdown()
+                self._futures = [pool.executor.submit(_render_timed, j) for j in jobs]
+            except RuntimeError:                     # a pool shut down: draw inline
                 self._futures = []
 
     def _shutdown(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            if self._own:
+                self._pool.close()
+            else:
+                for f in self._futures:
+                    f.cancel()
             self._pool = None
 
     def wait(self, on_plot=None) -> list[Path]:
@@ -598,7 +701,9 @@ class PlotJob:
 
             for job, fut in zip(self.jobs, self._futures):
                 try:
-                    written.append(fut.result())
+                    path, cpu = fut.result()
+                    _WORKER_CPU[0] += cpu
+                    written.append(path)
                 except BrokenProcessPool:   # a worker died (killed, out of memory): here
                     written.append(_render(job))
                 if on_plot is not None:
@@ -614,16 +719,23 @@ class PlotJob:
 
 def start_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
                       integrand_params: dict | None = None,
-                      workers: int | None = None) -> PlotJob:
+                      workers: int | None = None, pool: PlotPool | None = None) -> PlotJob:
     """Start rendering :func:`write_study_plots`'s figures in ``workers`` processes
     (default :func:`plot_workers`; 0: they are drawn in this process by
-    :meth:`PlotJob.wait`) and return at once. The files are the same either way."""
+    :meth:`PlotJob.wait`), or in ``pool``'s (started earlier; it stays open), and return
+    at once. The files are the same either way."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     if summary is None or len(summary) == 0:
         return PlotJob([], 0)
     jobs = _study_jobs(summary, slopes, outdir, integrand_params)
-    return PlotJob(jobs, plot_workers(len(jobs)) if workers is None else workers)
+    return PlotJob(jobs, plot_workers(len(jobs)) if workers is None else workers, pool)
+
+
+def expected_plots(pairs: int) -> int:
+    """The figures of a study of ``pairs`` (integrand, d) pairs, without chain plots
+    (:func:`_study_jobs`): two each."""
+    return 2 * pairs
 
 
 def write_study_plots(summary: pd.DataFrame, slopes: pd.DataFrame | None, outdir, *,
