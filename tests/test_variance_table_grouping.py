@@ -1,7 +1,7 @@
 """variance_table groups the trials once, with arrays, and computes the resamples'
-variances from sums (issue 18): its table is, bit for bit, the one a cell-by-cell pandas
-grouping with np.var gives with the same bootstrap draws, except the interval's ends, which
-are the same resamples' quantiles to a few ulps."""
+variances from their counts (issue 18): its table is, bit for bit, the one a cell-by-cell
+pandas grouping with np.var gives with the same bootstrap draws, except the interval's
+ends, which are the same resamples' quantiles to a few ulps."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,6 +18,7 @@ def _reference(trials, seed=0, n_boot=2000, confidence=0.95):
     rng = np.random.default_rng([seed, 0x5a11])
     alpha = (1.0 - confidence) / 2.0
     rows = []
+    draws = {}
     for (integrand, d, n), grp in trials.groupby(["integrand", "d", "n"], sort=True):
         cells = {k: g.sort_values("trial") for k, g in
                  grp.groupby(["sampler", "randomize", "estimator"], sort=True)}
@@ -41,14 +42,19 @@ def _reference(trials, seed=0, n_boot=2000, confidence=0.95):
                 bsec = float(base["seconds"].mean())
                 if var > 0 and sec > 0 and bsec > 0:
                     eff_ratio = (vb * bsec) / (var * sec)
+                # one resample set per (role, T) for the whole table, drawn in order
+                # at its first use: paired cells share theirs with their baseline
                 if np.array_equal(g["trial"].to_numpy(), base["trial"].to_numpy()):
-                    idx = rng.integers(0, T, size=(n_boot, T))
-                    va, vbb = np.var(est[idx], axis=1, ddof=1), np.var(b[idx], axis=1, ddof=1)
+                    sets = (("paired", T), ("paired", T))
                 else:
-                    va = np.var(est[rng.integers(0, T, size=(n_boot, T))], axis=1, ddof=1)
-                    vbb = np.var(b[rng.integers(0, len(b), size=(n_boot, len(b)))],
-                                 axis=1, ddof=1)
-                r = va / vbb
+                    sets = (("cell", T), ("base", len(b)))
+                for role, size in sets:
+                    if (role, size) not in draws:
+                        draws[role, size] = rng.integers(0, size, size=(n_boot, size))
+                va = np.var(est[draws[sets[0]]], axis=1, ddof=1)
+                vbb = np.var(b[draws[sets[1]]], axis=1, ddof=1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = va / vbb
                 lo, hi = (float(x) for x in np.quantile(r[np.isfinite(r)],
                                                         [alpha, 1 - alpha]))
             rows.append([key[0], key[1], integrand, d, n, key[2], T, var, rmse, sec, eff,
@@ -95,20 +101,22 @@ def test_variance_table_is_the_cell_by_cell_table():
 
 
 @pytest.mark.parametrize("T", [2, 3, 5, 16, 256])
-def test_resample_variances_is_np_var(T):
+def test_resample_variances_are_np_var(T):
     rng = np.random.default_rng(T)
     idx = rng.integers(0, T, size=(500, T))
     cases = [1.0 + 1e-7 * rng.standard_normal(T),             # a large mean, a small spread
              rng.standard_normal(T) * 1e3,
              np.round(rng.random(T) * 3) / 16,                   # ties: many exact zeros
              np.full(T, 0.1)]                                    # no spread at all
-    for x in cases:
+    shared = estimators.shared_resample_variances(cases, idx)
+    for x, together in zip(cases, shared):
         want = np.var(x[idx], axis=1, ddof=1)
-        got = estimators.resample_variances(x, idx)
-        zero = want == 0
-        assert np.array_equal(got == 0, zero)                    # zeros exactly
-        np.testing.assert_allclose(got[~zero], want[~zero], rtol=1e-12, atol=0)
+        for got in (estimators.shared_resample_variances([x], idx)[0], together):
+            zero = want == 0
+            assert np.array_equal(got == 0, zero)                # zeros exactly
+            np.testing.assert_allclose(got[~zero], want[~zero], rtol=1e-12, atol=0)
     bad = np.where(np.arange(T) == 1, np.inf, 1.0)               # overflow, NaN as np.var
     with np.errstate(invalid="ignore"):
-        np.testing.assert_array_equal(estimators.resample_variances(bad, idx),
-                                      np.var(bad[idx], axis=1, ddof=1))
+        want = np.var(bad[idx], axis=1, ddof=1)
+        np.testing.assert_array_equal(estimators.shared_resample_variances([bad], idx)[0],
+                                      want)

@@ -946,31 +946,47 @@ VARIANCE_COLUMNS = ["sampler", "randomize", "integrand", "d", "n", "estimator", 
 PLAIN_MC = ("random", "none", "mc")
 
 
-def resample_variances(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """The unbiased variance of each bootstrap resample ``x[idx[r]]`` (rows of ``idx``),
-    as ``np.var(x[idx], axis=1, ddof=1)`` but in about a third of its time: from the sums
-    of y and y^2 of the resampled y = x - mean(x) (two gathers and two sums instead of a
-    gather and np.var's four passes). Centering keeps the one-pass formula accurate (its
-    terms are of the size of the variance, not of the mean's square): it differs from
-    np.var by a few ulps relative (tests/test_variance_table_grouping.py). A resample whose
-    result is within rounding of zero (equal values drawn) is computed again by np.var,
-    so a zero variance is exactly zero, as np.var gives it."""
-    x = np.asarray(x, dtype=np.float64)
-    T = idx.shape[1]
+def shared_resample_variances(xs: list[np.ndarray], idx: np.ndarray) -> list[np.ndarray]:
+    """``np.var(x[idx], axis=1, ddof=1)`` (the unbiased variance of each bootstrap
+    resample, the rows of ``idx``) of several series ``xs`` of the same length at once:
+    the resamples' counts (n_boot, T) times the centered series y = x - mean(x) and their
+    squares, one matrix product, gives each resample's sums of y and y^2, so the cost
+    hardly grows with the series. Centering keeps the one-pass formula accurate (its
+    terms are of the size of the variance, not of the mean's square): it agrees with
+    np.var to a few ulps (tests/test_variance_table_grouping.py). The one-pass form's
+    rounding is ~log2(T) eps s2 (absolute); where v (T - 1) < 1e-6 s2 (equal values
+    drawn; NaN; an overflow) np.var computes the resample again, so a zero variance is
+    exactly zero, as np.var gives it."""
+    B, T = idx.shape
     if T < 2:
-        return np.full(idx.shape[0], np.nan)
-    y = x - np.mean(x)
+        return [np.full(B, np.nan) for _ in xs]
+    xs = [np.asarray(x, dtype=np.float64) for x in xs]
+    counts = np.bincount((idx + T * np.arange(B)[:, None]).ravel(),
+                         minlength=B * T).reshape(B, T).astype(np.float64)
+    ys = [x - np.mean(x) for x in xs]
     with np.errstate(over="ignore", invalid="ignore"):
-        s1 = np.take(y, idx).sum(axis=1)
-        s2 = np.take(y * y, idx).sum(axis=1)
+        sums = counts @ np.column_stack([c for y in ys for c in (y, y * y)])
+        s1, s2 = sums[:, 0::2], sums[:, 1::2]
         v = (s2 - s1 * s1 / T) / (T - 1)
-        # the one-pass form's rounding is ~log2(T) eps s2 (absolute): a few ulps of v
-        # where v (T - 1) is near s2, as it is unless the draws cluster away from the
-        # mean. Where v (T - 1) < 1e-6 s2 (ties; NaN; an overflow) np.var decides.
-        again = ~(v * (T - 1) > 1e-6 * s2)
-    if again.any():
-        v[again] = np.var(x[idx[again]], axis=1, ddof=1)
-    return v
+        again = ~(v * (T - 1) > 1e-6 * s2)       # np.var decides these
+    out = []
+    for j, x in enumerate(xs):
+        vj = v[:, j].copy()
+        if again[:, j].any():
+            vj[again[:, j]] = np.var(x[idx[again[:, j]]], axis=1, ddof=1)
+        out.append(vj)
+    return out
+
+
+def ratio_interval(va: np.ndarray, vb: np.ndarray, alpha: float) -> tuple[float, float]:
+    """The (alpha, 1 - alpha) quantiles of the finite ratios va / vb (NaN, NaN if none)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = va / vb
+    r = r[np.isfinite(r)]
+    if not r.size:
+        return float("nan"), float("nan")
+    lo, hi = np.quantile(r, [alpha, 1 - alpha])
+    return float(lo), float(hi)
 
 
 def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
@@ -985,7 +1001,12 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
     baseline's (> 1: cheaper per unit of accuracy). The interval resamples trial indices,
     paired where both cells have the same trials (the same seed and trial give both the
     same random numbers, so their estimates are correlated, and pairing keeps that), at a
-    fixed seed. Cells of one trial (deterministic point sets) have no variance: NaN.
+    fixed seed. The cells of T trials share their resamples, across the table (one set
+    for the paired, one for the unpaired cells, one for the unpaired baselines: each
+    ratio's two sides are paired or independent as they should be, and the intervals of
+    different rows use common random numbers), so every series' resampled variances come
+    from one matrix product per set.
+    Cells of one trial (deterministic point sets) have no variance: NaN.
     ``on_group(done, total)``, when given, is called before each (integrand, d, N) group
     and at the end (a progress line); the results do not depend on it.
     """
@@ -1024,6 +1045,9 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
                 pd.Series(seconds[sl][by_trial]).mean())   # pandas' NaN-skipping mean
 
     n_groups = len(outer)
+    draws: dict[tuple, np.ndarray] = {}   # (role, T) -> the table's resamples
+    wanted: list[tuple] = []   # (row, (set, series), (set, baseline series))
+    series_of: dict[tuple, np.ndarray] = {}   # (integrand, d, n, cell key) -> estimates
     for done, ((integrand, d, n), slices) in enumerate(outer.items()):
         if on_group is not None:
             on_group(done, n_groups)
@@ -1050,21 +1074,31 @@ def variance_table(trials, *, seed: int = 0, n_boot: int = 2000,
                         eff_ratio = (vb * bsec) / (var * sec)
                     elif var == 0:
                         eff_ratio = float("inf")
+                    # The table's resample sets, drawn at the first cell that needs one:
+                    # paired cells and their baseline share one set of T trials; an
+                    # unpaired cell's set ("cell", T) and its baseline's ("base", Tb)
+                    # are independent. Computed below, each series once per set.
                     if np.array_equal(ta, tb):
-                        idx = rng.integers(0, T, size=(n_boot, T))
-                        va, vbb = resample_variances(est, idx), resample_variances(b, idx)
+                        sets = (("paired", T), ("paired", T))
                     else:
-                        va = resample_variances(est, rng.integers(0, T, size=(n_boot, T)))
-                        vbb = resample_variances(
-                            b, rng.integers(0, len(b), size=(n_boot, len(b))))
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        r = va / vbb
-                    r = r[np.isfinite(r)]
-                    if r.size:
-                        lo, hi = (float(x) for x in np.quantile(r, [alpha, 1 - alpha]))
+                        sets = (("cell", T), ("base", len(b)))
+                    for role, size in sets:
+                        if (role, size) not in draws:
+                            draws[role, size] = rng.integers(0, size, size=(n_boot, size))
+                    g = (integrand, d, n)
+                    series_of[g + (key,)], series_of[g + (base_key,)] = est, b
+                    wanted.append((len(rows), (sets[0], g + (key,)),
+                                   (sets[1], g + (base_key,))))
             rows.append([key[0], key[1], integrand, d, n, key[2], T, var, rmse, sec, eff,
                          "/".join(base_key) if base is not None else "", ratio, lo, hi,
                          eff_ratio])
+    v = {}
+    for name, idx in draws.items():
+        series = list(dict.fromkeys(k for w in wanted for s_, k in w[1:] if s_ == name))
+        v.update(((name, k), x) for k, x in zip(series, shared_resample_variances(
+            [series_of[k] for k in series], idx)))
+    for i, a, b in wanted:
+        rows[i][13:15] = ratio_interval(v[a], v[b], alpha)
     if on_group is not None:
         on_group(n_groups, n_groups)
     out = pd.DataFrame(rows, columns=VARIANCE_COLUMNS)
