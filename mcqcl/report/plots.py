@@ -212,6 +212,46 @@ def _legend_below(fig: Figure, ax, title: str | None = None) -> None:
               ncol=ncol, fontsize=8, title=title, title_fontsize=8, frameon=False)
 
 
+_MARGINS = {"left": 0.85, "right": 0.22, "top": 0.40, "bottom": 0.56}
+"""Fixed margins (inches) of a convergence or work-precision figure: the y tick labels
+10^k and the axis label, a 2^k or 10^k label overhanging the right edge, the title, the
+x tick labels and axis label (:func:`_fixed_layout`)."""
+
+
+def _decades(lims, scale: str, base: float) -> float:
+    lo, hi = lims
+    if scale != "log" or not (lo > 0 and hi > lo):
+        return 0.0
+    return math.log(hi / lo) / math.log(base)
+
+
+def _fixed_layout(fig: Figure, ax) -> None:
+    """The axes at the fixed :data:`_MARGINS` and the legend (of :func:`_legend_below`)
+    under them, measured alone, instead of tight_layout, which measures every tick
+    label and costs about a third of a figure's CPU (issue 18). Where an axis spans
+    little more than a decade, its minor ticks get labels (3x10^-4) wider than the margins
+    allow, and tight_layout places the axes as before."""
+    xd = _decades(ax.get_xlim(), ax.get_xscale(), ax.xaxis.get_transform().base
+                  if ax.get_xscale() == "log" else 10.0)
+    yd = _decades(ax.get_ylim(), ax.get_yscale(), ax.yaxis.get_transform().base
+                  if ax.get_yscale() == "log" else 10.0)
+    if xd < 1.5 or yd < 1.5:
+        fig.tight_layout()
+        return
+    W, H = fig.get_size_inches()
+    m = _MARGINS
+    top = m["top"] + 0.24 * ax.get_title().count("\n")   # a title of several lines
+    bottom = m["bottom"]
+    leg = ax.get_legend()
+    if leg is not None:
+        height = leg.get_window_extent(fig.canvas.get_renderer()).height / fig.dpi
+        gap = m["bottom"] + 0.02        # the x tick labels and axis label above it
+        bottom = gap + height + 0.14
+        leg.set_bbox_to_anchor((0.5, -gap / (H - top - bottom)), transform=ax.transAxes)
+    fig.subplots_adjust(left=m["left"] / W, right=1 - m["right"] / W,
+                        top=1 - top / H, bottom=bottom / H)
+
+
 def safe_name(name) -> str:
     """Keep ``[A-Za-z0-9_-]``, replace every other character by ``_``."""
     return re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
@@ -346,7 +386,7 @@ def convergence_plot(
     has_ci = any(_finite(r.get("ci_low")) for _, r in srows.iterrows()) if len(srows) else False
     _legend_below(fig, ax, "slope [95% bootstrap CI] of log RMSE on log N" if has_ci
                   else None)
-    fig.tight_layout()
+    _fixed_layout(fig, ax)
     save_figure(fig, path)
     return fig
 
@@ -409,7 +449,7 @@ def work_precision_plot(
                  else _title(integrand, d, params, sub, "work-precision"))
     ax.grid(True, which="major", color="0.9", linewidth=0.6)
     _legend_below(fig, ax)
-    fig.tight_layout()
+    _fixed_layout(fig, ax)
     save_figure(fig, path)
     return fig
 
