@@ -225,6 +225,31 @@ def _decades(lims, scale: str, base: float) -> float:
     return math.log(hi / lo) / math.log(base)
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075"
+                                            "\u2076\u2077\u2078\u2079")
+
+
+def _power_labels(axis, base: float) -> None:
+    """Label the powers of ``base`` on a log axis as plain text with superscript digits
+    (10⁻³, 2¹⁶) instead of mathtext, whose parser is a fifth of a figure's CPU; the other
+    (minor) ticks get no label, as LogFormatterSciNotation gives them on an axis of more
+    than a decade."""
+    from matplotlib.ticker import FuncFormatter
+
+    def label(x, pos=None) -> str:
+        if not x > 0:
+            return ""
+        e = math.log(x) / math.log(base)
+        k = round(e)
+        if abs(e - k) > 1e-9:
+            return ""
+        b = int(base) if float(base).is_integer() else base
+        return f"{b}{str(k).translate(_SUPERSCRIPT)}"
+
+    axis.set_major_formatter(FuncFormatter(label))
+    axis.set_minor_formatter(FuncFormatter(lambda x, pos=None: ""))
+
+
 def _fixed_layout(fig: Figure, ax) -> None:
     """The axes at the fixed :data:`_MARGINS` and the legend (of :func:`_legend_below`)
     under them, measured alone, instead of tight_layout, which measures every tick
@@ -238,6 +263,8 @@ def _fixed_layout(fig: Figure, ax) -> None:
     if xd < 1.5 or yd < 1.5:
         fig.tight_layout()
         return
+    for axis in (ax.xaxis, ax.yaxis):
+        _power_labels(axis, axis.get_transform().base)
     W, H = fig.get_size_inches()
     m = _MARGINS
     top = m["top"] + 0.24 * ax.get_title().count("\n")   # a title of several lines
