@@ -250,6 +250,38 @@ def _power_labels(axis, base: float) -> None:
     axis.set_minor_formatter(FuncFormatter(lambda x, pos=None: ""))
 
 
+def _minor_marks(ax, axis) -> None:
+    """Draw the minor ticks of a finished axes as one line of tick markers (what a Tick
+    draws: the same marker, size, width and colour at the same places) instead of a Tick
+    object each, whose creation was a third of a figure's CPU on a log axis of many
+    decades. Call it last: the view limits must be final."""
+    import matplotlib as mpl
+    from matplotlib.lines import TICKDOWN, TICKLEFT, Line2D
+    from matplotlib.ticker import NullLocator
+
+    lo, hi = sorted(axis.get_view_interval())
+    vals = np.asarray(axis.get_minor_locator().tick_values(lo, hi), dtype=float)
+    major = np.asarray(axis.get_major_locator().tick_values(lo, hi), dtype=float)
+    vals = vals[(vals >= lo) & (vals <= hi)]
+    if major.size:                    # as the axis does: no minor tick on a major one
+        vals = vals[~np.isclose(vals[:, None], major[None, :], rtol=1e-10).any(axis=1)]
+    axis.set_minor_locator(NullLocator())
+    if not vals.size:
+        return
+    x = axis is ax.xaxis
+    rc = "xtick" if x else "ytick"
+    kw = dict(linestyle="none", marker=TICKDOWN if x else TICKLEFT,
+              markersize=mpl.rcParams[f"{rc}.minor.size"],
+              markeredgewidth=mpl.rcParams[f"{rc}.minor.width"],
+              color=mpl.rcParams[f"{rc}.color"], clip_on=False, zorder=2.5)
+    if x:
+        ax.add_artist(Line2D(vals, np.zeros(vals.size), transform=ax.get_xaxis_transform(),
+                             **kw))
+    else:
+        ax.add_artist(Line2D(np.zeros(vals.size), vals, transform=ax.get_yaxis_transform(),
+                             **kw))
+
+
 def _fixed_layout(fig: Figure, ax) -> None:
     """The axes at the fixed :data:`_MARGINS` and the legend (of :func:`_legend_below`)
     under them, measured alone, instead of tight_layout, which measures every tick
@@ -265,6 +297,7 @@ def _fixed_layout(fig: Figure, ax) -> None:
         return
     for axis in (ax.xaxis, ax.yaxis):
         _power_labels(axis, axis.get_transform().base)
+        _minor_marks(ax, axis)
     W, H = fig.get_size_inches()
     m = _MARGINS
     top = m["top"] + 0.24 * ax.get_title().count("\n")   # a title of several lines
