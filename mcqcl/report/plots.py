@@ -274,12 +274,13 @@ def _minor_marks(ax, axis) -> None:
               markersize=mpl.rcParams[f"{rc}.minor.size"],
               markeredgewidth=mpl.rcParams[f"{rc}.minor.width"],
               color=mpl.rcParams[f"{rc}.color"], clip_on=False, zorder=2.5)
+    # a figure artist in the axes' coordinates: not one of ax.get_lines(), the data
     if x:
-        ax.add_artist(Line2D(vals, np.zeros(vals.size), transform=ax.get_xaxis_transform(),
-                             **kw))
+        ax.figure.add_artist(Line2D(vals, np.zeros(vals.size),
+                                    transform=ax.get_xaxis_transform(), **kw))
     else:
-        ax.add_artist(Line2D(np.zeros(vals.size), vals, transform=ax.get_yaxis_transform(),
-                             **kw))
+        ax.figure.add_artist(Line2D(np.zeros(vals.size), vals,
+                                    transform=ax.get_yaxis_transform(), **kw))
 
 
 def _fixed_layout(fig: Figure, ax) -> None:
