@@ -401,24 +401,33 @@ def trial_rows(sampler: str, randomize: str, f, d: int, ns, used: dict[int, int]
                build_seconds: float = float("nan")) -> pd.DataFrame:
     """The rows of :func:`estimate` from per-N estimates: ``used`` maps each requested N
     to the N of its design, ``results`` each N used to (estimates per trial, seconds) or
-    (estimates, seconds, diagnostic columns)."""
-    rows = []
+    (estimates, seconds, diagnostic columns). Built a column at a time (a dict per row
+    was most of a study cell's host time after its passes): the frame
+    :func:`mcqcl.results.schema.trial_row` rows give, value for value
+    (tests/test_estimate.py)."""
+    ns = list(ns)
     nan = np.full(trials, np.nan)
+    blocks = {c: [] for c in ["n", "n_requested", "estimate", "seconds", "acceptance_rate"]
+              + list(WEIGHT_COLUMNS + CHAIN_COLUMNS)}
     for req in ns:
         n_used = used[req]
         est, sec, *extra = results[n_used]
         extra = extra[0] if extra else {}
-        acc = extra.get("acceptance_rate", nan)
-        wcols = [extra.get(c, nan) for c in WEIGHT_COLUMNS + CHAIN_COLUMNS]
-        for t in range(trials):
-            rows.append(results_schema.trial_row(
-                sampler=sampler, randomize=randomize, integrand=f.name, d=d, n=n_used,
-                n_requested=req, trial=t, estimate=est[t], exact=f.exact,
-                error=est[t] - f.exact, seconds=sec, estimator=f.estimator,
-                exact_kind=f.exact_kind, exact_se=float(getattr(f, "exact_se", 0.0)),
-                acceptance_rate=acc[t], build_seconds=build_seconds,
-                **{c: w[t] for c, w in zip(WEIGHT_COLUMNS + CHAIN_COLUMNS, wcols)}))
-    return results_schema.trial_frame(rows, TRIAL_COLUMNS)
+        blocks["n"].append(np.full(trials, n_used, dtype=np.int64))
+        blocks["n_requested"].append(np.full(trials, req, dtype=np.int64))
+        blocks["estimate"].append(np.asarray(est, dtype=np.float64)[:trials])
+        blocks["seconds"].append(np.full(trials, sec, dtype=np.float64))
+        for c in ("acceptance_rate",) + tuple(WEIGHT_COLUMNS + CHAIN_COLUMNS):
+            blocks[c].append(np.asarray(extra.get(c, nan), dtype=np.float64)[:trials])
+    rows = len(ns) * trials
+    cat = {c: (np.concatenate(v) if v else np.zeros(0)) for c, v in blocks.items()}
+    exact = float(f.exact) if f.exact is not None else np.nan
+    given = dict(
+        sampler=sampler, randomize=randomize, integrand=f.name, d=d,
+        trial=np.tile(np.arange(trials, dtype=np.int64), len(ns)), exact=exact,
+        error=cat["estimate"] - exact, estimator=f.estimator, exact_kind=f.exact_kind,
+        exact_se=float(getattr(f, "exact_se", 0.0)), build_seconds=build_seconds, **cat)
+    return results_schema.column_frame(given, rows, TRIAL_COLUMNS)
 
 
 def warn_weights(df: pd.DataFrame, stacklevel: int = 2) -> None:

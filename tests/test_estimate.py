@@ -168,3 +168,40 @@ def test_device_selector(dev, monkeypatch):
     monkeypatch.setenv("MCQCL_DEVICE", "nonexistent-platform")
     with pytest.raises(McqclError, match="no platform matches 'nonexistent-platform'"):
         mdev.select_device()
+
+
+def test_trial_rows_by_columns_are_the_row_by_row_frame():
+    # api.trial_rows builds its frame a column at a time (issue 18); the definition is
+    # one results_schema.trial_row per trial, value for value and dtype for dtype
+    import types
+
+    import pandas as pd
+
+    from mcqcl import api
+    from mcqcl.results import schema
+
+    rng = np.random.default_rng(3)
+    trials, ns, used = 5, [16, 20, 64], {16: 16, 20: 32, 64: 64}
+    f = types.SimpleNamespace(name="g", exact=0.25, estimator="is:normal",
+                              exact_kind="exact", exact_se=0.0)
+    cols = list(api.WEIGHT_COLUMNS + api.CHAIN_COLUMNS)
+    results = {16: (rng.random(trials), 1e-5),
+               32: (rng.random(trials), 2e-5, {"acceptance_rate": rng.random(trials),
+                                               **{c: rng.random(trials) for c in cols}}),
+               64: (rng.random(trials), 3e-5, {cols[0]: rng.random(trials)})}
+    got = api.trial_rows("sobol", "owen", f, 3, ns, used, results, trials,
+                         build_seconds=0.5)
+    rows, nan = [], np.full(trials, np.nan)
+    for req in ns:
+        est, sec, *extra = results[used[req]]
+        extra = extra[0] if extra else {}
+        for t in range(trials):
+            rows.append(schema.trial_row(
+                sampler="sobol", randomize="owen", integrand="g", d=3, n=used[req],
+                n_requested=req, trial=t, estimate=est[t], exact=f.exact,
+                error=est[t] - f.exact, seconds=sec, estimator=f.estimator,
+                exact_kind="exact", exact_se=0.0, build_seconds=0.5,
+                acceptance_rate=extra.get("acceptance_rate", nan)[t],
+                **{c: extra.get(c, nan)[t] for c in cols}))
+    want = schema.trial_frame(rows, api.TRIAL_COLUMNS)
+    pd.testing.assert_frame_equal(got, want, check_exact=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
 
 from ..errors import McqclError
@@ -123,6 +124,33 @@ def _cast(frame: pd.DataFrame) -> pd.DataFrame:
 def trial_frame(rows: list[dict], columns=TRIALS_CSV_COLUMNS) -> pd.DataFrame:
     """Rows from :func:`trial_row` as a frame in the order ``columns``."""
     return _cast(pd.DataFrame(rows, columns=list(columns)))
+
+
+def column_frame(values: dict, rows: int, columns=TRIALS_CSV_COLUMNS) -> pd.DataFrame:
+    """The frame :func:`trial_frame` makes of ``rows`` :func:`trial_row` rows, from
+    ``values``: per column an array of ``rows`` values or one value for every row;
+    defaults filled in; an unknown or a missing required column is a programming
+    error."""
+    unknown = set(values) - set(BY_NAME)
+    if unknown:
+        raise McqclError(f"results schema: unknown trial column(s) {sorted(unknown)}")
+    data = {}
+    for name in columns:
+        c = BY_NAME[name]
+        if name in values:
+            v = values[name]
+        elif c.default is _REQUIRED:
+            raise McqclError(f"results schema: trial rows lack column {c.name!r}")
+        else:
+            v = c.default
+        if isinstance(v, np.ndarray):
+            if len(v) != rows:
+                raise McqclError(f"results schema: column {name!r} has {len(v)} values "
+                                 f"for {rows} rows")
+            data[name] = v
+        else:
+            data[name] = [v] * rows
+    return _cast(pd.DataFrame(data, columns=list(columns)))
 
 
 def conform(frame: pd.DataFrame, columns=TRIALS_CSV_COLUMNS) -> pd.DataFrame:
