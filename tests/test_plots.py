@@ -281,3 +281,27 @@ def test_cli_help_and_list_import_neither_matplotlib_nor_scipy():
             "heavy = [m for m in ('matplotlib', 'scipy') if m in sys.modules]\n"
             "assert not heavy, heavy\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_script_without_a_main_guard_runs_its_study_once(tmp_path):
+    # plot workers are started by multiprocessing, which runs the parent's __main__
+    # again in each worker unless it is hidden: an unguarded script calling run_study
+    # would run the study once more per worker, into the same directory
+    import os
+    import subprocess
+    import sys
+
+    marks = tmp_path / "marks.txt"
+    script = tmp_path / "study_script.py"
+    script.write_text(
+        "import os, mcqcl\n"
+        f"open({str(marks)!r}, 'a').write(f'{{os.getpid()}}\\n')\n"
+        "mcqcl.run_study({'name': 's', 'seed': 1, 'trials': 2, 'n': [16, 32, 64],\n"
+        "                 'dims': [2, 3], 'samplers': ['random', 'halton'],\n"
+        "                 'integrands': [{'name': 'genz_gaussian', 'a': 2.0}]},\n"
+        f"                {str(tmp_path / 'out')!r}, quiet=True)\n")
+    env = dict(os.environ, MCQCL_PLOT_WORKERS="2")
+    subprocess.run([sys.executable, str(script)], check=True, env=env, cwd=tmp_path,
+                   timeout=600)
+    assert len(marks.read_text().split()) == 1
+    assert len(list((tmp_path / "out" / "plots").glob("*.png"))) == 4

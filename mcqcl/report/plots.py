@@ -721,6 +721,34 @@ def _plot_context():
     return ctx
 
 
+class _main_hidden:
+    """While worker processes start: the parent's ``__main__`` shows neither a file nor
+    a module name, so multiprocessing does not run the caller's script again in each
+    worker (a script that calls :func:`mcqcl.run_study` without an ``if __name__ ==
+    "__main__"`` guard would otherwise run the whole study once more per plot worker,
+    into the same directory). The workers need nothing from it: their tasks are this
+    module's functions."""
+
+    def __enter__(self):
+        import sys
+
+        self.main = sys.modules.get("__main__")
+        self.saved = {}
+        for name in ("__file__", "__spec__"):
+            if self.main is not None and name in vars(self.main):
+                self.saved[name] = vars(self.main)[name]
+        for name in self.saved:
+            if name == "__spec__":
+                self.main.__spec__ = None
+            else:
+                delattr(self.main, name)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for name, value in self.saved.items():
+            setattr(self.main, name, value)
+
+
 class PlotPool:
     """Worker processes for figures, started ahead of them: the runner starts one
     before the device runs the cells, so the workers' start-up overlaps the cells
@@ -738,7 +766,8 @@ class PlotPool:
         try:
             self.executor = cf.ProcessPoolExecutor(max_workers=workers,
                                                    mp_context=_plot_context())
-            self._warming = [self.executor.submit(_warm) for _ in range(workers)]
+            with _main_hidden():   # the workers start here, one per submit
+                self._warming = [self.executor.submit(_warm) for _ in range(workers)]
         except (OSError, RuntimeError, ImportError):   # no processes here: draw inline
             self.close()
 
