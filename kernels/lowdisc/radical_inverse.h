@@ -282,8 +282,9 @@ inline void mcq_halton_begin_dim(mcq_halton_stream *s, uint j, const mcq_ulong_l
         nf = top;
     }
     s->L[j] = L;
-    if (!MCQ_HALTON_PERMUTED && !MCQ_RAND_DIGIT_IDENTITY)
-        for (uint d = 0; d < b; ++d) s->sigma[j][d] = (ushort)mcq_rand_digit_scalar(d, b, 0UL, 0u);
+#if !MCQ_HALTON_PERMUTED && !MCQ_RAND_DIGIT_IDENTITY  /* (not an if: clang warns on a constant) */
+    for (uint d = 0; d < b; ++d) s->sigma[j][d] = (ushort)mcq_rand_digit_scalar(d, b, 0UL, 0u);
+#endif
     s->bl[j] = bl;
     s->v[j] = 0;
     s->nhi[j] = top - L;
