@@ -510,3 +510,18 @@ def test_real_line_normal_warp_matches_scipy():
     assert np.abs(exact.error).max() < 1e-12     # p proportional to f
     with pytest.raises(McqclError, match="real_line domain has not"):
         mcqcl.estimate(f, "random", d=1, n=16)
+
+
+def test_a_single_estimator_is_named_as_written():
+    # an integrand's one `estimator:` is named so in errors, not as estimators[0]
+    from mcqcl.study.config import StudyError, parse_study
+
+    study = {"name": "one", "n": [16, 32], "dims": [2], "samplers": ["random"],
+             "integrands": [{"name": "genz_gaussian",
+                             "estimator": {"type": "is", "warp": "bogus"}}]}
+    with pytest.raises(StudyError, match=r"^integrands\[0\]\.estimator\.warp: 'bogus'"):
+        parse_study(study)
+    study["integrands"][0] = {"name": "genz_gaussian",
+                              "estimators": ["mc", {"type": "is", "warp": "bogus"}]}
+    with pytest.raises(StudyError, match=r"^integrands\[0\]\.estimators\[1\]\.warp"):
+        parse_study(study)

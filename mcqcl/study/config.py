@@ -294,6 +294,10 @@ class Study:
     metrics: dict = field(default_factory=dict)  # mcqcl.execute.metrics.metrics_spec
     tolerances: dict = field(default_factory=dict)  # config.tolerance_spec
     relative_targets: list[float] = field(default_factory=list)
+    estimator_paths: dict = field(default_factory=dict)
+    """Integrand index -> each of its own estimators' place in the study file
+    (``integrands[0].estimator`` for a single one): error messages name it. Not part of
+    :meth:`resolved` (nor of the study's hash)."""
     """Relative RMSE targets (RMSE / |exact|) of the accuracy-vs-time table."""
 
     def resolved(self) -> dict:
@@ -384,7 +388,7 @@ def _scene_dims(g: dict, gpath: str) -> list[int] | None:
 # ---- end of scene integrands ---------------------------------------------------------------
 
 
-def _integrand_entry(raw, i: int) -> dict:
+def _integrand_entry(raw, i: int, estimator_paths: dict | None = None) -> dict:
     path = f"integrands[{i}]"
     entry = {"name": raw} if isinstance(raw, str) else raw
     if not isinstance(entry, dict):
@@ -392,7 +396,9 @@ def _integrand_entry(raw, i: int) -> dict:
     entry = dict(entry)
     if "scene" in entry:
         return _scene_entry(entry, path, i)
-    _estimator_keys(entry, path)
+    paths = _estimator_keys(entry, path)
+    if paths is not None and estimator_paths is not None:
+        estimator_paths[i] = paths
     if "expr" in entry or "opencl" in entry:
         key = "expr" if "expr" in entry else "opencl"
         _check_keys(entry, ("name", key, "exact", "domain") + ESTIMATOR_KEYS
@@ -426,8 +432,9 @@ def _integrand_entry(raw, i: int) -> dict:
 ESTIMATOR_KEYS = ("estimator", "estimators")
 
 
-def _estimator_keys(entry: dict, path: str) -> None:
-    """``estimator: X`` and ``estimators: [X, ...]`` (not both) as a validated list."""
+def _estimator_keys(entry: dict, path: str) -> list[str] | None:
+    """``estimator: X`` and ``estimators: [X, ...]`` (not both) as a validated list;
+    returns each estimator's path in the study file (None without either key)."""
     def at(key: str) -> str:
         return f"{path}.{key}" if path else key
 
@@ -441,11 +448,12 @@ def _estimator_keys(entry: dict, path: str) -> None:
             raise _err(at("estimators"), "expected a non-empty list of estimators")
         paths = [f"{at('estimators')}[{i}]" for i in range(len(raw))]
     else:
-        return
+        return None
     try:
         entry["estimators"] = [normalize_estimator(e, p) for e, p in zip(raw, paths)]
     except McqclError as exc:
         raise StudyError(str(exc)) from None
+    return paths
 
 
 def _expect_entry(raw, i: int, samplers: list[dict], integrands: list[dict],
@@ -624,11 +632,13 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     if not isinstance(data["integrands"], list) or not data["integrands"]:
         raise _err("integrands", "expected a non-empty list")
     samplers = [_sampler_entry(s, i) for i, s in enumerate(data["samplers"])]
-    integrands = [_integrand_entry(g, i) for i, g in enumerate(data["integrands"])]
+    estimator_paths: dict[int, list[str]] = {}   # where each integrand's estimators are
+    integrands = [_integrand_entry(g, i, estimator_paths)
+                  for i, g in enumerate(data["integrands"])]
     top = {k: data[k] for k in ESTIMATOR_KEYS if k in data}
     _estimator_keys(top, "")
-    if "estimators" in top:
-        for g in integrands:
+    if "estimators" in top:   # (errors then name integrands[i].estimators[j]: the list
+        for g in integrands:  # the integrand inherited, whose estimator fails for it)
             g.setdefault("estimators", top["estimators"])
     seen = set()
     for i, g in enumerate(integrands):
@@ -658,7 +668,8 @@ def parse_study(data: Any, *, trusted_code: bool = False) -> Study:
     study = Study(name=name, seed=int(seed), trials=trials, ns=ns, dims=dims,
                   samplers=samplers, integrands=integrands, fit=fit, expect=expect,
                   targets=[float(t) for t in targets], description=description,
-                  executor=executor, relative_targets=[float(t) for t in relative_targets])
+                  executor=executor, relative_targets=[float(t) for t in relative_targets],
+                  estimator_paths=estimator_paths)
     study.cells = plan_cells(study)
     study.metrics = metrics_spec(data, ns)
     study.tolerances = tolerance_spec(data)
@@ -747,7 +758,10 @@ def plan_cells(study: Study) -> list[Cell]:
                     # plain MC on the cube is the bare integrand (its cell id unchanged)
                     plain = est is None or (est == {"type": "mc"} and domain == "cube")
                     spec = dict(base) if plain else dict(base, estimator=est)
-                    epath = f"{gpath}.estimators[{ei}]" if est is not None else gpath
+                    epath = (gpath if est is None else
+                             (study.estimator_paths.get(gi) or [])[ei:ei + 1]
+                             or [f"{gpath}.estimators[{ei}]"])
+                    epath = epath if isinstance(epath, str) else epath[0]
                     try:
                         # validation only: a scene's estimated reference is run by
                         # the executor, on the study's device
