@@ -175,7 +175,6 @@ def test_trial_rows_by_columns_are_the_row_by_row_frame():
     # one results_schema.trial_row per trial, value for value and dtype for dtype
     import types
 
-    import pandas as pd
 
     from mcqcl import api
     from mcqcl.results import schema

@@ -11,7 +11,6 @@ import yaml
 
 import mcqcl
 from mcqcl import cli, codegen
-from mcqcl.catalog import expr
 from mcqcl.study.config import parse_study
 from mcqcl.errors import McqclError, StudyError
 from mcqcl.catalog.expr import (FUNCTIONS, CONSTANTS, ExpressionError, Scope, compile_expr,

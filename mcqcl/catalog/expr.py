@@ -324,8 +324,8 @@ class _Parser:
             right = self.binary(prec if right_assoc else prec + 1)
             self.nest -= 1
             if prec in (3, 4) and (left.kind == "bin" and left.value in _CMP):
-                self.fail(pos, f"comparisons do not chain (a < b < c); write "
-                          f"a < b && b < c")
+                self.fail(pos, "comparisons do not chain (a < b < c); write "
+                          "a < b && b < c")
             left = self.make("bin", pos, op, (left, right), boolean=op in _BOOL_OPS)
 
     def unary(self) -> Node:

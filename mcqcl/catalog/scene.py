@@ -817,7 +817,7 @@ def analytic_reference(scene: Scene) -> tuple[float, str] | None:
     if pt is None or len(scene.lights) != 1:
         return None
     light = scene.lights[0]
-    albedo, param = scene.bsdf.albedo[pt.plate], scene.bsdf.param[pt.plate]
+    albedo = scene.bsdf.albedo[pt.plate]
     n, p = np.array(pt.normal), np.array(pt.position)
     sigma = scene.medium.sigma_t if scene.medium else 0.0
     lambert = scene.bsdf.type == "lambert"
