@@ -176,7 +176,7 @@ def test_a_study_through_mcqcl_run_and_check(tmp_path, dev):
     out = tmp_path / "out"
     assert cli.main(["run", str(path), "--out", str(out), "--quiet"]) == 0
     for f in ("run.json", "trials.csv", "bias_variance.csv", "slopes.csv", "checks.csv",
-              "study.yaml", "plots/bias_variance_snis.png",
+              "study.yaml", "report.md", "report.html", "plots/bias_variance_snis.png",
               "plots/bias_variance_dens_a0.1.png", "plots/bias_variance_alpha_d1.png"):
         assert (out / f).exists(), f
     assert json.loads((out / "run.json").read_text())["status"] == "complete"

@@ -88,6 +88,16 @@ def test_study_table_against_scipy(tmp_path, dev):
     assert by.tolist() == [True, True, False, True]   # 1e9 cannot hold
     assert cli.main(["check", str(out)]) == 1
     assert json.loads((out / "run.json").read_text())["kind"] == "koksma_hlawka"
+    # the run writes its reports; report.md counts cells, not the slopes' rows (a row
+    # per cell and quantity)
+    assert (out / "report.html").exists()
+    report = (out / "report.md").read_text()
+    cells = len(tab.drop_duplicates(["sampler", "randomize", "integrand", "d"]))
+    assert f"- cells: {cells}\n" in report and cells < len(pd.read_csv(out / "slopes.csv"))
+    # ... and names the quantity of each slopes row (else a cell's three rows look alike)
+    for q in ("bound", "star", "error"):
+        assert f"| sobol/owen · {q} |" in report
+        assert f"sobol/owen · {q}</a>" in (out / "report.html").read_text()
     for name in ("koksma_hlawka_genz_gaussian_d2_sobol.png",
                  "koksma_hlawka_genz_gaussian_d2_sobol_owen.png",
                  "koksma_hlawka_genz_continuous_d3_sobol_owen.png"):

@@ -164,3 +164,22 @@ def test_estimated_reference_is_marked(tiny, tmp_path):
     text = report.build_report(out)
     assert "| sobol/owen † |" in text and "| random |" in text
     assert "† error against an *estimated* reference" in text
+
+
+def test_verdict_observed_is_the_note_of_a_condition_without_a_slope():
+    # a ratio or bound condition on one cell has no slope: "observed" is its note
+    import types
+
+    from mcqcl.report import markdown
+
+    checks = pd.DataFrame([
+        dict(expectation=0, selector="sampler=sobol", sampler="sobol", randomize="owen",
+             integrand="g", d=2, slope=float("nan"), ci_low=float("nan"),
+             ci_high=float("nan"), condition="bound / rmse > 25 at every N", passed=True,
+             note="smallest ratio 29.1 at N = 16"),
+        dict(expectation=1, selector="sampler=sobol", sampler="sobol", randomize="owen",
+             integrand="g", d=2, slope=-1.25, ci_low=-1.3, ci_high=-1.2,
+             condition="slope < -1", passed=True, note="")])
+    text = "\n".join(markdown._verdict(types.SimpleNamespace(expect=[{}, {}]), None, checks))
+    assert "| smallest ratio 29.1 at N = 16 |" in text
+    assert "| slope -1.25 [-1.30, -1.20] |" in text

@@ -172,6 +172,9 @@ def _slopes(res: dict) -> str:
             v = res["verdicts"].get(k)
             lr = last.get(k)
             label = _cell_name(k, res["with_estimator"])
+            quantity = rp.plain_text(r.get("quantity")) if "quantity" in r else ""
+            if quantity:   # a kind study: a row per cell and quantity
+                label += f" · {quantity}"
             if k in res["estimated"]:
                 label += " †"
             s, lo, hi = _num(r.get("slope")), _num(r.get("ci_low")), _num(r.get("ci_high"))

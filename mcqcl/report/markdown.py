@@ -246,6 +246,9 @@ def _label(row, with_estimator: bool, estimated: set | None = None) -> str:
     text = k[0] if k[1] == "none" else f"{k[0]}/{k[1]}"
     if with_estimator:
         text += f" · {k[4]}"
+    quantity = _text(row.get("quantity")) if hasattr(row, "get") else ""
+    if quantity:   # a kind study's slopes: one row per cell and quantity (docs/lecture.md)
+        text += f" · {quantity}"
     if estimated and k in estimated:
         text += " †"
     return _md(text)
@@ -288,7 +291,13 @@ def _header(out: Path, run: dict, study: _Study, slopes) -> list[str]:
         if run.get("seconds") is not None:
             when += f" ({_g(run['seconds'])} s)"
         facts.append(f"run: {when}")
-    cells = run.get("cells", len(slopes) if slopes is not None else None)
+    cells = run.get("cells")
+    if cells is None and slopes is not None:
+        # a kind study's slopes.csv has a row per cell and quantity (bound, error, ...)
+        keys = [c for c in ("sampler", "randomize", "integrand", "d", "estimator")
+                if c in slopes.columns]
+        cells = (len(slopes.drop_duplicates(subset=keys)) if "quantity" in slopes.columns
+                 and keys else len(slopes))
     if cells is not None:
         facts.append(f"cells: {cells}")
     build = run.get("build")
@@ -353,7 +362,11 @@ def _verdict(study: _Study, slopes, checks) -> list[str]:
             seen = f"slopes {min(vals):.2f} .. {max(vals):.2f}"
         elif len(grp) == 1:
             r = grp.iloc[0]
-            seen = "slope " + _slope_ci(r.get("slope"), r.get("ci_low"), r.get("ci_high"))
+            if not math.isfinite(_num(r.get("slope"))) and _text(r.get("note")):
+                seen = _text(r.get("note"))   # a condition on ratios or bounds says what
+            else:
+                seen = "slope " + _slope_ci(r.get("slope"), r.get("ci_low"),
+                                            r.get("ci_high"))
         else:
             seen = ""
         fails = []
