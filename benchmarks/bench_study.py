@@ -89,8 +89,24 @@ def run_one(config: Path, out: Path, env: dict) -> dict:
     cpu = {p: child["cpu"].get(p, 0.0) for p in PHASES if p not in ("import", "other")}
     cpu["import"] = child["cpu"].get("import", 0.0)
     cpu["other"] = sum(v for k, v in child["cpu"].items() if k not in cpu)
+    try:
+        programs = json.loads((out / "run.json").read_text())["build"]["programs"]
+    except (OSError, KeyError, TypeError, ValueError):
+        programs = None
     return {"wall": wall, "phases": phases, "cpu": cpu, "cpu_total": child["cpu_total"],
-            "cpu_workers": child["cpu_workers"]}
+            "cpu_workers": child["cpu_workers"], "programs": programs}
+
+
+def import_floor(env: dict, repeats: int = 3) -> float:
+    """Median wall seconds of a fresh interpreter importing what any run needs (numpy,
+    pandas, pyopencl): the part of the import phase no change to mcqcl removes."""
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import numpy, pandas, pyopencl"], env=env,
+                       check=True)
+        times.append(time.perf_counter() - t)
+    return sorted(times)[len(times) // 2]
 
 
 def _row(name: str, r: dict) -> str:
@@ -169,7 +185,22 @@ def main(argv=None) -> int:
             ratio = ph["build"] / r["wall"]
             print(f"  {key:<17} builds          {ratio:6.1%} of {r['wall']:6.2f} s "
                   f"(goal <= {GOAL_BUILD:.0%}): {'met' if ratio <= GOAL_BUILD else 'NOT met'}")
+    floor = import_floor(dict(os.environ))
+    print()
+    print("floors on this machine, measured in this run:")
+    print(f"  import: a fresh python importing numpy, pandas, pyopencl: {floor:.2f} s "
+          "(median of 3)")
+    for key, r in results.items():
+        if key.endswith("/warm") and r.get("programs"):
+            ph = r["phases"]
+            each = ph["build"] / r["programs"]
+            rest = (r["wall"] - ph["device"] - floor - ph["build"]) / r["wall"]
+            print(f"  {key:<17} {r['programs']} programs at {1e3 * each:.0f} ms each (PoCL's "
+                  f"cache hits, which PoCL serialises); without them and the import "
+                  f"floor, not device pass {rest:.0%}")
     if args.json:
+        for r in results.values():
+            r["import_floor"] = floor
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
 
