@@ -18,8 +18,15 @@ def test_build_workers(monkeypatch):
     monkeypatch.delenv("MCQCL_BUILD_THREADS", raising=False)
     assert runner.build_workers(1) == 1
     assert 1 <= runner.build_workers(100) <= 8
+    # PoCL serialises its builds: one thread there (the override still wins)
+    import types
+
+    pocl = types.SimpleNamespace(device=types.SimpleNamespace(
+        platform=types.SimpleNamespace(name="Portable Computing Language")))
+    assert runner.build_workers(100, pocl) == 1
     monkeypatch.setenv("MCQCL_BUILD_THREADS", "3")
     assert runner.build_workers(100) == 3 and runner.build_workers(2) == 2
+    assert runner.build_workers(100, pocl) == 3
     for bad in ("0", "two"):
         monkeypatch.setenv("MCQCL_BUILD_THREADS", bad)
         with pytest.raises(McqclValueError, match="MCQCL_BUILD_THREADS"):

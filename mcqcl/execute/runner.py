@@ -53,9 +53,12 @@ def cell_keys(cell: Cell) -> dict:
             "integrand": cell.integrand, "d": cell.d, "estimator": cell.estimator}
 
 
-def build_workers(n_programs: int) -> int:
+def build_workers(n_programs: int, dev=None) -> int:
     """Threads that build programs at once: ``MCQCL_BUILD_THREADS`` when set (1: one at
-    a time), else one per CPU up to 8."""
+    a time); else one on PoCL, which serialises its builds (24 quickstart programs, cold:
+    17.1-17.8 s with one thread, 18.1-19.4 s with two; warm 0.95 and 1.15 s: threads only
+    add waiting, and make each program's build_seconds the time two took), and one per
+    CPU up to 8 on other platforms."""
     env = os.environ.get("MCQCL_BUILD_THREADS", "").strip()
     if env:
         try:
@@ -66,14 +69,17 @@ def build_workers(n_programs: int) -> int:
             raise McqclValueError(f"MCQCL_BUILD_THREADS: expected a whole number of "
                                   f"threads >= 1, got {short(env)}")
         return min(value, max(1, n_programs))
+    platform = getattr(getattr(getattr(dev, "device", None), "platform", None), "name", "")
+    if "Portable Computing Language" in str(platform):
+        return 1
     return max(1, min(8, os.cpu_count() or 1, n_programs))
 
 
 def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:
     """Build and first-launch every distinct program the cells need, before anything
     runs (or is written): a kernel that does not compile fails here. Independent
-    programs are built by :func:`build_workers` threads at once (PoCL compiles without
-    the GIL); a build error is reported for the first failing program in plan order.
+    programs are built by :func:`build_workers` threads at once (one on PoCL); a build
+    error is reported for the first failing program in plan order.
     Reports "building kernels i/n" on stderr unless ``quiet``. Returns (cell_id -> the
     build seconds of its program, {"programs": n, "seconds": total over distinct
     programs}); with several threads a program's seconds are the wall time of its own
@@ -92,7 +98,7 @@ def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, d
         cell, f = users[0]
         return engine.prepare(dev, cell.sampler, cell.randomize, f, cell.sampler_d)
 
-    workers = build_workers(n)
+    workers = build_workers(n, dev)
     pool = None
     if workers > 1 and n > 1:
         from concurrent.futures import ThreadPoolExecutor
