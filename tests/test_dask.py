@@ -59,14 +59,16 @@ def reference(dev, tmp_path_factory):
 
 
 def _children():
-    """This process's descendants, but multiprocessing's resource tracker: a singleton
-    that lives as long as this process, started by the first spawned worker."""
+    """This process's descendants, but multiprocessing's resource tracker and fork server:
+    singletons that live as long as this process, started by the first spawned worker
+    and the first plot worker (mcqcl.report.plots.PlotPool)."""
     import psutil
 
     out = set()
     for p in psutil.Process().children(recursive=True):
         try:
-            if "resource_tracker" not in " ".join(p.cmdline()):
+            cmd = " ".join(p.cmdline())
+            if "resource_tracker" not in cmd and "forkserver" not in cmd:
                 out.add(p.pid)
         except psutil.NoSuchProcess:
             pass
