@@ -307,7 +307,8 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     size = 1 << q
     K = integrand.total_channels
     diag = integrand.weight_diag
-    log2_sub = weights.log2_sub_block(n_total) if diag else 0
+    tail_at = _tail_ns(n_total, tail_powers, tail_ns) if diag else []
+    log2_sub = weights.log2_sub_block(n_total, tail_at) if diag else 0
     subs_per_block = BLOCK >> log2_sub
     kernel = cl.Kernel(prg, "mcq_estimate")
     group = local_size
@@ -398,8 +399,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     if diag:
         tails = _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k,
                               table, params, log2_sub, block_first * subs_per_block,
-                              submax_host[0], submax_host[1],
-                              _tail_ns(n_total, tail_powers, tail_ns))
+                              submax_host[0], submax_host[1], tail_at)
     # launch roots (zero past the pass) up to the slice root
     upper = tree_levels(roots, max_rows_of(trials * K, K, integrand))
     edge = None
@@ -502,64 +502,50 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
     second largest weight is < tau holds just one, its maximum, which is known; only those
     whose second largest is >= tau (and > 0: the rest of a sub-block whose second largest
     is 0 are zeros) are evaluated again by mcq_weights, and the one N cuts, if any. The
-    known maxima and the evaluated weights below N are samples below N that include
-    every weight >= tau: their top M are the top M of the slice's samples below N,
-    exactly (ties: equal values). For weights that are not too dependent within a
-    sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5 (S - 1) sub-blocks per N are evaluated again."""
+    known maxima >= tau and the evaluated weights >= tau below N are samples below N
+    that include every weight >= tau: their top M are the top M of the slice's samples
+    below N, exactly (ties: equal values). For weights that are not too dependent within
+    a sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5 (S - 1) sub-blocks per N are evaluated again."""
     S = 1 << log2_sub
     trials, spb, nblk = submax.shape                 # the kernel's layout (_sum_blocks)
     n_sub = spb * nblk
     ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
 
-    def prefix(F: int, cond):
-        """(trial, sub-block j, maximum) of the sub-blocks j < F where cond(max, second),
-        trials ascending: the whole blocks below F, then the part of the next."""
+    def region(a: np.ndarray, F: int) -> np.ndarray:
+        """The values of the sub-blocks j < F, (trials, F) in the layout's order (a view
+        where F covers the slice): the whole blocks below F, then the part of the next."""
         fb, fs = divmod(F, spb)
-        out = []
-        for a1, a2, jb in ((submax[:, :, :fb], submax2[:, :, :fb], None),
-                           (submax[:, :fs, fb:fb + 1], submax2[:, :fs, fb:fb + 1], fb)):
-            if a1.size:
-                t, si, bi = np.nonzero(cond(a1, a2))
-                out.append((t, (bi if jb is None else jb) * spb + si, a1[t, si, bi]))
-        t, j, v = (np.concatenate(x) for x in zip(*out)) if out else (
-            np.zeros(0, dtype=np.intp),) * 2 + (np.zeros(0),)
-        if len(out) > 1:
-            o = np.argsort(t, kind="stable")
-            t, j, v = t[o], j[o], v[o]
-        return t, j, v
+        whole = a[:, :, :fb].reshape(trials, -1)
+        return whole if not fs else np.concatenate([whole, a[:, :fs, fb]], axis=1)
 
-    def region(F: int) -> np.ndarray:
-        """The maxima of the sub-blocks j < F, (trials, F) in any order."""
-        fb, fs = divmod(F, spb)
-        a = submax[:, :, :fb].reshape(trials, -1)
-        return a if not fs else np.concatenate([a, submax[:, :fs, fb]], axis=1)
+    def sub_of(F: int, p: np.ndarray) -> np.ndarray:
+        """The sub-block j at position p of region(., F)."""
+        fb = F // spb
+        if not fb:
+            return p
+        return np.where(p < spb * fb, p % fb * spb + p // fb, p - spb * fb + fb * spb)
 
     again = [np.zeros(0, dtype=np.intp)]             # t * n_sub + j, evaluated again
-    cands = {}   # N -> (trial, j, maximum) of the sub-blocks that may hold the largest
+    known = {}   # N -> (trial, j, maximum): the maxima that may be among the largest
+    taus = {}    # N -> (trials,) tau, where it is > 0 (more than M sub-blocks below N)
     for n in ns:
         M = weights.tail_count(n)
         full = min(n // S - sub_first, n_sub)
         if full > M:
-            # tau, the M-th largest maximum: below a lower bound, the M-th largest of
-            # every 4th block's (a subset's), few maxima remain (~4 M), and tau is theirs
-            fb = full // spb
-            sub = submax[:, :, :fb:4].reshape(trials, -1)
-            if sub.shape[1] >= 2 * M:
-                low = np.partition(sub, sub.shape[1] - M, axis=1)[:, sub.shape[1] - M]
-                t, j, v = prefix(full, lambda a1, a2, low=low.reshape(-1, 1, 1): a1 >= low)
-                tau = np.partition(_packed(t, v, trials), -M, axis=1)[:, -M]
-                keep = v >= tau[t]
-                t, j, v = cands[n] = t[keep], j[keep], v[keep]
-            else:
-                tau = np.partition(region(full), full - M, axis=1)[:, full - M]
-                big = tau.reshape(-1, 1, 1)
-                t, j, v = cands[n] = prefix(full, lambda a1, a2, big=big: a1 >= big)
+            a = region(submax, full)
+            tau = taus[n] = np.partition(a, full - M, axis=1)[:, full - M]
+            t, p = np.nonzero(a >= tau[:, None])
+            j = sub_of(full, p)
+            known[n] = (t, j, a[t, p])
             second = submax2[t, j % spb, j // spb]
             pick = (second >= tau[t]) & (second > 0)
             again.append(t[pick] * n_sub + j[pick])
         elif full > 0:                               # tau = 0: every weight may count
-            t, j, _ = prefix(full, lambda a1, a2: a2 > 0)
-            again.append(t * n_sub + j)
+            t, p = np.nonzero(region(submax2, full) > 0)
+            again.append(t * n_sub + sub_of(full, p))
+            known[n] = (np.repeat(np.arange(trials), full),
+                        np.tile(sub_of(full, np.arange(full)), trials),
+                        region(submax, full).reshape(-1))
         cut = n // S - sub_first
         if n % S and cut < n_sub:
             again.append(np.arange(trials) * n_sub + cut)
@@ -574,7 +560,7 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
             w = np.concatenate([w, np.full(-len(w) % lanes, w[-1])]).reshape(-1, lanes)
             subs.append(w)
             trial_of.append(np.full(len(w), trial_first + t, dtype=np.uint32))
-    vals = np.zeros((1 + len(keys), S))              # row 0: a sub-block of zeros
+    vals = np.zeros((len(keys), S))
     if subs:
         ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
         sub_arr = np.concatenate(subs)
@@ -593,56 +579,59 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         cl.enqueue_copy(queue, host, out)
         host = host.transpose(0, 2, 1).reshape(-1, S)  # rows in the order of sub_arr
         # drop each trial's padding: its rows follow its keys, in order
-        real = np.concatenate([np.arange(len(sa) * lanes) < (bounds[t + 1] - bounds[t])
-                               for t, sa in zip(
-                                   [t for t in range(trials) if bounds[t + 1] > bounds[t]],
-                                   subs)])
-        vals[1:] = host[real]
-    # For each N: the largest M(N) of the known maxima and the evaluated weights below N
-    # (a sample in neither is 0 whenever fewer than M(N) are: tau is 0 then, and every
-    # sub-block with a second weight > 0 was evaluated). All trials at once: row t of
-    # `val` holds trial t's evaluated weights in index order, padded with -1 (below every
-    # weight, so never among the largest), `idx` their sample indices.
-    counts = np.diff(bounds)
-    width = int(counts.max(initial=0))
-    val = np.full((trials, width, S), -1.0)
-    idx = np.full((trials, width, S), np.iinfo(np.int64).max, dtype=np.int64)
-    if len(keys):
-        owner = np.repeat(np.arange(trials), counts)
-        pos = np.arange(len(keys)) - bounds[owner]
-        val[owner, pos] = vals[1:]
-        idx[owner, pos] = (keys - owner * n_sub + sub_first)[:, None] * S + np.arange(S)
-    val, idx = val.reshape(trials, -1), idx.reshape(trials, -1)
+        starts = np.cumsum([0] + [len(sa) * lanes for sa in subs[:-1]])
+        counts = np.diff(bounds)[np.diff(bounds) > 0]
+        real = np.concatenate([np.arange(c) + s for s, c in zip(starts, counts)])
+        vals = host[real]
+    owner, jk = keys // n_sub, keys % n_sub          # trials ascending, then sub-blocks
     tails: dict[int, list[np.ndarray]] = {}
     for n in ns:
         M = weights.tail_count(n)
         here = min(n, n_total, (sub_first + n_sub) * S) - sub_first * S
         keep = min(M, here)                          # the tail's length (every trial)
-        # the picks that start below N (keys ascend per trial), then the samples below N
-        c = min(max(-(-n // S) - sub_first, 0), n_sub)
-        upto = np.searchsorted(keys, np.arange(trials) * n_sub + c)
-        seg_len = int((upto - bounds[:-1]).max(initial=0)) * S
-        seg = np.where(idx[:, :seg_len] < n, val[:, :seg_len], -1.0)
-        full = max(0, min(n // S - sub_first, n_sub))
-        if full:   # the maxima that stand for their sub-blocks (those >= tau, if tau > 0)
-            t, j, v = cands[n] if n in cands else prefix(full, lambda a1, a2: np.ones(a1.shape, bool))
-            v = np.where(np.isin(t * n_sub + j, keys), -1.0, v)   # those evaluated again
-            seg = np.concatenate([_packed(t, v, trials), seg], axis=1)
-            seg_len = seg.shape[1]
-        if seg_len > keep:
-            seg = np.partition(seg, seg_len - keep, axis=1)[:, seg_len - keep:]
-        elif seg_len < keep:
-            seg = np.concatenate([seg, np.full((trials, keep - seg_len), -1.0)], axis=1)
-        top = np.sort(seg, axis=1)[:, ::-1]          # descending (NaN first, as np.sort)
-        tails[n] = list(np.ascontiguousarray(np.where(top < 0, 0.0, top)))
+        segs = []    # negated (a partition of many equal pads near its k-th is slow)
+        if n in known:   # the maxima that stand for their sub-blocks (not evaluated again)
+            t, j, v = known[n]
+            q = t * n_sub + j
+            at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
+            alone = keys[at] != q if len(keys) else np.ones(len(q), bool)
+            segs.append(_packed(t[alone], -v[alone], trials))
+        # the evaluated weights below N (those >= tau, where tau > 0), NaN aside
+        nan = None
+        rows = (jk + sub_first) * S < n
+        if rows.any():
+            sel, o = vals[rows], owner[rows]
+            first = (jk[rows] + sub_first) * S
+            ok = first[:, None] + np.arange(S) < n
+            isnan = np.isnan(sel)
+            if isnan.any():
+                nan = np.bincount(np.nonzero(ok & isnan)[0], minlength=len(o))
+                nan = np.bincount(o, weights=nan, minlength=trials).astype(int)
+            ok &= ~isnan
+            if n in taus:
+                ok &= sel >= taus[n][o][:, None]
+            r, c = np.nonzero(ok)
+            segs.append(_packed(o[r], -sel[r, c], trials))
+        seg = np.concatenate(segs, axis=1) if segs else np.zeros((trials, 0))
+        width = seg.shape[1]
+        if width > keep:
+            seg = np.partition(seg, keep - 1, axis=1)[:, :keep]
+        elif width < keep:
+            seg = np.concatenate([seg, np.ones((trials, keep - width))], axis=1)
+        top = -np.sort(seg, axis=1)                  # descending, the pads (-1) last
+        if nan is not None:                          # NaN first, as np.sort(...)[::-1]
+            for t in np.nonzero(nan)[0]:
+                c = min(int(nan[t]), keep)
+                top[t] = np.concatenate([np.full(c, np.nan), top[t, :keep - c]])
+        tails[n] = list(np.where(top < 0, 0.0, top))
     return tails
 
 
-def _packed(t: np.ndarray, v: np.ndarray, trials: int) -> np.ndarray:
+def _packed(t: np.ndarray, v: np.ndarray, trials: int, pad: float = 1.0) -> np.ndarray:
     """Values ``v`` of trials ``t`` (ascending) as rows of a (trials, most) array padded
-    with -1 (below every weight)."""
+    with ``pad`` (the negated weights' -1: above every negated weight)."""
     per = np.bincount(t, minlength=trials)
-    out = np.full((trials, int(per.max(initial=0))), -1.0)
+    out = np.full((trials, int(per.max(initial=0))), pad)
     out[t, np.arange(len(t)) - np.repeat(np.cumsum(per) - per, per)] = v
     return out
 

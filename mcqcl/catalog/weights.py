@@ -53,9 +53,12 @@ CHANNELS = 4
 SQUARE_SCALE = 2.0 ** -600
 """The device's second sum of squares sums (w SQUARE_SCALE)^2 (see estimate.cl)."""
 MAX_SUB_BLOCKS = 1 << 18
-"""Sub-blocks a pass keeps per trial: sub-blocks of 2^3 .. 2^12 samples."""
-SMALL_PASS = 1 << 16
-"""Passes up to this N use sub-blocks of 8 samples, larger ones of 16 (or more)."""
+"""Sub-blocks a pass keeps per trial at most: sub-blocks of 2^3 .. 2^12 samples."""
+COST_STORE, COST_SCAN, COST_AGAIN = 1.8, 2.0, 2.5
+"""The costs :func:`log2_sub_block` weighs, in samples of the pass (measured on a CPU
+device, IS with the normal warp, the cheapest estimate): the lanes' stores of a sub-block's
+two largest weights, the host's look at one sub-block maximum for one N, and one sample
+evaluated again (the kernel and the host's look at it)."""
 
 
 def tail_count(n: int) -> int:
@@ -64,21 +67,36 @@ def tail_count(n: int) -> int:
     return int(math.ceil(min(0.2 * n, 3.0 * math.sqrt(n)))) + 1
 
 
-def log2_sub_block(n_total: int) -> int:
+def log2_sub_block(n_total: int, ns=None) -> int:
     """log2 of the sub-block S a pass of n_total points records its two largest weights
-    for.
+    for, when the tails are wanted at the N in ``ns`` (default: n_total and every power
+    of two below it, the ladder).
 
-    The lanes store two numbers every S samples, which costs the pass itself; the host
-    evaluates again the sub-blocks that hold two of the M largest weights of an N, about
-    (S - 1) M^2 / (2 N) ~ 4.5 (S - 1) of them per N for weights that are not too
-    dependent within a sub-block (everything for N <= ~9 S^2). So S = 8 up to
-    :data:`SMALL_PASS` (~250 samples again per N), 16 beyond (~1100 per N, ~2% of the
-    samples over the ladder at N = 2^20), and more where that keeps at most
-    :data:`MAX_SUB_BLOCKS` per trial (4096 at most, the summation block)."""
-    if n_total <= SMALL_PASS:
-        return 3
-    need = max(0, (int(n_total) - 1).bit_length() - MAX_SUB_BLOCKS.bit_length() + 1)
-    return int(min(12, max(4, need)))
+    The lanes store two numbers every S samples, and the host looks at every sub-block
+    maximum below each N: both cost ~n_total / S. The host evaluates again the sub-blocks
+    that hold two of the M largest weights of an N, about (S - 1) M^2 / (2 N) ~ 4.5 (S - 1)
+    of them per N for weights that are not too dependent within a sub-block (everything
+    below N <= ~9 S^2), which grows as S^2. S is the power of two (8 .. 4096, at most
+    :data:`MAX_SUB_BLOCKS` per trial) that minimizes the sum (:data:`COST_STORE`, ...):
+    64 for one N = 2^20, 32 for its ladder, 8 for a ladder up to 2^12. Only the cost
+    depends on S, never the tails."""
+    n_total = int(n_total)
+    if ns is None:
+        ns = [n_total] + [1 << p for p in range(64) if (1 << p) < n_total]
+    ns = [int(n) for n in ns if 0 < int(n) <= n_total]
+    best, best_cost = None, math.inf
+    for log2 in range(3, 13):
+        S = 1 << log2
+        if -(-n_total // S) > MAX_SUB_BLOCKS and log2 < 12:
+            continue
+        scan = sum(n for n in ns if n // S > tail_count(n)) / S
+        small = max((n for n in ns if n // S <= tail_count(n)), default=0)
+        again = small + sum((S - 1) * tail_count(n) ** 2 / (2 * n) * S
+                            for n in ns if n // S > tail_count(n))
+        cost = COST_STORE * n_total / S + COST_SCAN * scan + COST_AGAIN * again
+        if cost < best_cost:
+            best, best_cost = log2, cost
+    return best
 
 
 def gpd_fit(x: np.ndarray) -> tuple[float, float]:
