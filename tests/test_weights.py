@@ -377,3 +377,18 @@ def test_tails_are_exact_with_ties_zeros_and_clustered_large_weights(dev, sample
         for m in sorted(res.tails):
             top = np.sort(w[:m])[::-1][:weights.tail_count(m)]
             np.testing.assert_array_equal(res.tails[m][t], top)
+
+
+def test_gpd_fit_rows_on_threads_is_the_one_thread_fit_bit_for_bit(monkeypatch):
+    """The fits of many rows are split over the host's cores (3 here, uneven): the same
+    values as one thread's, bit for bit."""
+    rng = np.random.default_rng(SEED)
+    x = gpd_weights(0.7, rng.random((16, 3072)))
+    monkeypatch.setattr(weights, "_cores", lambda: 3)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        split = weights.gpd_fit_rows(x)
+        monkeypatch.setattr(weights, "FIT_THREADS_FROM", 1 << 62)
+        one = weights.gpd_fit_rows(x)
+    for a, b in zip(split, one):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(split[0]).all() and abs(np.median(split[0]) - 0.7) < 0.1

@@ -30,6 +30,7 @@ importance sampling. Journal of Machine Learning Research 25(72), 1-58.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -99,6 +100,28 @@ def log2_sub_block(n_total: int, ns=None) -> int:
     return best
 
 
+FIT_THREADS_FROM = 1 << 20
+"""Evaluations of log1p in a fit (rows x grid x weights) from which its rows are split
+over the host's cores."""
+_POOL = []
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _pool():
+    """One thread per core for the fits, started on first use."""
+    if not _POOL:
+        from concurrent.futures import ThreadPoolExecutor
+        _POOL.append(ThreadPoolExecutor(max_workers=_cores(),
+                                        thread_name_prefix="mcqcl-gpd"))
+    return _POOL[0]
+
+
 def gpd_fit(x: np.ndarray) -> tuple[float, float]:
     """Shape k and scale sigma of a generalized Pareto distribution (location 0) fitted to
     the exceedances ``x`` > 0 by Zhang & Stephens' empirical-Bayes estimate, with PSIS's
@@ -120,11 +143,26 @@ def gpd_fit_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # k(theta) = mean log1p(-theta x) at every grid point, a row at a time in one buffer
     # (m x n stays in cache: 3x faster than the (rows, m, n) temporaries; same values)
     k = np.empty(theta.shape)
-    buf = np.empty((m, n))
-    for r in range(x.shape[0]):
-        np.multiply(-theta[r][:, None], x[r][None, :], out=buf)
-        np.log1p(buf, out=buf)
-        k[r] = buf.mean(axis=1)
+
+    err = np.geterr()   # the caller's floating-point error handling, in every thread
+
+    def profile(rows: range) -> None:
+        buf = np.empty((m, n))
+        with np.errstate(**err):
+            for r in rows:
+                np.multiply(-theta[r][:, None], x[r][None, :], out=buf)
+                np.log1p(buf, out=buf)
+                k[r] = buf.mean(axis=1)
+
+    # the rows over the host's cores (NumPy's loops release the GIL; each row is computed
+    # as in one thread, so the values do not depend on the split)
+    parts = min(_cores(), x.shape[0]) if x.shape[0] * m * n >= FIT_THREADS_FROM else 1
+    if parts > 1:
+        step = -(-x.shape[0] // parts)
+        list(_pool().map(profile, [range(a, min(a + step, x.shape[0]))
+                                   for a in range(0, x.shape[0], step)]))
+    else:
+        profile(range(x.shape[0]))
     log_lik = n * (np.log(-theta / k) - k - 1.0)
     post = 1.0 / np.exp(log_lik[:, None, :] - log_lik[:, :, None]).sum(axis=2)
     post = np.where(post >= 10 * np.finfo(float).eps, post, 0.0)
