@@ -66,7 +66,7 @@ typedef struct {
     __global double *out;   /* submax + this work-item's first block (lane 0) */
     __global double *out2;  /* submax2 likewise */
     uint log2_sub;
-    uint n_blocks;          /* the launch's blocks: the stride between sub-block rows */
+    uint n_blocks;          /* the row length of submax: the stride between its rows */
     uint lanes_valid;       /* lanes whose block is in the launch */
 } mcq_wdiag;
 
@@ -155,7 +155,9 @@ __kernel void mcq_estimate(
     __global double *prefix        /* [trial][channel][MCQ_LOG2_BLOCK][2]: block 0 at 2^p */
 #ifdef MCQ_WEIGHT_DIAG
     , const uint log2_sub,         /* sub-blocks of 2^log2_sub samples (<= the block) */
-    __global double *submax,       /* [trial][sub-block in block][n_blocks]: max w */
+    const uint sub_blocks,         /* blocks per row of submax (the slice's) */
+    const uint sub_at,             /* the row's column of this launch's first block */
+    __global double *submax,       /* [trial][sub-block in block][sub_blocks]: max w */
     __global double *submax2       /* likewise: the second largest w */
 #endif
     )
@@ -190,9 +192,9 @@ __kernel void mcq_estimate(
         const ulong b = first_block - block_first;
         const ulong left = (ulong)n_blocks - b;
         wd.lanes_valid = (uint)(left < MCQ_W ? left : MCQ_W);
-        wd.n_blocks = n_blocks;
-        wd.out = submax + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * n_blocks + b;
-        wd.out2 = submax2 + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * n_blocks + b;
+        wd.n_blocks = sub_blocks;
+        wd.out = submax + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * sub_blocks + sub_at + b;
+        wd.out2 = submax2 + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * sub_blocks + sub_at + b;
     }
 #endif
     if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {
@@ -307,5 +309,80 @@ __kernel void mcq_weights(
 #endif
         if (k + 1 < size) mcq_stream_next(&st, k + 1, &ctx);
     }
+}
+
+/* The cutoff of the largest weights (mcqcl/engine.py: _weight_tails), for trial t and
+ * the q-th N: tau, the ms[q]-th largest maximum of the sub-blocks j < fulls[q] (> ms[q])
+ * of submax (the slice's rows, as mcq_estimate writes them), by a most-significant-digit
+ * radix select over the bit patterns (those of non-negative doubles order as the values;
+ * the maxima are never NaN), 11 bits at a time; then the sub-blocks whose maximum
+ * exceeds tau (fewer than ms[q]): j with bit 31 set where the second largest weight
+ * exceeds tau too, and the maximum. Only these, not the maxima, go back to the host. */
+__kernel void mcq_wtau(
+    const uint spb,                /* sub-blocks per block */
+    const uint sub_blocks,         /* blocks per row of submax */
+    const uint cap,                /* entries per (t, q) of `sub` and `maxv` */
+    __global const uint *fulls,    /* [q]: the sub-blocks below N */
+    __global const uint *ms,       /* [q]: the tail's length M */
+    __global const double *submax, /* [t][sub-block in block][sub_blocks] */
+    __global const double *submax2,
+    __global double *tau,          /* [t][q] */
+    __global uint *count,          /* [t][q]: the sub-blocks whose maximum exceeds tau */
+    __global uint *sub,            /* [(t * nq + q) * cap + c] */
+    __global double *maxv)         /* likewise */
+{
+    const uint q = get_global_id(0), t = get_global_id(1), nq = get_global_size(0);
+    const uint full = fulls[q], fb = full / spb, fs = full % spb;
+    const size_t base = (size_t)t * spb * sub_blocks;
+    uint rank = ms[q];
+    ulong prefix = 0, mask = 0;
+    uint hist[2048];
+    for (int hi = 63; hi > 0; hi -= 11) {
+        const int lo = hi > 11 ? hi - 11 : 0;
+        const uint bins = 1u << (hi - lo);
+        for (uint d = 0; d < bins; ++d) hist[d] = 0;
+        for (uint s = 0; s < spb; ++s) {
+            __global const double *row = submax + base + (size_t)s * sub_blocks;
+            const uint nb = fb + (s < fs);
+            for (uint b = 0; b < nb; ++b) {
+                const ulong key = as_ulong(row[b]);
+                if ((key & mask) == prefix) ++hist[(uint)(key >> lo) & (bins - 1u)];
+            }
+        }
+        uint d = bins, above = 0;
+        while (d > 0 && above + hist[d - 1] < rank) above += hist[--d];
+        --d;                                 /* the digit of the rank-th largest */
+        rank -= above;
+        prefix |= (ulong)d << lo;
+        mask |= (ulong)(bins - 1u) << lo;
+        if (hist[d] == 1 && lo > 0) {        /* one key left: find it */
+            for (uint s = 0; s < spb; ++s) {
+                __global const double *row = submax + base + (size_t)s * sub_blocks;
+                const uint nb = fb + (s < fs);
+                for (uint b = 0; b < nb; ++b) {
+                    const ulong key = as_ulong(row[b]);
+                    if ((key & mask) == prefix) prefix = key;
+                }
+            }
+            break;
+        }
+    }
+    const double cut = as_double(prefix);
+    const size_t out = ((size_t)t * nq + q) * cap;
+    uint c = 0;
+    for (uint s = 0; s < spb; ++s) {
+        __global const double *row = submax + base + (size_t)s * sub_blocks;
+        __global const double *row2 = submax2 + base + (size_t)s * sub_blocks;
+        const uint nb = fb + (s < fs);
+        for (uint b = 0; b < nb; ++b) {
+            if (row[b] > cut) {
+                sub[out + c] = (b * spb + s) | ((row2[b] > cut) ? 0x80000000u : 0u);
+                maxv[out + c] = row[b];
+                ++c;
+            }
+        }
+    }
+    tau[(size_t)t * nq + q] = cut;
+    count[(size_t)t * nq + q] = c;
 }
 #endif

@@ -330,16 +330,36 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     launches = range(block_first, block_end, m)
     # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
     trials_per_launch = max(1, min(trials, (1 << 20) // (m * K)))
-    if diag:   # and the sub-block maxima: at most 2^23 doubles per launch
-        trials_per_launch = max(1, min(trials_per_launch, (1 << 23) // (m * subs_per_block)))
+    n_blocks = block_end - block_first
+    if diag:   # and the slice's sub-block maxima: at most 2^23 doubles per trial chunk
+        trials_per_launch = max(1, min(trials_per_launch,
+                                       (1 << 23) // (n_blocks * subs_per_block)))
     at_zero = block_first == 0
     # Rows t * K + q (trial t, channel q), as the kernel writes them.
     prefix_host = np.zeros((trials * K, LOG2_BLOCK, 2)) if at_zero else None
     roots = np.zeros((trials * K, size // m, 2))
-    # the two largest weights of every sub-block, in the kernel's layout: (trial, sub-block
-    # in its block, block); sub-block j of the slice is [:, j % spb, j // spb]
-    submax_host = (np.zeros((2, trials, subs_per_block, block_end - block_first))
-                   if diag else None)
+    # The two largest weights of every sub-block stay on the device, in the kernel's
+    # layout: (trial, sub-block in its block, block of the slice); sub-block j of the
+    # slice is [:, j % spb, j // spb]. For an N with more than M sub-blocks below it,
+    # mcq_wtau finds the cutoff there and returns the few sub-blocks above it; the host
+    # reads the maxima only for an N with fewer (every weight may count).
+    S = 1 << log2_sub
+    sub_first, n_sub = block_first * subs_per_block, n_blocks * subs_per_block
+    below = {n: min(n // S - sub_first, n_sub) for n in tail_at if n > sub_first * S}
+    cut_ns = [n for n, f in below.items() if f > weights.tail_count(n)]
+    submax_host = (np.empty((2, trials, subs_per_block, n_blocks))
+                   if any(0 < f <= weights.tail_count(n) for n, f in below.items()) else None)
+    if cut_ns:
+        fulls = np.array([below[n] for n in cut_ns], dtype=np.uint32)
+        ms = np.array([weights.tail_count(n) for n in cut_ns], dtype=np.uint32)
+        cap, nq = int(ms.max()), len(cut_ns)
+        cut = {"tau": np.empty((trials, nq)), "count": np.empty((trials, nq), np.uint32),
+               "sub": np.empty((trials, nq, cap), np.uint32),
+               "max": np.empty((trials, nq, cap))}
+        wtau = cl.Kernel(prg, "mcq_wtau")
+        fulls_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=fulls)
+        ms_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=ms)
+    look = 0.0   # seconds of the cutoffs' search (not the estimate's)
     first_levels = None
     t0 = time.perf_counter()
     for tf in range(0, trials, trials_per_launch):
@@ -350,9 +370,8 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
         rows_max = max_rows_of(nt * K, K, integrand)
         extra = ()
         if diag:
-            submax = [cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * m * subs_per_block * 8)
+            submax = [cl.Buffer(ctx, mf.READ_WRITE, size=nt * n_blocks * subs_per_block * 8)
                       for _ in range(2)]
-            extra = (np.uint32(log2_sub), *submax)
         for li, b0 in enumerate(launches):
             nb = min(m, nb_total - b0)
             gx = -(-nb // lanes)
@@ -362,21 +381,13 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                 gsize = (-(-gx // group) * group, nt)
             kernel(queue, gsize, lsize, np.uint64(n_total), np.uint64(b0), np.uint32(nb),
                    np.uint32(trial_first + tf), np.uint64(seed), np.uint64(strata_k),
-                   table, params, partials, prefix, *extra)
+                   table, params, partials, prefix,
+                   *((np.uint32(log2_sub), np.uint32(n_blocks), np.uint32(b0 - block_first),
+                      *submax) if diag else ()))
             host = np.empty((nt * K, nb, 2))
             cl.enqueue_copy(queue, host, partials)   # blocking: the launch is done
             if progress is not None:
                 progress(nt * min(nb * BLOCK, n_total - b0 * BLOCK))
-            if diag:   # the kernel's rows: (trial, sub-block in block, block)
-                at = b0 - block_first
-                whole = nt == trials and nb == submax_host.shape[3]
-                for which, buf in enumerate(submax):
-                    if whole:                        # one launch: straight into place
-                        cl.enqueue_copy(queue, submax_host[which], buf)
-                    else:
-                        sub_host = np.empty((nt, subs_per_block, nb))
-                        cl.enqueue_copy(queue, sub_host, buf)
-                        submax_host[which, tf:tf + nt, :, at:at + nb] = sub_host
             if b0 == 0:
                 cl.enqueue_copy(queue, prefix_host[rows], prefix)
                 pre = prefix_host[rows]
@@ -391,15 +402,32 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                     first_levels = [np.zeros((trials * K, 2)) for _ in levels]
                 for lv, full in zip(levels, first_levels):
                     full[rows] = lv[:, 0]
+        if diag:
+            t1 = time.perf_counter()
+            if submax_host is not None:
+                for which, buf in enumerate(submax):
+                    cl.enqueue_copy(queue, submax_host[which, tf:tf + nt], buf)
+            if cut_ns:
+                outs = {k: cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * v[0].nbytes)
+                        for k, v in cut.items()}
+                wtau(queue, (nq, nt), None if group is None else (1, 1),
+                     np.uint32(subs_per_block), np.uint32(n_blocks), np.uint32(cap),
+                     fulls_buf, ms_buf, *submax, outs["tau"], outs["count"], outs["sub"],
+                     outs["max"])
+                for k, buf in outs.items():
+                    cl.enqueue_copy(queue, cut[k][tf:tf + nt], buf)
+            look += time.perf_counter() - t1
     queue.finish()
     # The estimator's time: the diagnostics' second look at the largest weights (below)
     # is not the estimate's cost (it is benchmarks/bench_weights.py's).
-    seconds = time.perf_counter() - t0
+    seconds = time.perf_counter() - t0 - look
     tails = None
     if diag:
+        cuts = {n: tuple(cut[k][:, i] for k in ("tau", "count", "sub", "max"))
+                for i, n in enumerate(cut_ns)}
         tails = _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k,
-                              table, params, log2_sub, block_first * subs_per_block,
-                              submax_host[0], submax_host[1], tail_at)
+                              table, params, log2_sub, sub_first, n_sub, trials, submax_host,
+                              list(below), cuts)
     # launch roots (zero past the pass) up to the slice root
     upper = tree_levels(roots, max_rows_of(trials * K, K, integrand))
     edge = None
@@ -491,29 +519,32 @@ def _tail_ns(n_total: int, powers: bool, wanted) -> list[int]:
 
 
 def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, table,
-                  params, log2_sub, sub_first, submax, submax2, ns: list[int]) -> dict:
+                  params, log2_sub, sub_first, n_sub, trials, submax, ns: list[int],
+                  cuts: dict) -> dict:
     """N -> per trial the largest weights of a slice's samples below N (descending).
 
-    ``submax`` and ``submax2`` hold the largest and the second largest weight of every
-    sub-block of S samples. For each N, let tau be the M-th largest maximum of the
-    sub-blocks below N (M = tail_count(N); tau = 0 when there are at most M): M
-    sub-blocks hold a weight >= tau, so the M largest weights are all >= tau, and a
-    weight >= tau lies in a sub-block whose maximum is >= tau. Such a sub-block whose
-    second largest weight is < tau holds just one, its maximum, which is known; only those
-    whose second largest is >= tau (and > 0: the rest of a sub-block whose second largest
-    is 0 are zeros) are evaluated again by mcq_weights, and the one N cuts, if any. The
-    known maxima >= tau and the evaluated weights >= tau below N are samples below N
-    that include every weight >= tau: their top M are the top M of the slice's samples
-    below N, exactly (ties: equal values). For weights that are not too dependent within
-    a sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5 (S - 1) sub-blocks per N are evaluated again."""
+    Every sub-block of S samples has its largest and second largest weight recorded.
+    For each N, let tau be the M-th largest maximum of the sub-blocks below N (M =
+    tail_count(N)). Where more than M sub-blocks lie below N, mcq_wtau has found tau on
+    the device (``cuts``: N -> per trial tau, and the fewer than M sub-blocks whose
+    maximum exceeds it, with a flag where their second largest does too). At least M
+    weights equal or exceed tau, so the M largest are the weights above tau and, if there
+    are fewer than M of those, copies of tau. A weight above tau lies in a sub-block whose
+    maximum is above tau: where the second largest is not, the maximum is the only one,
+    and it is known; only the others are evaluated again by mcq_weights, and the one N
+    cuts, if any. Where at most M sub-blocks lie below N (tau = 0: every weight may
+    count), the host reads their maxima (``submax``: the largest and second largest, in
+    the kernel's layout): each stands for its sub-block, and those whose second largest is
+    above 0 are evaluated again (the rest of the others are zeros). Either way the result
+    is the top M of the slice's samples below N, exactly (ties: equal values). For
+    weights that are not too dependent within a sub-block, ~(S - 1) M^2 / (2 N) ~ 4.5
+    (S - 1) sub-blocks per N are evaluated again."""
     S = 1 << log2_sub
-    trials, spb, nblk = submax.shape                 # the kernel's layout (_sum_blocks)
-    n_sub = spb * nblk
-    ns = [n for n in ns if n > sub_first * S]        # N that see this slice's samples
+    spb = BLOCK >> log2_sub
 
     def region(a: np.ndarray, F: int) -> np.ndarray:
-        """The values of the sub-blocks j < F, (trials, F) in the layout's order (a view
-        where F covers the slice): the whole blocks below F, then the part of the next."""
+        """The values of the sub-blocks j < F, (trials, F) in the layout's order: the
+        whole blocks below F, then the part of the next."""
         fb, fs = divmod(F, spb)
         whole = a[:, :, :fb].reshape(trials, -1)
         return whole if not fs else np.concatenate([whole, a[:, :fs, fb]], axis=1)
@@ -526,31 +557,28 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         return np.where(p < spb * fb, p % fb * spb + p // fb, p - spb * fb + fb * spb)
 
     again = [np.zeros(0, dtype=np.intp)]             # t * n_sub + j, evaluated again
-    known = {}   # N -> (trial, j, maximum): the maxima that may be among the largest
-    taus = {}    # N -> (trials,) tau, where it is > 0 (more than M sub-blocks below N)
+    known = {}   # N -> (trial, j, maximum): the maxima that stand for their sub-blocks
     for n in ns:
-        M = weights.tail_count(n)
         full = min(n // S - sub_first, n_sub)
-        if full > M:
-            a = region(submax, full)
-            tau = taus[n] = np.partition(a, full - M, axis=1)[:, full - M]
-            t, p = np.nonzero(a >= tau[:, None])
-            j = sub_of(full, p)
-            known[n] = (t, j, a[t, p])
-            second = submax2[t, j % spb, j // spb]
-            pick = (second >= tau[t]) & (second > 0)
-            again.append(t[pick] * n_sub + j[pick])
+        if n in cuts:
+            _, count, sub, mx = cuts[n]
+            t, c = np.nonzero(np.arange(sub.shape[1]) < count[:, None].astype(np.intp))
+            j = (sub[t, c] & 0x7FFFFFFF).astype(np.intp)
+            known[n] = (t, j, mx[t, c])
+            two = sub[t, c] >> 31 == 1
+            again.append(t[two] * n_sub + j[two])
         elif full > 0:                               # tau = 0: every weight may count
-            t, p = np.nonzero(region(submax2, full) > 0)
+            t, p = np.nonzero(region(submax[1], full) > 0)
             again.append(t * n_sub + sub_of(full, p))
             known[n] = (np.repeat(np.arange(trials), full),
                         np.tile(sub_of(full, np.arange(full)), trials),
-                        region(submax, full).reshape(-1))
+                        region(submax[0], full).reshape(-1))
         cut = n // S - sub_first
         if n % S and cut < n_sub:
             again.append(np.arange(trials) * n_sub + cut)
     keys = np.unique(np.concatenate(again))
-    keys = keys[submax[keys // n_sub, keys % n_sub % spb, keys % n_sub // spb] > 0]
+    if submax is not None:   # a sub-block of zeros adds nothing (nor does it harm)
+        keys = keys[submax[0][keys // n_sub, keys % n_sub % spb, keys % n_sub // spb] > 0]
     # Work-items of `lanes` sub-blocks of one trial, ascending (padded with the last).
     trial_of, subs = [], []
     bounds = np.searchsorted(keys, np.arange(trials + 1) * n_sub)
@@ -581,22 +609,24 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         # drop each trial's padding: its rows follow its keys, in order
         starts = np.cumsum([0] + [len(sa) * lanes for sa in subs[:-1]])
         counts = np.diff(bounds)[np.diff(bounds) > 0]
-        real = np.concatenate([np.arange(c) + s for s, c in zip(starts, counts)])
-        vals = host[real]
+        vals = host[np.concatenate([np.arange(c) + a for a, c in zip(starts, counts)])]
     owner, jk = keys // n_sub, keys % n_sub          # trials ascending, then sub-blocks
     tails: dict[int, list[np.ndarray]] = {}
     for n in ns:
         M = weights.tail_count(n)
         here = min(n, n_total, (sub_first + n_sub) * S) - sub_first * S
         keep = min(M, here)                          # the tail's length (every trial)
-        segs = []    # negated (a partition of many equal pads near its k-th is slow)
+        tau = cuts[n][0] if n in cuts else None
+        # negated (a partition of many equal pads near its k-th is slow), padded with
+        # +inf: the pads sort last and stand for -tau (or for 0 where there is no tau)
+        segs = []
         if n in known:   # the maxima that stand for their sub-blocks (not evaluated again)
             t, j, v = known[n]
             q = t * n_sub + j
             at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
             alone = keys[at] != q if len(keys) else np.ones(len(q), bool)
             segs.append(_packed(t[alone], -v[alone], trials))
-        # the evaluated weights below N (those >= tau, where tau > 0), NaN aside
+        # the evaluated weights below N (above tau, where there is one), NaN aside
         nan = None
         rows = (jk + sub_first) * S < n
         if rows.any():
@@ -608,8 +638,8 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
                 nan = np.bincount(np.nonzero(ok & isnan)[0], minlength=len(o))
                 nan = np.bincount(o, weights=nan, minlength=trials).astype(int)
             ok &= ~isnan
-            if n in taus:
-                ok &= sel >= taus[n][o][:, None]
+            if tau is not None:
+                ok &= sel > tau[o][:, None]
             r, c = np.nonzero(ok)
             segs.append(_packed(o[r], -sel[r, c], trials))
         seg = np.concatenate(segs, axis=1) if segs else np.zeros((trials, 0))
@@ -617,21 +647,22 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         if width > keep:
             seg = np.partition(seg, keep - 1, axis=1)[:, :keep]
         elif width < keep:
-            seg = np.concatenate([seg, np.ones((trials, keep - width))], axis=1)
-        top = -np.sort(seg, axis=1)                  # descending, the pads (-1) last
+            seg = np.concatenate([seg, np.full((trials, keep - width), np.inf)], axis=1)
+        top = -np.sort(seg, axis=1)                  # descending, the pads last
+        top = np.where(top == -np.inf, 0.0 if tau is None else tau[:, None], top)
         if nan is not None:                          # NaN first, as np.sort(...)[::-1]
             for t in np.nonzero(nan)[0]:
                 c = min(int(nan[t]), keep)
                 top[t] = np.concatenate([np.full(c, np.nan), top[t, :keep - c]])
-        tails[n] = list(np.where(top < 0, 0.0, top))
+        tails[n] = list(top)
     return tails
 
 
-def _packed(t: np.ndarray, v: np.ndarray, trials: int, pad: float = 1.0) -> np.ndarray:
+def _packed(t: np.ndarray, v: np.ndarray, trials: int) -> np.ndarray:
     """Values ``v`` of trials ``t`` (ascending) as rows of a (trials, most) array padded
-    with ``pad`` (the negated weights' -1: above every negated weight)."""
+    with +inf (above every negated weight)."""
     per = np.bincount(t, minlength=trials)
-    out = np.full((trials, int(per.max(initial=0))), pad)
+    out = np.full((trials, int(per.max(initial=0))), np.inf)
     out[t, np.arange(len(t)) - np.repeat(np.cumsum(per) - per, per)] = v
     return out
 
