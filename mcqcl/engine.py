@@ -12,6 +12,7 @@ Dask executor does that for cells too big for one work unit.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -296,6 +297,24 @@ def run_blocks(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     return _sum_blocks(dev, prg, lanes, sampler, integrand, d, n_total, trials, seed,
                        block_first, q, strata_k, design_table, trial_first,
                        max_blocks_per_launch, local_size, progress, tail_powers, tail_ns)
+
+
+_KERNELS = threading.local()
+
+
+def _kernel(prg, name: str) -> cl.Kernel:
+    """The kernel ``name`` of ``prg``, one object per thread (a new one costs ~1 ms: it
+    looks up its argument setter in PyOpenCL's cache on disk; a kernel's arguments are
+    its object's state, so threads do not share it). For kernels with small arguments
+    only (mcq_weights): the last call's buffers stay referenced."""
+    cache = getattr(_KERNELS, "cache", None)
+    if cache is None:
+        cache = _KERNELS.cache = {}
+    key = (id(prg), name)
+    hit = cache.get(key)
+    if hit is None or hit[0] is not prg:
+        hit = cache[key] = (prg, cl.Kernel(prg, name))
+    return hit[1]
 
 
 def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand, d: int,
@@ -599,7 +618,7 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
                             hostbuf=np.ascontiguousarray(sub_arr + sub_first, dtype=np.uint64))
         out = cl.Buffer(ctx, mf.WRITE_ONLY, size=n_groups * S * lanes * 8)
         gx = n_groups if group is None else -(-n_groups // group) * group
-        cl.Kernel(prg, "mcq_weights")(
+        _kernel(prg, "mcq_weights")(
             queue, (gx,), None if group is None else (group,), np.uint64(n_total),
             np.uint32(n_groups), np.uint64(seed), np.uint64(strata_k), np.uint32(log2_sub),
             table, params, trial_buf, sub_buf, out)
@@ -628,19 +647,17 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
             segs.append(_packed(t[alone], -v[alone], trials))
         # the evaluated weights below N (above tau, where there is one), NaN aside
         nan = None
-        rows = (jk + sub_first) * S < n
+        first = (jk + sub_first) * S
+        rows = first < n
         if rows.any():
-            sel, o = vals[rows], owner[rows]
-            first = (jk[rows] + sub_first) * S
-            ok = first[:, None] + np.arange(S) < n
-            isnan = np.isnan(sel)
-            if isnan.any():
-                nan = np.bincount(np.nonzero(ok & isnan)[0], minlength=len(o))
-                nan = np.bincount(o, weights=nan, minlength=trials).astype(int)
-            ok &= ~isnan
-            if tau is not None:
-                ok &= sel > tau[o][:, None]
-            r, c = np.nonzero(ok)
+            sel, o, first = ((vals, owner, first) if rows.all() else
+                             (vals[rows], owner[rows], first[rows]))
+            r, c = np.nonzero(sel > tau[o][:, None] if tau is not None else sel >= 0)
+            below = first[r] + c < n
+            r, c = r[below], c[below]
+            if np.isnan(sel).any():
+                rn, cn = np.nonzero(np.isnan(sel))
+                nan = np.bincount(o[rn[first[rn] + cn < n]], minlength=trials)
             segs.append(_packed(o[r], -sel[r, c], trials))
         seg = np.concatenate(segs, axis=1) if segs else np.zeros((trials, 0))
         width = seg.shape[1]
