@@ -392,3 +392,17 @@ def test_gpd_fit_rows_on_threads_is_the_one_thread_fit_bit_for_bit(monkeypatch):
     for a, b in zip(split, one):
         np.testing.assert_array_equal(a, b)
     assert np.isfinite(split[0]).all() and abs(np.median(split[0]) - 0.7) < 0.1
+
+
+def test_khat_is_nan_where_a_weight_is_nan(dev):
+    """A NaN weight (sqrt of a negative number at ~0.1% of the points) makes the trial's
+    k-hat NaN, like its ESS, whichever sub-blocks the tails looked at again."""
+    spec = {"expr": "sqrt(0.999 - x[0]) * pow(x[0], -0.5)"}
+    df = mcqcl.estimate(spec, "random", d=1, n=[1 << 12, (1 << 17) + 3], trials=3,
+                        estimator=IS_UNIFORM, seed=SEED, device=dev)
+    for _, row in df.iterrows():
+        u = mcqcl.points("random", int(row.n), 1, seed=SEED, trial=int(row.trial))[:, 0]
+        has_nan = bool((u > 0.999).any())
+        assert math.isnan(row.weight_ess) == has_nan
+        assert math.isnan(row.weight_khat) == has_nan
+    assert df[df.n > 1 << 12].weight_khat.isna().all()

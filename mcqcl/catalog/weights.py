@@ -228,7 +228,9 @@ def columns(diag: np.ndarray, n: int, tails: list[np.ndarray] | None) -> dict:
         share = np.where(s1 > 0, wmax / s1, np.nan)
     khat = np.full(len(s1), np.nan)
     if tails is not None:
-        khat = pareto_khats(tails, n)
+        # NaN where a weight is NaN (sum w is then; the tails see a NaN weight only if
+        # its sub-block was evaluated again)
+        khat = np.where(np.isnan(s1), np.nan, pareto_khats(tails, n))
     return {"weight_ess": ess, "weight_max_share": share, "weight_khat": khat}
 
 
