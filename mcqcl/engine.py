@@ -577,15 +577,16 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
 
     again = [np.zeros(0, dtype=np.intp)]             # t * n_sub + j, evaluated again
     known = {}   # N -> (trial, j, maximum): the maxima that stand for their sub-blocks
+    above = {}   # N -> (valid, j, maximum), (trials, cap): those above tau (from cuts)
     for n in ns:
         full = min(n // S - sub_first, n_sub)
-        if n in cuts:
+        if n in cuts:    # (trials, cap): the first count[t] entries of row t
             _, count, sub, mx = cuts[n]
-            t, c = np.nonzero(np.arange(sub.shape[1]) < count[:, None].astype(np.intp))
-            j = (sub[t, c] & 0x7FFFFFFF).astype(np.intp)
-            known[n] = (t, j, mx[t, c])
-            two = sub[t, c] >> 31 == 1
-            again.append(t[two] * n_sub + j[two])
+            valid = np.arange(sub.shape[1]) < count[:, None].astype(np.intp)
+            j = (sub & 0x7FFFFFFF).astype(np.intp)
+            above[n] = (valid, j, mx)
+            t, c = np.nonzero(valid & (sub >= 0x80000000))
+            again.append(t * n_sub + j[t, c])
         elif full > 0:                               # tau = 0: every weight may count
             t, p = np.nonzero(region(submax[1], full) > 0)
             again.append(t * n_sub + sub_of(full, p))
@@ -639,11 +640,14 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
         # negated (a partition of many equal pads near its k-th is slow), padded with
         # +inf: the pads sort last and stand for -tau (or for 0 where there is no tau)
         segs = []
-        if n in known:   # the maxima that stand for their sub-blocks (not evaluated again)
+        # the maxima that stand for their sub-blocks (those not evaluated again)
+        if n in above:
+            valid, j, v = above[n]
+            q = np.arange(trials)[:, None] * n_sub + j
+            segs.append(np.where(valid & ~_member(q, keys), -v, np.inf))
+        elif n in known:
             t, j, v = known[n]
-            q = t * n_sub + j
-            at = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
-            alone = keys[at] != q if len(keys) else np.ones(len(q), bool)
+            alone = ~_member(t * n_sub + j, keys)
             segs.append(_packed(t[alone], -v[alone], trials))
         # the evaluated weights below N (above tau, where there is one), NaN aside
         nan = None
@@ -673,6 +677,13 @@ def _weight_tails(dev, prg, lanes, group, n_total, trial_first, seed, strata_k, 
                 top[t] = np.concatenate([np.full(c, np.nan), top[t, :keep - c]])
         tails[n] = list(top)
     return tails
+
+
+def _member(q: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Whether each of ``q`` is in the sorted ``keys``."""
+    if not len(keys):
+        return np.zeros(q.shape, bool)
+    return keys[np.minimum(np.searchsorted(keys, q), len(keys) - 1)] == q
 
 
 def _packed(t: np.ndarray, v: np.ndarray, trials: int) -> np.ndarray:
