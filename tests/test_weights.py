@@ -406,3 +406,23 @@ def test_khat_is_nan_where_a_weight_is_nan(dev):
         assert math.isnan(row.weight_ess) == has_nan
         assert math.isnan(row.weight_khat) == has_nan
     assert df[df.n > 1 << 12].weight_khat.isna().all()
+
+
+@pytest.mark.parametrize("expr", ["step(0.9995, x[0]) * (1.0 + x[0])",   # < M nonzero
+                                  "2.0 * step(0.5, x[0])",                  # M-th ties
+                                  "1e300 * pow(1.0 - x[0], -0.7)"])        # inf squares
+def test_device_cutoff_gives_the_largest_weights(dev, expr):
+    """One N with many sub-blocks below it (the device's cutoff, mcq_wtau): fewer
+    nonzero weights than M (tau = 0, the rest copies of it), ties at tau, huge weights."""
+    n = (1 << 18) + 5
+    f = resolve_integrand(dict({"expr": expr}, estimator=IS_UNIFORM), 1)
+    res = engine.run_pass(dev, "sobol", "owen", f, 1, n, 2, SEED, report_powers=False,
+                          tail_ns=[n])
+    assert (n // (1 << weights.log2_sub_block(n, [n]))) > weights.tail_count(n)
+    for t in range(2):
+        u = mcqcl.points("sobol", n, 1, randomize="owen", seed=SEED, trial=t)[:, 0]
+        w = np.abs(eval(expr.replace("step(", "_step(").replace("pow(", "np.power("),
+                        {"_step": lambda a, x: (x >= a).astype(float), "np": np,
+                         "x": [u]}))
+        top = np.sort(w)[::-1][:weights.tail_count(n)]      # (pow: NumPy's, to 1 ulp)
+        np.testing.assert_allclose(res.tails[n][t], top, rtol=1e-15, atol=0)
