@@ -30,10 +30,11 @@
  * more accurate than a diagnostic needs. The max channel keeps c = 0 and the host
  * combines it by max (associative and exact, so the block tree's result is the same
  * whatever the lanes or slices). The lanes also write the largest and the second largest
- * weight of every aligned sub-block of 2^log2_sub samples to `submax` and `submax2`:
- * the host knows the largest weights from them, and mcq_weights (below) evaluates again
- * just the few sub-blocks whose second largest weight is among them too, for the Pareto
- * tail fit (mcqcl/engine.py: _weight_tails, mcqcl/catalog/weights.py). */
+ * weight of every aligned sub-block of 2^log2_sub samples to `submax` and `submax2`
+ * (the slice's rows, which stay on the device): mcq_wtau (below) finds there the cutoff
+ * of the largest weights and the few sub-blocks above it, and mcq_weights evaluates
+ * again just those whose second largest weight is above it too, for the Pareto tail fit
+ * (mcqcl/engine.py: _weight_tails, mcqcl/catalog/weights.py). */
 #ifdef MCQ_WEIGHT_DIAG
 #define MCQ_KW 4
 #else

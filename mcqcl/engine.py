@@ -305,8 +305,8 @@ _KERNELS = threading.local()
 def _kernel(prg, name: str) -> cl.Kernel:
     """The kernel ``name`` of ``prg``, one object per thread (a new one costs ~1 ms: it
     looks up its argument setter in PyOpenCL's cache on disk; a kernel's arguments are
-    its object's state, so threads do not share it). For kernels with small arguments
-    only (mcq_weights): the last call's buffers stay referenced."""
+    its object's state, so threads do not share it). PyOpenCL keeps no reference to the
+    arguments; a runtime may hold the last call's buffers until the next call."""
     cache = getattr(_KERNELS, "cache", None)
     if cache is None:
         cache = _KERNELS.cache = {}
@@ -375,7 +375,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
         cut = {"tau": np.empty((trials, nq)), "count": np.empty((trials, nq), np.uint32),
                "sub": np.empty((trials, nq, cap), np.uint32),
                "max": np.empty((trials, nq, cap))}
-        wtau = cl.Kernel(prg, "mcq_wtau")
+        wtau = _kernel(prg, "mcq_wtau")
         fulls_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=fulls)
         ms_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=ms)
     look = 0.0   # seconds of the cutoffs' search (not the estimate's)
