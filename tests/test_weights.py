@@ -394,6 +394,7 @@ def test_gpd_fit_rows_on_threads_is_the_one_thread_fit_bit_for_bit(monkeypatch):
     assert np.isfinite(split[0]).all() and abs(np.median(split[0]) - 0.7) < 0.1
 
 
+@pytest.mark.filterwarnings("ignore::mcqcl.SingularWarning")   # the NaN estimates
 def test_khat_is_nan_where_a_weight_is_nan(dev):
     """A NaN weight (sqrt of a negative number at ~0.1% of the points) makes the trial's
     k-hat NaN, like its ESS, whichever sub-blocks the tails looked at again."""
