@@ -708,6 +708,8 @@ def merge_tails(slices: list[BlockSlice]) -> dict[int, list[np.ndarray]] | None:
                 [n_total] + [1 << p for p in range(64) if (1 << p) < n_total]}
     if not slices or slices[0].tails is None:
         return None
+    if len(slices) == 1:   # a slice's tails are its top M already, descending (NaN first)
+        return dict(slices[0].tails)
     out: dict[int, list[np.ndarray]] = {}
     for n in sorted({n for s in slices for n in s.tails}):
         M = weights.tail_count(n)
