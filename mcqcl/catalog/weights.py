@@ -141,36 +141,39 @@ def gpd_fit_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     grid = 1.0 - np.sqrt(m / (np.arange(1, m + 1) - 0.5))
     theta = grid / (3.0 * x[:, int(n / 4 + 0.5) - 1:int(n / 4 + 0.5)]) + 1.0 / x[:, -1:]
     # k(theta) = mean log1p(-theta x) at every grid point, a row at a time in one buffer
-    # (m x n stays in cache: 3x faster than the (rows, m, n) temporaries; same values)
-    k = np.empty(theta.shape)
-
+    # (m x n stays in cache: 3x faster than the (rows, m, n) temporaries; same values),
+    # then the posterior over the grid, for the rows [a, b) at once
+    rows = x.shape[0]
+    k_hat, sigma = np.empty(rows), np.empty(rows)
     err = np.geterr()   # the caller's floating-point error handling, in every thread
 
-    def profile(rows: range) -> None:
-        buf = np.empty((m, n))
+    def fit(a: int, b: int) -> None:
         with np.errstate(**err):
-            for r in rows:
-                np.multiply(-theta[r][:, None], x[r][None, :], out=buf)
+            th, xs = theta[a:b], x[a:b]
+            k = np.empty(th.shape)
+            buf = np.empty((m, n))
+            for r in range(b - a):
+                np.multiply(-th[r][:, None], xs[r][None, :], out=buf)
                 np.log1p(buf, out=buf)
                 k[r] = buf.mean(axis=1)
+            log_lik = n * (np.log(-th / k) - k - 1.0)
+            post = 1.0 / np.exp(log_lik[:, None, :] - log_lik[:, :, None]).sum(axis=2)
+            post = np.where(post >= 10 * np.finfo(float).eps, post, 0.0)
+            post /= post.sum(axis=1, keepdims=True)
+            theta_hat = np.sum(th * post, axis=1)
+            kh = np.log1p(-theta_hat[:, None] * xs).mean(axis=1)
+            k_hat[a:b] = kh
+            sigma[a:b] = np.where(theta_hat != 0,
+                                  -kh / np.where(theta_hat != 0, theta_hat, 1.0), np.nan)
 
-    # the rows over the host's cores (NumPy's loops release the GIL; each row is computed
-    # as in one thread, so the values do not depend on the split)
-    parts = min(_cores(), x.shape[0]) if x.shape[0] * m * n >= FIT_THREADS_FROM else 1
+    # the rows over the host's cores (NumPy's loops release the GIL; a row's values do
+    # not depend on the others in its chunk, so not on the split)
+    parts = min(_cores(), rows) if rows * m * n >= FIT_THREADS_FROM else 1
+    step = -(-rows // max(parts, 1))
     if parts > 1:
-        step = -(-x.shape[0] // parts)
-        list(_pool().map(profile, [range(a, min(a + step, x.shape[0]))
-                                   for a in range(0, x.shape[0], step)]))
+        list(_pool().map(lambda a: fit(a, min(a + step, rows)), range(0, rows, step)))
     else:
-        profile(range(x.shape[0]))
-    log_lik = n * (np.log(-theta / k) - k - 1.0)
-    post = 1.0 / np.exp(log_lik[:, None, :] - log_lik[:, :, None]).sum(axis=2)
-    post = np.where(post >= 10 * np.finfo(float).eps, post, 0.0)
-    post /= post.sum(axis=1, keepdims=True)
-    theta_hat = np.sum(theta * post, axis=1)
-    k_hat = np.log1p(-theta_hat[:, None] * x).mean(axis=1)
-    sigma = np.where(theta_hat != 0, -k_hat / np.where(theta_hat != 0, theta_hat, 1.0),
-                     np.nan)
+        fit(0, rows)
     return (n * k_hat + 10 * 0.5) / (n + 10), sigma
 
 
