@@ -55,11 +55,15 @@ SQUARE_SCALE = 2.0 ** -600
 """The device's second sum of squares sums (w SQUARE_SCALE)^2 (see estimate.cl)."""
 MAX_SUB_BLOCKS = 1 << 18
 """Sub-blocks a pass keeps per trial at most: sub-blocks of 2^3 .. 2^12 samples."""
-COST_STORE, COST_SCAN, COST_AGAIN = 1.8, 2.0, 2.5
+COST_STORE, COST_SCAN, COST_AGAIN = 1.8, 3.0, 4.0
 """The costs :func:`log2_sub_block` weighs, in samples of the pass (measured on a CPU
 device, IS with the normal warp, the cheapest estimate): the lanes' stores of a sub-block's
-two largest weights, the host's look at one sub-block maximum for one N, and one sample
-evaluated again (the kernel and the host's look at it)."""
+two largest weights, the cutoff's look at one sub-block maximum for one N (mcq_wtau),
+and one sample evaluated again (mcq_weights and the host's look at it)."""
+DEPENDENT = 1 / 8
+"""The share of trials whose weights are strongly dependent within a sub-block (every
+sub-block above the cutoff evaluated again): 2 of 16 in bench_weights.py's cases, whose
+Sobol sub-blocks hold one point per 1/S of each axis."""
 
 
 def tail_count(n: int) -> int:
@@ -76,11 +80,11 @@ def log2_sub_block(n_total: int, ns=None) -> int:
     The lanes store two numbers every S samples, and the host looks at every sub-block
     maximum below each N: both cost ~n_total / S. The host evaluates again the sub-blocks
     that hold two of the M largest weights of an N, about (S - 1) M^2 / (2 N) ~ 4.5 (S - 1)
-    of them per N for weights that are not too dependent within a sub-block (everything
-    below N <= ~9 S^2), which grows as S^2. S is the power of two (8 .. 4096, at most
-    :data:`MAX_SUB_BLOCKS` per trial) that minimizes the sum (:data:`COST_STORE`, ...):
-    64 for one N = 2^20, 32 for its ladder, 8 for a ladder up to 2^12. Only the cost
-    depends on S, never the tails."""
+    of them per N for weights that are not too dependent within a sub-block, all M of them
+    where they are (:data:`DEPENDENT`), and everything below N <= ~9 S^2: that grows as
+    S^2, or S. S is the power of two (8 .. 4096, at most :data:`MAX_SUB_BLOCKS` per trial)
+    that minimizes the sum (:data:`COST_STORE`, ...): 32 for one N = 2^20 and for its
+    ladder, 8 for a ladder up to 2^12. Only the cost depends on S, never the tails."""
     n_total = int(n_total)
     if ns is None:
         ns = [n_total] + [1 << p for p in range(64) if (1 << p) < n_total]
@@ -92,7 +96,8 @@ def log2_sub_block(n_total: int, ns=None) -> int:
             continue
         scan = sum(n for n in ns if n // S > tail_count(n)) / S
         small = max((n for n in ns if n // S <= tail_count(n)), default=0)
-        again = small + sum((S - 1) * tail_count(n) ** 2 / (2 * n) * S
+        again = small + sum(((1 - DEPENDENT) * (S - 1) * tail_count(n) ** 2 / (2 * n)
+                             + DEPENDENT * tail_count(n)) * S
                             for n in ns if n // S > tail_count(n))
         cost = COST_STORE * n_total / S + COST_SCAN * scan + COST_AGAIN * again
         if cost < best_cost:
