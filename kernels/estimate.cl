@@ -312,40 +312,23 @@ __kernel void mcq_weights(
     }
 }
 
-/* The cutoff of the largest weights (mcqcl/engine.py: _weight_tails), for trial t and
- * the q-th N: tau, the ms[q]-th largest maximum of the sub-blocks j < fulls[q] (> ms[q])
- * of submax (the slice's rows, as mcq_estimate writes them), by a most-significant-digit
- * radix select over the bit patterns (those of non-negative doubles order as the values;
- * the maxima are never NaN), 11 bits at a time; then the sub-blocks whose maximum
- * exceeds tau (fewer than ms[q]): j with bit 31 set where the second largest weight
- * exceeds tau too, and the maximum. Only these, not the maxima, go back to the host. */
-__kernel void mcq_wtau(
-    const uint spb,                /* sub-blocks per block */
-    const uint sub_blocks,         /* blocks per row of submax */
-    const uint cap,                /* entries per (t, q) of `sub` and `maxv` */
-    __global const uint *fulls,    /* [q]: the sub-blocks below N */
-    __global const uint *ms,       /* [q]: the tail's length M */
-    __global const double *submax, /* [t][sub-block in block][sub_blocks] */
-    __global const double *submax2,
-    __global double *tau,          /* [t][q] */
-    __global uint *count,          /* [t][q]: the sub-blocks whose maximum exceeds tau */
-    __global uint *sub,            /* [(t * nq + q) * cap + c] */
-    __global double *maxv)         /* likewise */
+/* The key (bit pattern) of the rank-th largest of the doubles >= 0 row[s * stride + b],
+ * s < rows, b < len + (s < extra), b a multiple of step: a most-significant-digit radix
+ * select, 11 bits at a time (the bit patterns of non-negative doubles order as the
+ * values; these are never NaN), stopping where one key is left. */
+MCQ_INLINE ulong mcq_wtau_kth(__global const double *base, const uint rows,
+                              const size_t stride, const uint len, const uint extra,
+                              const uint step, uint rank, uint *hist)
 {
-    const uint q = get_global_id(0), t = get_global_id(1), nq = get_global_size(0);
-    const uint full = fulls[q], fb = full / spb, fs = full % spb;
-    const size_t base = (size_t)t * spb * sub_blocks;
-    uint rank = ms[q];
     ulong prefix = 0, mask = 0;
-    uint hist[2048];
     for (int hi = 63; hi > 0; hi -= 11) {
         const int lo = hi > 11 ? hi - 11 : 0;
         const uint bins = 1u << (hi - lo);
         for (uint d = 0; d < bins; ++d) hist[d] = 0;
-        for (uint s = 0; s < spb; ++s) {
-            __global const double *row = submax + base + (size_t)s * sub_blocks;
-            const uint nb = fb + (s < fs);
-            for (uint b = 0; b < nb; ++b) {
+        for (uint s = 0; s < rows; ++s) {
+            __global const double *row = base + (size_t)s * stride;
+            const uint nb = len + (s < extra);
+            for (uint b = 0; b < nb; b += step) {
                 const ulong key = as_ulong(row[b]);
                 if ((key & mask) == prefix) ++hist[(uint)(key >> lo) & (bins - 1u)];
             }
@@ -357,10 +340,10 @@ __kernel void mcq_wtau(
         prefix |= (ulong)d << lo;
         mask |= (ulong)(bins - 1u) << lo;
         if (hist[d] == 1 && lo > 0) {        /* one key left: find it */
-            for (uint s = 0; s < spb; ++s) {
-                __global const double *row = submax + base + (size_t)s * sub_blocks;
-                const uint nb = fb + (s < fs);
-                for (uint b = 0; b < nb; ++b) {
+            for (uint s = 0; s < rows; ++s) {
+                __global const double *row = base + (size_t)s * stride;
+                const uint nb = len + (s < extra);
+                for (uint b = 0; b < nb; b += step) {
                     const ulong key = as_ulong(row[b]);
                     if ((key & mask) == prefix) prefix = key;
                 }
@@ -368,22 +351,109 @@ __kernel void mcq_wtau(
             break;
         }
     }
-    const double cut = as_double(prefix);
+    return prefix;
+}
+
+/* The cutoff of the largest weights (mcqcl/engine.py: _weight_tails), for trial t and
+ * the q-th N: tau, the ms[q]-th largest maximum of the sub-blocks j < fulls[q] (> ms[q])
+ * of submax (the slice's rows, as mcq_estimate writes them), and the sub-blocks whose
+ * maximum exceeds tau (fewer than ms[q]): j with bit 31 set where the second largest
+ * weight exceeds tau too, and the maximum. Only these go back to the host.
+ *
+ * Where there are 8 blocks or more, the sample of every 16th block brackets tau (its
+ * ranks M/full +- 4 standard deviations: [lo, hi]) and one scan keeps the sub-blocks
+ * above hi and those in the bracket (in `bj`, `bv`, `bs`); where the bracket holds the
+ * M-th largest (and fits), tau is selected among its few maxima. Otherwise (a missed
+ * bracket, many ties) the radix select runs over all the maxima, then a scan keeps
+ * those above tau. Both give the same tau and sub-blocks. */
+__kernel void mcq_wtau(
+    const uint spb,                /* sub-blocks per block */
+    const uint sub_blocks,         /* blocks per row of submax */
+    const uint cap,                /* entries per (t, q) of the outputs and scratch */
+    __global const uint *fulls,    /* [q]: the sub-blocks below N */
+    __global const uint *ms,       /* [q]: the tail's length M */
+    __global const double *submax, /* [t][sub-block in block][sub_blocks] */
+    __global const double *submax2,
+    __global double *tau,          /* [t][q] */
+    __global uint *count,          /* [t][q]: the sub-blocks whose maximum exceeds tau */
+    __global uint *sub,            /* [(t * nq + q) * cap + c] */
+    __global double *maxv,         /* likewise */
+    __global double *sec,          /* scratch, likewise: their second largest */
+    __global uint *bj,             /* scratch: the bracket's sub-blocks, */
+    __global double *bv,           /* maxima */
+    __global double *bs)           /* and second largest */
+{
+    const uint q = get_global_id(0), t = get_global_id(1), nq = get_global_size(0);
+    const uint full = fulls[q], fb = full / spb, fs = full % spb, M = ms[q];
+    __global const double *base = submax + (size_t)t * spb * sub_blocks;
+    __global const double *base2 = submax2 + (size_t)t * spb * sub_blocks;
     const size_t out = ((size_t)t * nq + q) * cap;
+    uint hist[2048];
     uint c = 0;
-    for (uint s = 0; s < spb; ++s) {
-        __global const double *row = submax + base + (size_t)s * sub_blocks;
-        __global const double *row2 = submax2 + base + (size_t)s * sub_blocks;
-        const uint nb = fb + (s < fs);
-        for (uint b = 0; b < nb; ++b) {
-            if (row[b] > cut) {
-                sub[out + c] = (b * spb + s) | ((row2[b] > cut) ? 0x80000000u : 0u);
-                maxv[out + c] = row[b];
-                ++c;
+    ulong key = 0;
+    bool done = false;
+    if (fb >= 8 * 16) {
+        const uint ns = ((fb + 15u) / 16u) * spb;   /* blocks 0, 16, 32, ... below fb */
+        const double p = (double)M / (double)full, r = p * ns;
+        const double delta = 4.0 * sqrt(ns * p * (1.0 - p)) + 2.0;
+        const uint r_hi = (uint)fmax(1.0, floor(r - delta));
+        const uint r_lo = (uint)fmin((double)ns, ceil(r + delta));
+        const double hi = as_double(mcq_wtau_kth(base, spb, sub_blocks, fb, 0, 16, r_hi, hist));
+        const double lo = as_double(mcq_wtau_kth(base, spb, sub_blocks, fb, 0, 16, r_lo, hist));
+        uint A = 0, C = 0;
+        for (uint s = 0; s < spb; ++s) {
+            __global const double *row = base + (size_t)s * sub_blocks;
+            __global const double *row2 = base2 + (size_t)s * sub_blocks;
+            const uint nb = fb + (s < fs);
+            for (uint b = 0; b < nb; ++b) {
+                const double v = row[b];
+                if (v > hi) {
+                    if (A < cap) {
+                        sub[out + A] = b * spb + s; maxv[out + A] = v; sec[out + A] = row2[b];
+                    }
+                    ++A;
+                } else if (v >= lo) {
+                    if (C < cap) {
+                        bj[out + C] = b * spb + s; bv[out + C] = v; bs[out + C] = row2[b];
+                    }
+                    ++C;
+                }
+            }
+        }
+        if (A < M && M <= A + C && C <= cap) {
+            key = mcq_wtau_kth(bv + out, 1, 0, C, 0, 1, M - A, hist);
+            const double cut = as_double(key);
+            c = A;
+            for (uint i = 0; i < C; ++i) {
+                if (bv[out + i] > cut) {
+                    sub[out + c] = bj[out + i]; maxv[out + c] = bv[out + i];
+                    sec[out + c] = bs[out + i];
+                    ++c;
+                }
+            }
+            for (uint i = 0; i < c; ++i)
+                if (sec[out + i] > cut) sub[out + i] |= 0x80000000u;
+            done = true;
+        }
+    }
+    if (!done) {
+        key = mcq_wtau_kth(base, spb, sub_blocks, fb, fs, 1, M, hist);
+        const double cut = as_double(key);
+        c = 0;
+        for (uint s = 0; s < spb; ++s) {
+            __global const double *row = base + (size_t)s * sub_blocks;
+            __global const double *row2 = base2 + (size_t)s * sub_blocks;
+            const uint nb = fb + (s < fs);
+            for (uint b = 0; b < nb; ++b) {
+                if (row[b] > cut) {
+                    sub[out + c] = (b * spb + s) | ((row2[b] > cut) ? 0x80000000u : 0u);
+                    maxv[out + c] = row[b];
+                    ++c;
+                }
             }
         }
     }
-    tau[(size_t)t * nq + q] = cut;
+    tau[(size_t)t * nq + q] = as_double(key);
     count[(size_t)t * nq + q] = c;
 }
 #endif

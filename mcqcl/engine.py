@@ -427,12 +427,14 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                 for which, buf in enumerate(submax):
                     cl.enqueue_copy(queue, submax_host[which, tf:tf + nt], buf)
             if cut_ns:
-                outs = {k: cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * v[0].nbytes)
+                outs = {k: cl.Buffer(ctx, mf.READ_WRITE, size=nt * v[0].nbytes)
                         for k, v in cut.items()}
+                scratch = [cl.Buffer(ctx, mf.READ_WRITE, size=nt * nq * cap * size)
+                           for size in (8, 4, 8, 8)]
                 wtau(queue, (nq, nt), None if group is None else (1, 1),
                      np.uint32(subs_per_block), np.uint32(n_blocks), np.uint32(cap),
                      fulls_buf, ms_buf, *submax, outs["tau"], outs["count"], outs["sub"],
-                     outs["max"])
+                     outs["max"], *scratch)
                 for k, buf in outs.items():
                     cl.enqueue_copy(queue, cut[k][tf:tf + nt], buf)
             look += time.perf_counter() - t1
