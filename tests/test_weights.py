@@ -409,13 +409,16 @@ def test_khat_is_nan_where_a_weight_is_nan(dev):
     assert df[df.n > 1 << 12].weight_khat.isna().all()
 
 
+@pytest.mark.parametrize("n", [(1 << 18) + 5,     # the radix select over every maximum
+                               (1 << 19) + 5])    # 128 blocks: tau bracketed first
 @pytest.mark.parametrize("expr", ["step(0.9995, x[0]) * (1.0 + x[0])",   # < M nonzero
                                   "2.0 * step(0.5, x[0])",                  # M-th ties
-                                  "1e300 * pow(1.0 - x[0], -0.7)"])        # inf squares
-def test_device_cutoff_gives_the_largest_weights(dev, expr):
+                                  "1e300 * pow(1.0 - x[0], -0.7)",         # inf squares
+                                  "pow(1.0 - x[0], -0.3)"])
+def test_device_cutoff_gives_the_largest_weights(dev, expr, n):
     """One N with many sub-blocks below it (the device's cutoff, mcq_wtau): fewer
-    nonzero weights than M (tau = 0, the rest copies of it), ties at tau, huge weights."""
-    n = (1 << 18) + 5
+    nonzero weights than M (tau = 0, the rest copies of it; the bracket misses), ties at
+    tau (the bracket holds too many), huge weights, and continuous ones."""
     f = resolve_integrand(dict({"expr": expr}, estimator=IS_UNIFORM), 1)
     res = engine.run_pass(dev, "sobol", "owen", f, 1, n, 2, SEED, report_powers=False,
                           tail_ns=[n])
