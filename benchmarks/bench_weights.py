@@ -2,21 +2,23 @@
 after a change of their design, side by side in one run.
 
 Each case runs the same estimator with ``diagnostics: true`` (the default: four more
-channels, the two largest weights of every sub-block, the re-evaluation of the few
-sub-blocks that hold two of the largest weights, then the host's k-hat fit) and
+channels, the two largest weights of every sub-block, the device's cutoff of the largest
+weights, the re-evaluation of the few sub-blocks that hold two weights above it, then
+the host's k-hat fit) and
 ``diagnostics: false``, N = 2^m in one pass, interleaved in one process after a warm-up
 (builds excluded). ``on/off`` is the median over repeats of the ratio of the wall times
 of ``mcqcl.estimate`` (the goal: <= 1.2 at N = 2^20), ``pass`` the same for the fused
 pass alone (the ``seconds`` column: the channels and the sub-block maxima, without the
 tails and the fits).
 
-The "before" tree is ``git archive`` of ``--before`` (default: main before the redesign,
-where the M sub-blocks of the largest maxima were all evaluated again, and each fit made
-(trials, grid, M) temporaries) run from a temporary directory; "after" is this checkout.
+The "before" tree is ``git archive`` of ``--before`` run from a temporary directory
+(default: 840e350, where the host read the sub-block maxima back and scanned them with
+NumPy; 9d19fe4 is the design before, where the M sub-blocks of the largest maxima were
+all evaluated again); "after" is this checkout.
 The two run in alternating subprocesses (``--rounds`` each), so a drift of the shared
 machine's load hits both alike; trust the ratios, not the absolute times.
 
-    python benchmarks/bench_weights.py [--before 9d19fe4] [--rounds 3] [--repeats 5]
+    python benchmarks/bench_weights.py [--before 840e350] [--rounds 3] [--repeats 5]
                                        [--m 20] [--trials 16]
 """
 from __future__ import annotations
@@ -94,8 +96,8 @@ def tree_of(rev: str, into: Path) -> Path:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--before", default="9d19fe4",
-                    help="git revision of the design to compare with (default 9d19fe4)")
+    ap.add_argument("--before", default="840e350",
+                    help="git revision of the design to compare with (default 840e350)")
     ap.add_argument("--rounds", type=int, default=3, help="subprocesses per tree")
     ap.add_argument("--repeats", type=int, default=5, help="on/off pairs per subprocess")
     ap.add_argument("--m", type=int, default=20, help="log2 N")
