@@ -315,7 +315,8 @@ def test_study_refuses_other_samplers_and_checks_expectations():
     base = {"name": "m", "n": [64, 128], "samplers": ["random", {"name": "sobol",
                                                                    "randomize": "owen"}],
             "integrands": [dict(X2, name="x2", estimator=chain_spec())]}
-    with pytest.raises(StudyError, match=r"samplers\[1\]: integrands\[0\]\.estimators\[0\] "
+    # (the integrand's one `estimator:` is named as written)
+    with pytest.raises(StudyError, match=r"samplers\[1\]: integrands\[0\]\.estimator "
                                          r"is a metropolis estimator.*samplers: \[random\]"):
         parse_study(base)
     one = dict(base, samplers=["random"])
