@@ -11,7 +11,6 @@ Dask executor does that for cells too big for one work unit.
 """
 from __future__ import annotations
 
-import math
 import threading
 import time
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ import pyopencl as cl
 from . import codegen
 from .catalog import weights
 from .codegen import LOG2_BLOCK
-from .device import Device, get_device, require_fp64
+from .device import Device, require_fp64
 from .errors import McqclBuildError, McqclError
 from .catalog.registry import SAMPLERS, Integrand
 
@@ -344,7 +343,6 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
                        hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
     # Launches of m aligned blocks; m divides the slice, so each launch is a subtree.
     m = min(max_blocks_per_launch, size)
-    level_m = m.bit_length() - 1
     block_end = min(block_first + size, nb_total)
     launches = range(block_first, block_end, m)
     # Bound the partials buffer: trials per launch x blocks per launch <= 2^20.
@@ -387,7 +385,6 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
         partials = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * m * 16)
         prefix = cl.Buffer(ctx, mf.WRITE_ONLY, size=nt * K * LOG2_BLOCK * 16)
         rows_max = max_rows_of(nt * K, K, integrand)
-        extra = ()
         if diag:
             submax = [cl.Buffer(ctx, mf.READ_WRITE, size=nt * n_blocks * subs_per_block * 8)
                       for _ in range(2)]
