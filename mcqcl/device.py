@@ -56,10 +56,12 @@ class Device:
                 "device": d.name, "device_version": d.version, "driver": d.driver_version,
                 "compute_units": d.max_compute_units, "fp64": has_fp64(d)}
 
-    def program(self, key, source: str, options: list[str]) -> cl.Program:
+    def program(self, key, source, options: list[str]) -> cl.Program:
         """The built program for a variant ``key``, building it on first use. Threads
         may build different variants at once (the OpenCL compiler runs without the GIL);
-        a variant is built once."""
+        a variant is built once. ``source`` is the program's text, or a function that
+        returns it, called only when the program is built (generating a text costs a few
+        ms, and a study asks for its programs at every pass)."""
         with self._lock:
             prg = self._programs.get(key)
             if prg is not None:
@@ -69,7 +71,8 @@ class Device:
             with self._lock:
                 prg = self._programs.get(key)
             if prg is None:
-                prg = _build(self.context, source, options)
+                prg = _build(self.context, source() if callable(source) else source,
+                             options)
                 with self._lock:
                     self._programs[key] = prg
                     self._building.pop(key, None)

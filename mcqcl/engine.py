@@ -141,7 +141,7 @@ def _estimate_program(dev: Device, sampler: str, randomize: str, integrand: Inte
     lanes = lanes_for(d, lanes)
     variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes)
     try:
-        return dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS), lanes
+        return dev.program(variant.key(), variant.source, codegen.BUILD_OPTIONS), lanes
     except McqclBuildError as exc:
         if integrand.expr is None and integrand.code is None:
             raise
@@ -328,7 +328,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     tail_at = _tail_ns(n_total, tail_powers, tail_ns) if diag else []
     log2_sub = weights.log2_sub_block(n_total, tail_at) if diag else 0
     subs_per_block = BLOCK >> log2_sub
-    kernel = cl.Kernel(prg, "mcq_estimate")
+    kernel = _kernel(prg, "mcq_estimate")
     group = local_size
     if group is None and dev.device.type & cl.device_type.CPU:
         # A CPU runtime's own choice can put thousands of work-items in a group, and PoCL
@@ -487,7 +487,7 @@ def _chain_blocks(dev: Device, prg, lanes: int, integrand: Integrand, n_total: i
     trace = cl.Buffer(ctx, mf.WRITE_ONLY, size=groups * lanes * span * 8 if chain.trace else 8)
     bad = cl.Buffer(ctx, mf.WRITE_ONLY, size=trials * 8)
     t0 = time.perf_counter()
-    cl.Kernel(prg, "mcq_metropolis")(
+    _kernel(prg, "mcq_metropolis")(
         queue, (groups,), (1,), np.uint64(n_total), np.uint64(chain.burn_in),
         np.uint32(chain.thin), np.uint64(block_first), np.uint32(nb), np.uint32(trial_first),
         np.uint32(trials), np.uint64(seed), np.uint32(chain.trace), params, partials, prefix,
@@ -810,7 +810,7 @@ def generate_points(dev: Device, sampler: str, randomize: str, n: int, d: int, *
     """Points [start, start + n) of one trial, shape (n, d), float64."""
     require_fp64(dev)
     variant = codegen.points_variant(sampler, randomize)
-    prg = dev.program(variant.key(), variant.source(), codegen.BUILD_OPTIONS)
+    prg = dev.program(variant.key(), variant.source, codegen.BUILD_OPTIONS)
     out = np.empty((n, d), dtype=np.float64)
     if n == 0 or d == 0:
         return out
@@ -832,8 +832,8 @@ def _values_program(dev: Device, sampler: str, randomize: str, integrand: Integr
                     d: int, lanes: int):
     """The estimation program's source with kernels/values.cl appended (mcq_values)."""
     variant = codegen.estimate_variant(sampler, randomize, integrand, d, lanes)
-    source = variant.source() + "\n" + codegen.expand("values.cl", {"estimate.cl"})
-    return dev.program(variant.key() + ("values",), source, codegen.BUILD_OPTIONS)
+    return dev.program(variant.key() + ("values",), lambda: variant.source() + "\n"
+                       + codegen.expand("values.cl", {"estimate.cl"}), codegen.BUILD_OPTIONS)
 
 
 def run_values(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: int,
@@ -870,7 +870,7 @@ def run_values(dev: Device, sampler: str, randomize: str, integrand: Integrand, 
     table = table_buffer(dev, sampler, d)
     params = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                        hostbuf=np.ascontiguousarray(integrand.params, dtype=np.float64))
-    kernel = cl.Kernel(prg, "mcq_values")
+    kernel = _kernel(prg, "mcq_values")
     out = np.empty((trials, n))
     runs_per_launch = max(1, VALUES_PER_LAUNCH // (size * lanes)) * lanes
     n_runs_all = n >> r
