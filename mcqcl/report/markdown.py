@@ -227,9 +227,25 @@ def _groups(frames: list[pd.DataFrame | None], study: _Study) -> list[tuple[str,
     return sorted(seen, key=lambda g: (study.integrand_order(g[0]), _num(g[1]), g[1]))
 
 
+_GROUP_ROWS: list = []
+"""[(frame, {(integrand, d): row positions})] of the tables of the report being built
+(:func:`read_results` starts a report with it empty)."""
+
+
 def _in_group(frame: pd.DataFrame, integrand: str, d: str) -> pd.DataFrame:
-    mask = (frame["integrand"].map(_text) == integrand) & (frame["d"].map(fmt_d) == d)
-    return frame[mask]
+    """The rows of (integrand, d), in frame order. A report asks this of each table for
+    every group: the rows' (integrand, d) texts are computed once per table (the
+    mapping per call was most of a large study's report time)."""
+    for f, rows in _GROUP_ROWS:
+        if f is frame and len(rows["_len"]) == len(frame):
+            break
+    else:
+        rows = {"_len": range(len(frame))}
+        for i, key in enumerate(zip(frame["integrand"].map(_text), frame["d"].map(fmt_d))):
+            rows.setdefault(key, []).append(i)
+        _GROUP_ROWS.insert(0, (frame, rows))
+        del _GROUP_ROWS[8:]
+    return frame.iloc[rows.get((integrand, d), [])]
 
 
 def _ordered(frame: pd.DataFrame, study: _Study) -> pd.DataFrame:
@@ -807,6 +823,7 @@ def read_results(out) -> dict:
     re-checked, or None), ``verdicts`` (per cell key: its expectations hold or not),
     ``with_estimator`` and ``estimated`` (cell keys with an estimated reference).
     Shared by report.md and report.html (:mod:`mcqcl.report.html`)."""
+    _GROUP_ROWS.clear()   # a new report: its tables, not a previous one's
     out = Path(out)
     if not out.is_dir():
         raise McqclError(f"{out}: no such results directory")
