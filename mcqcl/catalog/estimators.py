@@ -961,11 +961,17 @@ def shared_resample_variances(xs: list[np.ndarray], idx: np.ndarray) -> list[np.
     if T < 2:
         return [np.full(B, np.nan) for _ in xs]
     xs = [np.asarray(x, dtype=np.float64) for x in xs]
-    counts = np.bincount((idx + T * np.arange(B)[:, None]).ravel(),
-                         minlength=B * T).reshape(B, T).astype(np.float64)
     ys = [x - np.mean(x) for x in xs]
     with np.errstate(over="ignore", invalid="ignore"):
-        sums = counts @ np.column_stack([c for y in ys for c in (y, y * y)])
+        Y = np.column_stack([c for y in ys for c in (y, y * y)])
+        sums = np.empty((B, Y.shape[1]))
+        step = max(1, (1 << 22) // T)            # counts of at most 32 MiB at a time
+        for r0 in range(0, B, step):
+            rows = idx[r0:r0 + step]
+            k = len(rows)
+            counts = np.bincount((rows + T * np.arange(k)[:, None]).ravel(),
+                                 minlength=k * T).reshape(k, T).astype(np.float64)
+            sums[r0:r0 + k] = counts @ Y
         s1, s2 = sums[:, 0::2], sums[:, 1::2]
         v = (s2 - s1 * s1 / T) / (T - 1)
         again = ~(v * (T - 1) > 1e-6 * s2)       # np.var decides these
