@@ -66,19 +66,6 @@ def file_kind(path) -> str | None:
 
 
 # ---- the run -----------------------------------------------------------------------------
-def write_reports(out: Path) -> None:
-    """report.md and report.html of a finished run in ``out``, as ``mcqcl report --html``
-    writes them; a failure here must not cost the results (a warning on stderr)."""
-    from ..report.html import write_html_report
-    from ..report.markdown import write_report
-
-    for name, write in (("report.md", write_report), ("report.html", write_html_report)):
-        try:
-            write(out)
-        except Exception as exc:
-            print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
-
-
 def run(study, out=None, *, device=None, force: bool = False, quiet: bool = False,
         make_plots: bool = True) -> Path:
     """Run a study with a ``kind`` (a path or a parsed mapping); returns the output
@@ -129,6 +116,8 @@ def run(study, out=None, *, device=None, force: bool = False, quiet: bool = Fals
         info.update(end=_now(), status="complete",
                     seconds=round(time.perf_counter() - t0, 3))
         store.atomic_write_text(work / "run.json", json.dumps(info, indent=2, default=str))
+        from ..report.html import write_reports
+
         write_reports(work)
     except BaseException as exc:
         info.update(end=_now(), status="interrupted" if isinstance(exc, KeyboardInterrupt)

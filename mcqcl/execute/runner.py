@@ -546,13 +546,8 @@ def _run_cells(study: Study, out: Path, executor, quiet: bool, make_plots: bool,
     # report.md and report.html, from the files above: a failure here must not cost
     # the results
     with CLOCK.timed("report"):
-        from ..report.html import write_html_report
-        from ..report.markdown import write_report
+        from ..report.html import write_reports
 
-        for name, write in (("report.md", write_report), ("report.html", write_html_report)):
-            try:
-                write(out)
-            except Exception as exc:
-                print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
+        write_reports(out)
     progress.close()
     return out

@@ -560,4 +560,17 @@ def write_html_report(out) -> Path:
     return path
 
 
-__all__ = ["HTML_NAME", "build_html_report", "write_html_report"]
+def write_reports(out) -> None:
+    """report.md and report.html of a finished run in ``out``, each on its own: a
+    failure here must not cost the results, so it is a warning on stderr."""
+    import sys
+
+    out = Path(out)
+    for name, write in (("report.md", rp.write_report), ("report.html", write_html_report)):
+        try:
+            write(out)
+        except Exception as exc:
+            print(f"mcqcl: warning: {out / name} not written: {exc!r}", file=sys.stderr)
+
+
+__all__ = ["HTML_NAME", "build_html_report", "write_html_report", "write_reports"]

@@ -236,11 +236,9 @@ def _in_group(frame: pd.DataFrame, integrand: str, d: str) -> pd.DataFrame:
     """The rows of (integrand, d), in frame order. A report asks this of each table for
     every group: the rows' (integrand, d) texts are computed once per table (the
     mapping per call was most of a large study's report time)."""
-    for f, rows in _GROUP_ROWS:
-        if f is frame and len(rows["_len"]) == len(frame):
-            break
-    else:
-        rows = {"_len": range(len(frame))}
+    rows = next((r for f, r in _GROUP_ROWS if f is frame), None)
+    if rows is None:
+        rows = {}
         for i, key in enumerate(zip(frame["integrand"].map(_text), frame["d"].map(fmt_d))):
             rows.setdefault(key, []).append(i)
         _GROUP_ROWS.insert(0, (frame, rows))

@@ -19,6 +19,7 @@ caller goes on (the runner computes the rest of its tables meanwhile), and colle
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -218,11 +219,12 @@ _MARGINS = {"left": 0.85, "right": 0.22, "top": 0.40, "bottom": 0.56}
 x tick labels and axis label (:func:`_fixed_layout`)."""
 
 
-def _decades(lims, scale: str, base: float) -> float:
-    lo, hi = lims
-    if scale != "log" or not (lo > 0 and hi > lo):
+def _decades(axis) -> float:
+    """Powers of its base that a log axis spans (0 for a linear one)."""
+    lo, hi = sorted(axis.get_view_interval())
+    if axis.get_scale() != "log" or not lo > 0:
         return 0.0
-    return math.log(hi / lo) / math.log(base)
+    return math.log(hi / lo) / math.log(axis.get_transform().base)
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075"
@@ -289,11 +291,7 @@ def _fixed_layout(fig: Figure, ax) -> None:
     label and costs about a third of a figure's CPU (issue 18). Where an axis spans
     little more than a decade, its minor ticks get labels (3x10^-4) wider than the margins
     allow, and tight_layout places the axes as before."""
-    xd = _decades(ax.get_xlim(), ax.get_xscale(), ax.xaxis.get_transform().base
-                  if ax.get_xscale() == "log" else 10.0)
-    yd = _decades(ax.get_ylim(), ax.get_yscale(), ax.yaxis.get_transform().base
-                  if ax.get_yscale() == "log" else 10.0)
-    if xd < 1.5 or yd < 1.5:
+    if _decades(ax.xaxis) < 1.5 or _decades(ax.yaxis) < 1.5:
         fig.tight_layout()
         return
     for axis in (ax.xaxis, ax.yaxis):
@@ -721,32 +719,28 @@ def _plot_context():
     return ctx
 
 
-class _main_hidden:
+@contextlib.contextmanager
+def _main_hidden():
     """While worker processes start: the parent's ``__main__`` shows neither a file nor
     a module name, so multiprocessing does not run the caller's script again in each
     worker (a script that calls :func:`mcqcl.run_study` without an ``if __name__ ==
     "__main__"`` guard would otherwise run the whole study once more per plot worker,
     into the same directory). The workers need nothing from it: their tasks are this
     module's functions."""
+    import sys
 
-    def __enter__(self):
-        import sys
-
-        self.main = sys.modules.get("__main__")
-        self.saved = {}
-        for name in ("__file__", "__spec__"):
-            if self.main is not None and name in vars(self.main):
-                self.saved[name] = vars(self.main)[name]
-        for name in self.saved:
-            if name == "__spec__":
-                self.main.__spec__ = None
-            else:
-                delattr(self.main, name)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for name, value in self.saved.items():
-            setattr(self.main, name, value)
+    main = sys.modules.get("__main__")
+    saved = {k: v for k, v in vars(main).items() if k in ("__file__", "__spec__")} \
+        if main is not None else {}
+    if "__file__" in saved:
+        del main.__file__
+    if "__spec__" in saved:
+        main.__spec__ = None
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            setattr(main, name, value)
 
 
 class PlotPool:
