@@ -84,21 +84,28 @@ same bit for bit for the same study, seed and kernels."""
 assert sorted(ESTIMATE_COLUMNS) == sorted(TRIALS_CSV_COLUMNS) == sorted(BY_NAME)
 
 
-def trial_row(**values) -> dict:
-    """One trial row as a dict: every column, defaults filled in; an unknown or a missing
+def _filled(values: dict, names) -> dict:
+    """``values`` for the columns ``names``, defaults filled in; an unknown or a missing
     required column is a programming error."""
     unknown = set(values) - set(BY_NAME)
     if unknown:
         raise McqclError(f"results schema: unknown trial column(s) {sorted(unknown)}")
-    row = {}
-    for c in COLUMNS:
-        if c.name in values:
-            row[c.name] = values[c.name]
+    out = {}
+    for name in names:
+        c = BY_NAME[name]
+        if name in values:
+            out[name] = values[name]
         elif c.default is _REQUIRED:
-            raise McqclError(f"results schema: trial row lacks column {c.name!r}")
+            raise McqclError(f"results schema: trial row lacks column {name!r}")
         else:
-            row[c.name] = c.default
-    return row
+            out[name] = c.default
+    return out
+
+
+def trial_row(**values) -> dict:
+    """One trial row as a dict: every column, defaults filled in; an unknown or a missing
+    required column is a programming error."""
+    return _filled(values, [c.name for c in COLUMNS])
 
 
 def _cast(frame: pd.DataFrame) -> pd.DataFrame:
@@ -131,18 +138,8 @@ def column_frame(values: dict, rows: int, columns=TRIALS_CSV_COLUMNS) -> pd.Data
     ``values``: per column an array of ``rows`` values or one value for every row;
     defaults filled in; an unknown or a missing required column is a programming
     error."""
-    unknown = set(values) - set(BY_NAME)
-    if unknown:
-        raise McqclError(f"results schema: unknown trial column(s) {sorted(unknown)}")
     data = {}
-    for name in columns:
-        c = BY_NAME[name]
-        if name in values:
-            v = values[name]
-        elif c.default is _REQUIRED:
-            raise McqclError(f"results schema: trial rows lack column {c.name!r}")
-        else:
-            v = c.default
+    for name, v in _filled(values, columns).items():
         if isinstance(v, np.ndarray):
             if len(v) != rows:
                 raise McqclError(f"results schema: column {name!r} has {len(v)} values "
