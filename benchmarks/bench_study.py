@@ -1,8 +1,9 @@
 """Where a whole study's wall time goes (issue 18): the device, or the Python around it?
 
 Runs ``mcqcl run <config> --quiet`` for each config in a fresh subprocess, twice: first on
-a cold kernel cache (an empty ``POCL_CACHE_DIR`` and ``MCQCL_CACHE_DIR``: PoCL's kernel
-cache, and mcqcl's program binaries and scene references), then warm (the same cache directories, now filled). It prints the
+a cold kernel cache (an empty ``POCL_CACHE_DIR`` and ``MCQCL_CACHE_DIR``: mcqcl keeps
+no program binaries of its own, only PoCL's kernel cache and the scene references in
+``MCQCL_CACHE_DIR``), then warm (the same cache directories, now filled). It prints the
 phase breakdown that :data:`mcqcl.execute.progress.CLOCK` recorded in the child:
 
 - import: interpreter start-up and the imports before the study is planned (the parent's

@@ -59,8 +59,7 @@ else:
 
 
 def _child(code: Path, cell: dict, mode: str, cache: str) -> dict:
-    env = dict(os.environ, POCL_CACHE_DIR=cache, MCQCL_CACHE_DIR=os.path.join(cache, "mcqcl"),
-               PYTHONPATH=str(code))
+    env = dict(os.environ, POCL_CACHE_DIR=cache, PYTHONPATH=str(code))
     out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(cell), mode], env=env,
                          capture_output=True, text=True, timeout=900, cwd=str(code))
     if out.returncode:

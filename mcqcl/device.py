@@ -5,26 +5,13 @@ selector, from the ``device=`` argument or the ``MCQCL_DEVICE`` environment vari
 picks another in PyOpenCL's ``PYOPENCL_CTX`` style: ``"P"`` or ``"P:D"`` with platform
 and device indices, or names (case-insensitive substrings), e.g. ``"pocl"``,
 ``"nvidia:0"``. Programs are built once per (context, structural variant) and memoized.
-
-Built programs are also kept on disk, as the binaries the OpenCL runtime returns after
-their first launch, under ``$MCQCL_CACHE_DIR/programs`` (default ``~/.cache/mcqcl``),
-keyed by a digest of the source, the build options and the device (platform, device,
-driver and, on a CPU, its instruction-set flags). A later process loads the binary
-instead of building from source: on PoCL a cached source build still preprocesses
-OpenCL's 1 MB of headers (~25 ms a program) and a binary taken after the first launch
-carries the compiled work-group function too (~6 ms in all). A binary the runtime
-refuses is deleted and the program built from source. ``MCQCL_PROGRAM_CACHE=0`` turns
-the binaries off.
 """
 from __future__ import annotations
 
-import hashlib
 import os
-import tempfile
 import threading
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import pyopencl as cl
 
@@ -53,10 +40,6 @@ class Device:
         self.builds = 0
         """Programs this device has built (misses of :meth:`program`'s cache): numbers
         that reach kernels as arguments share a program, so this counts structures."""
-        self.binary_loads = 0
-        """Of :attr:`builds`, those loaded from a binary on disk instead of compiled."""
-        self._unsaved: dict = {}    # key -> where its binary goes, once first launched
-        self._identity: str | None = None
 
     @property
     def device(self) -> cl.Device:
@@ -88,114 +71,13 @@ class Device:
             with self._lock:
                 prg = self._programs.get(key)
             if prg is None:
-                prg, path = self._load_or_build(source() if callable(source) else source,
-                                                options)
+                prg = _build(self.context, source() if callable(source) else source,
+                             options)
                 with self._lock:
                     self._programs[key] = prg
                     self._building.pop(key, None)
                     self.builds += 1
-                    if path is None:
-                        self.binary_loads += 1
-                    elif path:
-                        self._unsaved[key] = path
             return prg
-
-    def keep(self, key) -> None:
-        """Save the binary of the program built for ``key`` to the program cache, if it
-        was compiled from source in this process. Call it after the program's first
-        launch: the binary then holds the work-group function PoCL compiled for it, and
-        a later process neither preprocesses, compiles nor generates code for it."""
-        with self._lock:
-            path = self._unsaved.pop(key, None)
-            prg = self._programs.get(key) if path else None
-        if prg is None:
-            return
-        try:
-            blob = prg.get_info(cl.program_info.BINARIES)[0]
-            if blob:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-                with os.fdopen(fd, "wb") as f:
-                    f.write(blob)
-                os.replace(tmp, path)
-        except (OSError, cl.Error):
-            pass    # a cache that cannot be written only costs the next run a build
-
-    def _load_or_build(self, source: str, options: list[str]):
-        """(program, where its binary should go): None where it came from a binary,
-        "" where binaries are off."""
-        root = program_cache_dir()
-        if root is None:
-            return _build(self.context, source, options), ""
-        path = root / f"{self._digest(source, options)}.bin"
-        try:
-            blob = path.read_bytes()
-        except OSError:
-            blob = None
-        if blob:
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", cl.CompilerWarning)
-                    prg = cl.Program(self.context, [self.device], [blob]).build(
-                        options=options)
-                return prg, None
-            except cl.Error:
-                try:
-                    path.unlink()
-                except OSError:
-                    pass
-        return _build(self.context, source, options), path
-
-    def _digest(self, source: str, options: list[str]) -> str:
-        if self._identity is None:
-            d = self.device
-            parts = [d.platform.name, d.platform.version, d.name, d.version,
-                     d.driver_version, str(d.address_bits)]
-            if d.type & cl.device_type.CPU:
-                parts.append(_cpu_flags())
-            self._identity = "\n".join(parts)
-        h = hashlib.sha256()
-        for part in (self._identity, "\0".join(options), source):
-            h.update(part.encode())
-            h.update(b"\0\0")
-        return h.hexdigest()[:40]
-
-
-def cache_root() -> Path:
-    """mcqcl's cache directory: ``$MCQCL_CACHE_DIR``, else ``$XDG_CACHE_HOME/mcqcl``,
-    else ``~/.cache/mcqcl``."""
-    root = os.environ.get("MCQCL_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "mcqcl")
-    return Path(root)
-
-
-def program_cache_dir() -> Path | None:
-    """Where program binaries are kept, or None where ``MCQCL_PROGRAM_CACHE`` turns
-    them off (0, false, no, off)."""
-    if os.environ.get("MCQCL_PROGRAM_CACHE", "1").strip().lower() in ("0", "false", "no",
-                                                                       "off"):
-        return None
-    return cache_root() / "programs"
-
-
-_CPU_FLAGS: list = []
-
-
-def _cpu_flags() -> str:
-    """The first 'flags' line of /proc/cpuinfo (the instruction sets the compiled code may
-    use), or "" where there is none."""
-    if not _CPU_FLAGS:
-        flags = ""
-        try:
-            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
-                for line in f:
-                    if line.startswith(("flags", "Features")):
-                        flags = line.split(":", 1)[-1].strip()
-                        break
-        except OSError:
-            pass
-        _CPU_FLAGS.append(flags)
-    return _CPU_FLAGS[0]
 
 
 def has_fp64(device: cl.Device) -> bool:

@@ -193,7 +193,6 @@ def prepare(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: 
     prg, used_lanes = _estimate_program(dev, sampler, randomize, integrand, d, lanes)
     if integrand.chain is not None:
         _chain_blocks(dev, prg, used_lanes, integrand, 1, 1, 0, 0, 0, 0)
-        dev.keep(codegen.estimate_variant(sampler, randomize, integrand, d, used_lanes).key())
         seconds = time.perf_counter() - t0
         dev.build_seconds[key] = seconds
         dev.build_lanes[key] = used_lanes
@@ -207,7 +206,6 @@ def prepare(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: 
         k, table = design.k, design.table
     _sum_blocks(dev, prg, used_lanes, sampler, integrand, d, 1, 1, 0, 0, 0, k, table, 0,
                 1, local_size)
-    dev.keep(codegen.estimate_variant(sampler, randomize, integrand, d, used_lanes).key())
     seconds = time.perf_counter() - t0
     dev.build_seconds[key] = seconds
     dev.build_lanes[key] = used_lanes

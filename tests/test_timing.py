@@ -33,8 +33,7 @@ print(json.dumps({"seconds": g["seconds"].tolist(), "build": float(g["build_seco
 
 
 def _one_cell(cache: Path) -> dict:
-    env = dict(os.environ, POCL_CACHE_DIR=str(cache), MCQCL_CACHE_DIR=str(cache / "mcqcl"),
-               PYTHONPATH=str(ROOT))
+    env = dict(os.environ, POCL_CACHE_DIR=str(cache), PYTHONPATH=str(ROOT))
     out = subprocess.run([sys.executable, "-c", _ONE_CELL], env=env, capture_output=True,
                          text=True, timeout=600, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -45,7 +44,7 @@ def test_cold_and_warm_cache_report_the_same_seconds(tmp_path):
     """One cell on an empty PoCL cache, then on the cache it filled (two processes): the
     estimates are the same bits and the seconds agree within 3x (builds used to be timed
     inside the first pass: 16-66x, benchmarks/bench_timing.py), while build_seconds differ
-    (cold compiles, warm loads the program's binary from mcqcl's cache). The machine is shared and a single
+    (cold compiles, warm reads PoCL's disk cache). The machine is shared and a single
     run's seconds swing by several x under load, so three independent cold/warm pairs are
     run and their median ratios compared."""
     sums, per_n, builds = [], [], []

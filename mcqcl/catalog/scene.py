@@ -880,8 +880,9 @@ _REF_CACHE: dict[str, tuple[float, float]] = {}
 
 
 def _cache_file() -> Path:
-    from ..device import cache_root
-    return cache_root() / "scene_references.json"
+    root = os.environ.get("MCQCL_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "mcqcl")
+    return Path(root) / "scene_references.json"
 
 
 def _reference_settings(ref, where: str) -> dict:
