@@ -103,11 +103,14 @@ MCQ_INLINE void mcq_wdiag_store(mcq_wdiag *wd, const uint k)
 #endif
 
 /* Samples at local offsets [k, end) of every lane, in order, into the lanes' sums; the
- * stream steps after each sample (to end at most, which may be MCQ_BLOCK). With `masked`
- * (a constant at each call, so the check folds away where it is false), lanes add 0 for
- * indices >= n_total. The hot loop stores nothing, so parameters stay in registers. */
+ * stream steps after each sample (to end at most, which may be MCQ_BLOCK). Lanes add 0
+ * for indices >= n_total. The loop stores nothing, so parameters stay in registers.
+ * It is inlined once, at one call site: a second call site (an unmasked copy for the
+ * work-items whose blocks are whole) compiled every sampler and integrand twice, which
+ * cost 20-30% of each program's build, and the mask (a compare and a select a channel)
+ * is lost in the per-sample work (benchmarks/bench_core.py at d = 8: the same speed). */
 MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const uint end,
-                           const bool masked, const ulong n_total, mcq_real *s, mcq_real *c,
+                           const ulong n_total, mcq_real *s, mcq_real *c,
                            const mcq_ctx *ctx, __global const double *params MCQ_WDIAG_ARG)
 {
     for (; k < end; ++k) {
@@ -116,7 +119,7 @@ MCQ_INLINE void mcq_accumulate(mcq_stream *st, const mcq_ulong i0, uint k, const
         mcq_sample_channels(st, i, f, ctx, params);
 #pragma unroll
         for (uint q = 0; q < MCQ_K; ++q) {
-            if (masked) f[q] = mcq_select_real((mcq_real)0.0, f[q], (mcq_mask)(i < n_total));
+            f[q] = mcq_select_real((mcq_real)0.0, f[q], (mcq_mask)(i < n_total));
             mcq_neumaier_add(&s[q], &c[q], f[q]);
         }
 #ifdef MCQ_WEIGHT_DIAG
@@ -198,18 +201,15 @@ __kernel void mcq_estimate(
         wd.out2 = submax2 + ((size_t)t << (MCQ_LOG2_BLOCK - log2_sub)) * sub_blocks + sub_at + b;
     }
 #endif
-    if (!record_prefix && remaining >= (ulong)MCQ_W * MCQ_BLOCK) {
-        /* Every lane's block is whole and nothing is recorded: the hot loop. */
-        mcq_accumulate(&st, i0, 0, MCQ_BLOCK, false, n_total, s, c, &ctx, params MCQ_WDIAG_PASS);
-    } else {
-        /* Block 0 (which records its sum after 2^p samples, p < MCQ_LOG2_BLOCK) and the
-         * work-item that holds n_total: in segments [2^(p-1), 2^p), masked. */
+    {
+        /* In segments [2^(p-1), 2^p) for block 0, which records its sum after 2^p
+         * samples (p < MCQ_LOG2_BLOCK); in one segment for every other work-item. */
         const uint steps = remaining < MCQ_BLOCK ? (uint)remaining : MCQ_BLOCK;
         uint k = 0;
         for (uint p = 0; k < steps; ++p) {
             const bool record = record_prefix && p < MCQ_LOG2_BLOCK;
             const uint end = (record && (1u << p) < steps) ? (1u << p) : steps;
-            mcq_accumulate(&st, i0, k, end, true, n_total, s, c, &ctx, params MCQ_WDIAG_PASS);
+            mcq_accumulate(&st, i0, k, end, n_total, s, c, &ctx, params MCQ_WDIAG_PASS);
             k = end;
             if (record && k == (1u << p)) {
                 /* unrolled, as every loop over channels: constant indices keep s and c

@@ -78,8 +78,8 @@ typedef MCQ_CAT(long, MCQ_W) mcq_mask; /* vector comparisons give -1 / 0 */
 #define MCQ_BLOCK (1u << MCQ_LOG2_BLOCK)
 
 /* Functions on the per-sample path are forced inline: PoCL's inliner leaves a function
- * called from two places (the hot and the masked loop of estimate.cl) out of line, and
- * then the stream state round-trips through memory at every step. */
+ * called from more than one place out of line, and then the stream state round-trips
+ * through memory at every step. */
 #define MCQ_INLINE inline __attribute__((always_inline))
 
 /* Loops over the compile-time dimension are unrolled (PoCL leaves them rolled, with the
