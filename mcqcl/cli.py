@@ -311,7 +311,7 @@ def _cell_rows(study) -> list[list[str]]:
     for i, c in enumerate(study.cells_in_yaml_order()):
         ns = sorted(c.ns)
         rows.append([str(i), c.sampler, c.randomize, c.integrand, str(c.d), c.estimator,
-                     str(c.trials), f"{ns[0]}..{ns[-1]} ({len(ns)})", f"{c.samples:.3g}",
+                     str(c.trials), f"{ns[0]}..{ns[-1]} ({len(ns)})", f"{c.steps:.3g}",
                      c.cell_id])
     return rows
 

@@ -68,15 +68,20 @@ def check_study(study, *, max_samples: int | None = None,
     """Refuse a planned study above the sample or memory limits (McqclValueError naming
     the cell, the value, the limit and the flag that raises it)."""
     limit = DEFAULT_MAX_SAMPLES if max_samples is None else int(max_samples)
-    total = sum(c.samples for c in study.cells)
+    total = sum(c.steps for c in study.cells)
     if total > limit:
-        big = max(study.cells, key=lambda c: c.samples)
+        big = max(study.cells, key=lambda c: c.steps)
+        chain = ""
+        if big.chain_steps is not None:
+            burn_in, thin = big.chain_steps
+            chain = (f" with its metropolis chains' burn_in = {burn_in} and thin = {thin}: "
+                     f"burn_in + thin x N steps a trial")
         raise McqclValueError(
             f"the study evaluates {total:.3g} samples in {len(study.cells)} cells (the "
             f"largest: {big.sampler}/{big.randomize} x {big.integrand} at d={big.d}, "
-            f"{big.trials} trials to N = {max(big.ns)}: {big.samples:.3g}), above the "
-            f"limit of {limit:.3g}; lower n or trials, or raise the limit with "
-            f"--max-samples (run_study(max_samples=...))")
+            f"{big.trials} trials to N = {max(big.ns)}{chain}: {big.steps:.3g}), above the "
+            f"limit of {limit:.3g}; lower n or trials{', burn_in or thin' if chain else ''}, "
+            f"or raise the limit with --max-samples (run_study(max_samples=...))")
     for c in study.cells:
         passes, rows = expected_passes(c)
         for n_pass in passes:

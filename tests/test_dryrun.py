@@ -83,6 +83,20 @@ def test_many_samples_warned():
     assert any("> 1e12" in w for w in dryrun.cell_warnings(cell))
 
 
+def test_a_chain_counts_its_steps():
+    """A Metropolis cell's cost is its chains' steps: burn_in + thin x N a trial, in the
+    sample limit (tests/test_hostile.py), the dry run and its warning."""
+    plain = Cell("random", "none", "f", 1, 4, (16, 64), {"name": "genz_gaussian"})
+    chain = Cell("random", "none", "f", 1, 4, (16, 64), {"name": "genz_gaussian"},
+                 chain_steps=(1000, 3))
+    assert plain.steps == plain.samples == 4 * 64
+    assert chain.samples == 4 * 64 and chain.steps == 4 * (1000 + 3 * 64)
+    big = Cell("random", "none", "f", 1, 2, (16,), {"name": "genz_gaussian"},
+               chain_steps=(2 ** 40, 1))
+    assert any("> 1e12" in w for w in dryrun.cell_warnings(big))
+    assert not dryrun.cell_warnings(plain)
+
+
 def _cli(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-m", "mcqcl", *args], cwd=cwd, env=env,

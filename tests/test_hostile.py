@@ -173,6 +173,13 @@ BOMB = ("trials: &b8 [&b7 [&b6 [&b5 [&b4 [&b3 [&b2 [&b1 [&b0 [1, 1, 1, 1, 1, 1, 
         " *b6, *b6, *b6, *b6, *b6, *b6, *b6, *b6], *b7, *b7, *b7, *b7, *b7, *b7, *b7, *b7]\n")
 
 
+def _CHAIN(**chain) -> dict:
+    """A Metropolis integrand entry (configs/metropolis.yaml's first) with chain keys."""
+    return {"name": "mh", "expr": "x[0] * x[0]", "exact": 1.0, "domain": "real_line",
+            "estimator": dict({"type": "metropolis", "target": "exp(-0.5 * x[0] * x[0])",
+                               "proposal": {"type": "random_walk", "step": 2.4}}, **chain)}
+
+
 def _study_text(**changes) -> str:
     return yaml.safe_dump(dict(TINY, **changes))
 
@@ -219,6 +226,12 @@ def _study_text(**changes) -> str:
     (_study_text(trials=10 ** 9), ["trials: 1000000000 is above the limit"]),
     (_study_text(n=[2 ** 62]), ["n[0]", "above the limit"]),
     (_study_text(n={"powers_of_two": [40, 40]}, trials=1), ["--max-samples", "1e+11"]),
+    # a Metropolis chain's burn-in and thinning are steps too: 2^39 of them, or
+    # 2^20 per sample, pass no sample count but would run for days
+    (_study_text(samplers=["random"], integrands=[_CHAIN(burn_in=2 ** 39)]),
+     ["--max-samples", "burn_in = 549755813888", "1.1e+12"]),
+    (_study_text(samplers=["random"], n=[2 ** 20], integrands=[_CHAIN(thin=2 ** 20)]),
+     ["--max-samples", "thin = 1048576", "burn_in or thin", "2.2e+12"]),
     (_study_text(dims=[30000]), ["d=30000", "up to 21201"]),
     (_study_text(n=[16, 32], fit={"n_min": 32, "n_max": 16}),
      ["fit: n_min 32 is above n_max 16"]),
@@ -228,8 +241,9 @@ def _study_text(**changes) -> str:
 ])
 def test_bad_study_refused_nothing_written(work, text, words):
     # The cases that could hang, exhaust memory or crash the interpreter run in a child.
+    # (and those that would run for hours if the limit did not refuse them)
     isolate = any(w in words[0] for w in ("alias", "nested", "recursive", "bytes", "NUL",
-                                          "UTF-8"))
+                                          "UTF-8", "--max-samples"))
     _refused_and_nothing_written(work, text, *words, isolate=isolate)
 
 

@@ -240,6 +240,9 @@ class Cell:
     """Sums per trial the kernel writes (mcqcl.catalog.registry.Integrand.channels)."""
     allow_larger_n: bool = False
     """A fixed-size design may exceed the cell's largest N (the sampler entry's key)."""
+    chain_steps: tuple[int, int] | None = field(default=None, compare=False)
+    """A Metropolis cell's (burn_in, thin): each trial's chain takes burn_in steps, then
+    thin steps per sample; None for every other estimator."""
 
     @property
     def n_max(self) -> int | None:
@@ -273,6 +276,16 @@ class Cell:
         """Samples the cell evaluates: extensible samplers run one pass to max N."""
         s = SAMPLERS[self.sampler]
         return self.trials * (max(self.ns) if s.extensible else sum(self.ns))
+
+    @property
+    def steps(self) -> int:
+        """What the cell costs in evaluations, as the sample limit counts it: its
+        samples, and for a Metropolis chain every trial's burn-in and thinned steps
+        (burn_in + thin x N, each an evaluation of the target)."""
+        if self.chain_steps is None:
+            return self.samples
+        burn_in, thin = self.chain_steps
+        return self.trials * (burn_in + thin * max(self.ns))
 
 
 @dataclass
@@ -802,7 +815,9 @@ def plan_cells(study: Study) -> list[Cell]:
                                           D if D != d else 0, f.smoothness,
                                           channels=f.channels,
                                           allow_larger_n=bool(s.get("allow_larger_n",
-                                                                    False))))
+                                                                    False)),
+                                          chain_steps=None if f.chain is None else
+                                          (f.chain.burn_in, f.chain.thin)))
     if not cells:
         raise StudyError("samplers x integrands x dims: no cell to run (the entries' "
                          "dims and n overrides leave nothing in common)")

@@ -63,6 +63,9 @@ def cell_warnings(cell: Cell) -> list[str]:
     if top > max(cell.ns):
         out.append(f"N = {top} is larger than the ladder's largest N ({max(cell.ns)})")
     samples = cell.trials * sum(planned_passes(cell))
+    if cell.chain_steps is not None:
+        burn_in, thin = cell.chain_steps
+        samples = cell.trials * (burn_in + thin * max(planned_passes(cell)))
     if samples > MANY_SAMPLES:
         out.append(f"{samples:.3g} samples (> 1e12)")
     return out
@@ -124,6 +127,9 @@ def dry_run_table(study: Study, *, probe: bool = False, device=None) -> str:
     for c in cells:
         passes = planned_passes(c)
         samples = c.trials * sum(passes)
+        if c.chain_steps is not None:   # a chain's burn-in and thinned steps evaluate too
+            burn_in, thin = c.chain_steps
+            samples = c.trials * (burn_in + thin * max(passes))
         if probe:
             est = _probe_rate(c, dev) * samples
         else:
