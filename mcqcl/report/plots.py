@@ -67,10 +67,17 @@ def _new_figure(figsize=(7.0, 5.0)) -> tuple[Figure, object]:
     return fig, fig.add_subplot()
 
 
+PNG_COMPRESS_LEVEL = 1
+"""zlib level of the PNGs: level 1 writes a figure in ~17 ms less CPU than Pillow's
+default 6 (of ~0.15 s a figure; the PNG encoder was its largest single cost) for files
+~8% larger; the pixels are the same."""
+
+
 def save_figure(fig: Figure, path, dpi: int = _DPI) -> None:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi, format="png")
+        fig.savefig(path, dpi=dpi, format="png",
+                    pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
 
 
 def _same(col: pd.Series, value) -> np.ndarray:
