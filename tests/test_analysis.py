@@ -574,6 +574,27 @@ def test_t_and_normal_quantiles_are_scipy_stats_own():
         assert float(-special.ndtri(q)) == float(stats.norm.isf(q))
 
 
+def test_slope_stderr_is_linregress_own():
+    # the deterministic cells' slope interval, without importing scipy.stats: the
+    # standard error linregress computes, bit for bit (noisy, exact, two-point, flat and
+    # anti-correlated data)
+    import numpy as np
+    from scipy import stats
+
+    from mcqcl.analysis.slopes import slope_stderr
+
+    rng = np.random.default_rng(3)
+    cases = []
+    for k in (2, 3, 4, 7, 13, 40):
+        x = np.log(2.0 ** np.arange(4, 4 + k))
+        cases += [(x, -1.5 * x + rng.normal(0, s, k)) for s in (1e-3, 0.3, 3.0)]
+        cases += [(x, -x + 2.0), (x, np.full(k, 0.25)), (x, x * 1e-300), (x, -x[::-1] * 7)]
+    for x, y in cases:
+        want = stats.linregress(x, y).stderr
+        got = slope_stderr(x, y)
+        assert (np.isnan(want) and np.isnan(got)) or got == float(want), (x, y, got, want)
+
+
 def test_a_study_start_does_not_import_scipy_stats():
     import subprocess
     import sys

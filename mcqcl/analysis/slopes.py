@@ -56,6 +56,27 @@ SLOPE_COLUMNS = [
 # ----------------------------------------------------------------------------
 # fit_slopes
 # ----------------------------------------------------------------------------
+def slope_stderr(x, y) -> float:
+    """The standard error of the least-squares slope of y on x, as
+    ``scipy.stats.linregress(x, y).stderr`` computes it, operation for operation (the
+    same bits, tested; scipy.stats costs 0.4-0.8 s to import, and a study's deterministic
+    cells needed nothing else from it)."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    n = len(x)
+    if n == 2:
+        return 0.0
+    ssxm, ssxym, _, ssym = np.cov(x, y, bias=1).flat
+    if ssxm == 0.0 or ssym == 0.0:
+        r = np.asarray(np.nan if ssxym == 0 else 0.0)[()]
+    else:
+        r = ssxym / np.sqrt(ssxm * ssym)
+        if r > 1.0:
+            r = 1.0
+        elif r < -1.0:
+            r = -1.0
+    return float(np.sqrt((1 - r**2) * ssym / ssxm / (n - 2)))
+
+
 def t_ppf(q: float, df: float) -> float:
     """Student's t quantile: scipy.stats.t.ppf(q, df) for 0 < q < 1, df > 0, which is
     scipy.special.stdtrit(df, q), without importing scipy.stats (0.4 s of a study's start)."""
@@ -343,12 +364,10 @@ def _fit_cell(row: dict, sub, key: tuple, *, n_boot: int, seed: int, q_lo: float
     if cnt_use.max() == 1:
         # deterministic cell: log|error| (== log RMSE for one trial)
         row["method"] = "ols"
-        from scipy import stats   # deferred: scipy.stats is slow to import (0.4 s)
-
-        lr = stats.linregress(x, y)
+        stderr = slope_stderr(x, y)
         t = t_ppf(q_hi, k_use - 2)
-        row["ci_low"] = slope - t * lr.stderr
-        row["ci_high"] = slope + t * lr.stderr
+        row["ci_low"] = slope - t * stderr
+        row["ci_high"] = slope + t * stderr
         if k_use >= 4:
             xc = x - x.mean()
             design = np.column_stack([np.ones_like(xc), xc, xc * xc])
