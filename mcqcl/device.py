@@ -110,6 +110,15 @@ def _pick(items, token: str, what: str, label):
     return matches[0]
 
 
+def _pocl_hint() -> str:
+    """Why PoCL may offer no device: POCL_CACHE_DIR set to the empty string (PoCL 3.0
+    then lists its platform without devices)."""
+    if os.environ.get("POCL_CACHE_DIR", None) == "":
+        return ("; POCL_CACHE_DIR is set but empty, and PoCL then offers no device: unset "
+                "it or name a directory")
+    return ""
+
+
 def select_device(selector: str | None = None) -> cl.Device:
     """The cl.Device named by ``selector`` (or MCQCL_DEVICE, or PoCL's CPU device)."""
     platforms = _platforms()
@@ -122,12 +131,13 @@ def select_device(selector: str | None = None) -> cl.Device:
             devices = p.get_devices()
             if devices:
                 return devices[0]
-        raise McqclDeviceError(f"no OpenCL device found: {_INSTALL_HINT}")
+        raise McqclDeviceError(f"no OpenCL device found: {_INSTALL_HINT}{_pocl_hint()}")
     parts = selector.split(":", 1)
     platform = _pick(platforms, parts[0], "platform", lambda p: p.name)
     devices = platform.get_devices()
     if not devices:
-        raise McqclDeviceError(f"device selector {selector!r}: platform {platform.name!r} has no devices")
+        raise McqclDeviceError(f"device selector {selector!r}: platform {platform.name!r} "
+                               f"has no devices{_pocl_hint()}")
     return _pick(devices, parts[1], "device", lambda d: d.name) if len(parts) > 1 else devices[0]
 
 

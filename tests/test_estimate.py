@@ -161,6 +161,28 @@ def test_no_platform_and_no_fp64_errors(dev, monkeypatch):
         mcqcl.estimate({"name": "genz_gaussian"}, "sobol", d=2, n=16, device=dev)
 
 
+def test_an_empty_pocl_cache_dir_is_named_when_pocl_has_no_device(monkeypatch):
+    # PoCL 3.0 lists its platform without devices when POCL_CACHE_DIR is set but empty;
+    # the error says so (a child process: PoCL reads it when it starts)
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = "import mcqcl.device as d; d.select_device()"
+    env = dict(__import__("os").environ, POCL_CACHE_DIR="", PYTHONPATH=str(root))
+    env.pop("MCQCL_DEVICE", None)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                       text=True, timeout=120)
+    if r.returncode == 0:
+        pytest.skip("this OpenCL set-up offers a device with POCL_CACHE_DIR empty")
+    assert "POCL_CACHE_DIR is set but empty" in r.stderr, r.stderr[-500:]
+    from mcqcl import device as mdev
+
+    monkeypatch.setenv("POCL_CACHE_DIR", "/tmp")
+    assert mdev._pocl_hint() == ""
+
+
 def test_device_selector(dev, monkeypatch):
     from mcqcl import device as mdev
 
