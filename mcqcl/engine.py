@@ -206,10 +206,41 @@ def prepare(dev: Device, sampler: str, randomize: str, integrand: Integrand, d: 
         k, table = design.k, design.table
     _sum_blocks(dev, prg, used_lanes, sampler, integrand, d, 1, 1, 0, 0, 0, k, table, 0,
                 1, local_size)
+    if integrand.weight_diag:
+        _first_launch_diagnostics(dev, prg, local_size)
     seconds = time.perf_counter() - t0
     dev.build_seconds[key] = seconds
     dev.build_lanes[key] = used_lanes
     return seconds
+
+
+def _first_launch_diagnostics(dev: Device, prg, local_size: int | None) -> None:
+    """Launch the weight diagnostics' two kernels once on nothing, at the work-group sizes
+    of their real launches, so that PoCL compiles their work-group functions here (inside
+    the program's build_seconds) and not in the first cell that needs the tails (0.3-0.4 s
+    of compile no column counted). mcq_weights with no work-items to do; mcq_wtau on one
+    sub-block of one trial."""
+    group = local_size
+    if group is None and dev.device.type & cl.device_type.CPU:
+        group = 1
+    ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
+
+    def buf(a):
+        return cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=a)
+
+    one_u32, one_u64, one_f64 = (np.ones(1, dtype=t) for t in (np.uint32, np.uint64,
+                                                                np.float64))
+    g = 1 if group is None else group
+    _kernel(prg, "mcq_weights")(
+        queue, (g,), None if group is None else (group,), np.uint64(1), np.uint32(0),
+        np.uint64(0), np.uint64(0), np.uint32(0), buf(one_u64), buf(one_f64),
+        buf(one_u32), buf(one_u64), buf(np.zeros(g * 64)))
+    _kernel(prg, "mcq_wtau")(
+        queue, (1, 1), None if group is None else (1, 1), np.uint32(1), np.uint32(1),
+        np.uint32(1), buf(one_u32), buf(one_u32), buf(one_f64), buf(one_f64),
+        buf(one_f64.copy()), buf(one_u32.copy()), buf(one_u32.copy()), buf(one_f64.copy()),
+        buf(one_f64.copy()), buf(one_u32.copy()), buf(one_f64.copy()), buf(one_f64.copy()))
+    queue.finish()
 
 
 @dataclass

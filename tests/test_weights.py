@@ -128,6 +128,33 @@ def test_device_diagnostics_equal_numpy_on_the_same_weights(dev, sampler, random
             np.testing.assert_allclose(tails[n][t], top, rtol=1e-15, atol=0)
 
 
+def test_prepare_first_launches_the_diagnostics_kernels(dev, monkeypatch):
+    # their work-group functions compile at the first enqueue (0.3-0.4 s on PoCL): in
+    # prepare, so that build_seconds holds them, not the first cell that needs tails
+    launched = []
+    real = engine._kernel
+
+    def spy(prg, name):
+        k = real(prg, name)
+
+        def call(*args, **kw):
+            launched.append(name)
+            return k(*args, **kw)
+        return call
+
+    monkeypatch.setattr(engine, "_kernel", spy)
+    spec = {"expr": "exp(-0.25*x[0]*x[0])", "exact": 2 * math.sqrt(math.pi),
+            "domain": "real_line", "estimator": {"type": "is", "warp": "normal", "std": 3.0}}
+    f = resolve_integrand(spec, 1)
+    assert f.weight_diag
+    engine.prepare(dev, "halton", "none", f, 1, local_size=1)
+    assert {"mcq_estimate", "mcq_weights", "mcq_wtau"} <= set(launched)
+    off = resolve_integrand(dict(spec, estimator=dict(spec["estimator"], diagnostics=False)), 1)
+    launched.clear()
+    engine.prepare(dev, "halton", "none", off, 1, local_size=1)
+    assert launched == ["mcq_estimate"]
+
+
 def test_tails_are_exact_with_larger_sub_blocks(dev):
     """A pass beyond 2^16 records maxima per 16 samples: the tails stay exact."""
     k, n = 0.4, 1 << 18
