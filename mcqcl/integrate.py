@@ -330,6 +330,34 @@ def pilot_for_kurtosis(kurtosis_max: float, alpha_sigma: float, inflate: float) 
 
 
 # ---- the entry point ----------------------------------------------------------------
+def prepare_programs(integrand, sampler: str, *, d: int, criterion: str | None = None,
+                     randomize: str = "none", device=None,
+                     lanes: int = engine.DEFAULT_LANES) -> float:
+    """Build and first-launch the programs :func:`integrate` runs for this criterion
+    (the integrand's, the integrand-and-square variant of clt and mc_guaranteed, the
+    value pass of the cone criteria), so that a later call's ``seconds`` holds no
+    compile. Returns the seconds it took. The tolerance study calls it before the first
+    run of each cell and criterion, as the runner builds the cells' programs first."""
+    t0 = time.perf_counter()
+    s = SAMPLERS[sampler]
+    if criterion is None:
+        criterion = "clt" if s.family == "mc" else "rqmc_t"
+    criterion = check_criterion(criterion, sampler, randomize)
+    spec = {"name": integrand} if isinstance(integrand, str) else integrand
+    dev = get_device(device)
+    f = resolve_integrand(spec, d, device=dev)
+    D = point_dim(spec, f, d)
+    if criterion in CONE_CRITERIA:
+        if f.channels == 1:   # (integrate refuses the others)
+            engine.run_values(dev, sampler, randomize, f, D, 0, 1 << engine.LOG2_BLOCK, 1,
+                              0, lanes=lanes)
+    elif criterion == "rqmc_t":
+        engine.prepare(dev, sampler, randomize, f, D, lanes=lanes)
+    else:
+        engine.prepare(dev, sampler, randomize, with_square(f), D, lanes=lanes)
+    return time.perf_counter() - t0
+
+
 def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
               criterion: str | None = None, randomize: str = "none", seed: int = 0,
               n_init: int | None = None, n_max: int | None = None,
@@ -636,9 +664,10 @@ def _rqmc_t(stream, f, a_tol, r_tol, n_init, n_max, R, alpha, inflate):
     t_{R-1, 1-alpha/2} C s / sqrt(R); stop when the interval [lo, hi] satisfies
     hi - lo <= tol(lo) + tol(hi) (QMCPy's rule, tol(x) = max(abs_tol, rel_tol |x|)),
     estimate the midpoint shifted by (tol(lo) - tol(hi)) / 2; otherwise double N."""
-    from scipy import stats   # deferred: scipy.stats is slow to import
+    from .analysis.slopes import t_ppf   # scipy.stats' t.ppf, bit for bit, without
+    # importing scipy.stats (~1 s, which the first call's seconds used to hold)
 
-    t_star = float(stats.t.ppf(1 - alpha / 2, R - 1))
+    t_star = t_ppf(1 - alpha / 2, R - 1)
     n = n_init
     history = []
     while True:

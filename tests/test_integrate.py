@@ -360,3 +360,24 @@ def test_study_skips_criteria_a_multi_channel_estimator_cannot_take(dev, tmp_pat
     k = pd.read_csv(out / "tolerance_skipped.csv")
     assert set(k["criterion"]) == {"clt", "mc_guaranteed"}
     assert all("one-channel integrand" in r for r in k["reason"])
+
+
+@pytest.mark.parametrize("sampler,randomize,criterion", [
+    ("random", "none", "clt"), ("random", "none", "mc_guaranteed"),
+    ("lattice", "shift", "rqmc_t"), ("lattice", "shift", "fourier_cone"),
+    ("sobol", "lms", "walsh_cone")])
+def test_prepare_programs_builds_what_integrate_runs(dev, sampler, randomize, criterion):
+    # the tolerance study calls it before a cell's first run, so that no run's seconds
+    # hold a compile: integrate afterwards builds nothing more
+    from mcqcl.device import Device
+    from mcqcl.integrate import integrate, prepare_programs
+
+    fresh = Device(dev.context, dev.queue)   # an empty program memo
+    spec = {"name": "genz_gaussian", "a": 2.0, "u": 0.5}
+    prepare_programs(spec, sampler, d=2, criterion=criterion, randomize=randomize,
+                     device=fresh)
+    built = fresh.builds
+    assert built >= 1
+    integrate(spec, sampler, d=2, criterion=criterion, randomize=randomize,
+              abs_tol=1e-3, device=fresh)
+    assert fresh.builds == built

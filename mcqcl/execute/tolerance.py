@@ -42,7 +42,7 @@ from ..analysis.tolerance import (
 from ..catalog.integrands import resolve_integrand
 from ..cone import N_LIMIT as CONE_N_LIMIT
 from ..errors import McqclValueError
-from ..integrate import CONE_CRITERIA, criteria_for, integrate
+from ..integrate import CONE_CRITERIA, criteria_for, integrate, prepare_programs
 from ..report.tolerance import write_tolerance_plots
 from ..results.store import atomic_csv
 from ..study.config import Study
@@ -77,6 +77,7 @@ def run_tolerances(study: Study, device=None,
     ``on_run(done, total)`` is called after each run (progress)."""
     spec = study.tolerances
     rows, skipped = [], []
+    prepared: set = set()   # (cell, criterion) whose programs are built
     total = spec["runs"] * sum(
         1 for cell in study.cells for criterion in spec["criteria"]
         for kind, _ in _tolerances(spec) if _skip_reason(cell, criterion, kind) is None)
@@ -97,6 +98,15 @@ def run_tolerances(study: Study, device=None,
                             skipped.append(keys + [criterion, kind, reason])
                     continue
                 tols = {"abs_tol": tol} if kind == "absolute" else {"rel_tol": tol}
+                if (id(cell), criterion) not in prepared:
+                    # the programs first, so that no run's seconds hold a compile
+                    prepared.add((id(cell), criterion))
+                    try:
+                        prepare_programs(cell.integrand_spec, cell.sampler, d=cell.d,
+                                         criterion=criterion, randomize=cell.randomize,
+                                         device=device)
+                    except McqclValueError:
+                        pass   # the run below says it, as it did
                 for run in range(spec["runs"]):
                     done += 1
                     if on_run is not None:
