@@ -355,6 +355,12 @@ def prepare_programs(integrand, sampler: str, *, d: int, criterion: str | None =
         engine.prepare(dev, sampler, randomize, f, D, lanes=lanes)
     else:
         engine.prepare(dev, sampler, randomize, with_square(f), D, lanes=lanes)
+    # and the modules a first call would import inside its seconds (0.1-0.3 s each)
+    from .analysis.slopes import t_ppf
+
+    t_ppf(0.975, 3)   # scipy.special (rqmc_t's quantile; clt's normal one likewise)
+    if criterion == "mc_guaranteed":
+        from scipy import optimize  # noqa: F401
     return time.perf_counter() - t0
 
 
