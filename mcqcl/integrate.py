@@ -356,9 +356,9 @@ def prepare_programs(integrand, sampler: str, *, d: int, criterion: str | None =
     else:
         engine.prepare(dev, sampler, randomize, with_square(f), D, lanes=lanes)
     # and the modules a first call would import inside its seconds (0.1-0.3 s each)
-    from .analysis.slopes import t_ppf
+    from scipy import special
 
-    t_ppf(0.975, 3)   # scipy.special (rqmc_t's quantile; clt's normal one likewise)
+    special.stdtrit(3, 0.975)   # (rqmc_t's t quantile; clt's normal one likewise)
     if criterion == "mc_guaranteed":
         from scipy import optimize  # noqa: F401
     return time.perf_counter() - t0
@@ -670,10 +670,11 @@ def _rqmc_t(stream, f, a_tol, r_tol, n_init, n_max, R, alpha, inflate):
     t_{R-1, 1-alpha/2} C s / sqrt(R); stop when the interval [lo, hi] satisfies
     hi - lo <= tol(lo) + tol(hi) (QMCPy's rule, tol(x) = max(abs_tol, rel_tol |x|)),
     estimate the midpoint shifted by (tol(lo) - tol(hi)) / 2; otherwise double N."""
-    from .analysis.slopes import t_ppf   # scipy.stats' t.ppf, bit for bit, without
-    # importing scipy.stats (~1 s, which the first call's seconds used to hold)
+    # scipy.stats.t.ppf is scipy.special.stdtrit, bit for bit (tests/test_analysis.py):
+    # without importing scipy.stats (~1 s, which the first call's seconds used to hold)
+    from scipy import special
 
-    t_star = t_ppf(1 - alpha / 2, R - 1)
+    t_star = float(special.stdtrit(R - 1, 1 - alpha / 2))
     n = n_init
     history = []
     while True:
