@@ -220,27 +220,35 @@ def _first_launch_diagnostics(dev: Device, prg, local_size: int | None) -> None:
     the program's build_seconds) and not in the first cell that needs the tails (0.3-0.4 s
     of compile no column counted). mcq_weights with no work-items to do; mcq_wtau on one
     sub-block of one trial."""
-    group = local_size
-    if group is None and dev.device.type & cl.device_type.CPU:
-        group = 1
-    ctx, queue, mf = dev.context, dev.queue, cl.mem_flags
+    group = _work_group(dev, local_size)
+    ctx, queue = dev.context, dev.queue
 
-    def buf(a):
-        return cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=a)
+    def one(dtype):   # a buffer of one element, 1 (mcq_wtau: one sub-block, M = 1)
+        return cl.Buffer(ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=np.ones(1, dtype=dtype))
 
-    one_u32, one_u64, one_f64 = (np.ones(1, dtype=t) for t in (np.uint32, np.uint64,
-                                                                np.float64))
+    u32, u64, f64 = np.uint32, np.uint64, np.float64
     g = 1 if group is None else group
-    _kernel(prg, "mcq_weights")(
+    _kernel(prg, "mcq_weights")(   # n_groups = 0: every work-item returns at once
         queue, (g,), None if group is None else (group,), np.uint64(1), np.uint32(0),
-        np.uint64(0), np.uint64(0), np.uint32(0), buf(one_u64), buf(one_f64),
-        buf(one_u32), buf(one_u64), buf(np.zeros(g * 64)))
+        np.uint64(0), np.uint64(0), np.uint32(0), one(u64), one(f64), one(u32), one(u64),
+        one(f64))
     _kernel(prg, "mcq_wtau")(
         queue, (1, 1), None if group is None else (1, 1), np.uint32(1), np.uint32(1),
-        np.uint32(1), buf(one_u32), buf(one_u32), buf(one_f64), buf(one_f64),
-        buf(one_f64.copy()), buf(one_u32.copy()), buf(one_u32.copy()), buf(one_f64.copy()),
-        buf(one_f64.copy()), buf(one_u32.copy()), buf(one_f64.copy()), buf(one_f64.copy()))
+        np.uint32(1), one(u32), one(u32), one(f64), one(f64), one(f64), one(u32), one(u32),
+        one(f64), one(f64), one(u32), one(f64), one(f64))
     queue.finish()
+
+
+def _work_group(dev: Device, local_size: int | None) -> int | None:
+    """The work-group size of the estimator's launches: ``local_size``, and 1 where it
+    is None on a CPU device. A CPU runtime's own choice can put thousands of work-items
+    in a group, and PoCL keeps every work-item's private memory (the sampler streams'
+    tables, up to a few hundred KiB) on the stack of the thread that runs the group: it
+    overflows. A work-item runs for ~0.1 ms, so one per group costs nothing."""
+    if local_size is None and dev.device.type & cl.device_type.CPU:
+        return 1
+    return local_size
 
 
 @dataclass
@@ -360,13 +368,7 @@ def _sum_blocks(dev: Device, prg, lanes: int, sampler: str, integrand: Integrand
     log2_sub = weights.log2_sub_block(n_total, tail_at) if diag else 0
     subs_per_block = BLOCK >> log2_sub
     kernel = _kernel(prg, "mcq_estimate")
-    group = local_size
-    if group is None and dev.device.type & cl.device_type.CPU:
-        # A CPU runtime's own choice can put thousands of work-items in a group, and PoCL
-        # keeps every work-item's private memory (the sampler streams' tables, up to a
-        # few hundred KiB) on the stack of the thread that runs the group: it overflows.
-        # A work-item runs for ~0.1 ms, so one per group costs nothing.
-        group = 1
+    group = _work_group(dev, local_size)
     ctx, queue = dev.context, dev.queue
     mf = cl.mem_flags
     table = table_buffer(dev, sampler, d, design_table)

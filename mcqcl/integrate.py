@@ -330,6 +330,18 @@ def pilot_for_kurtosis(kurtosis_max: float, alpha_sigma: float, inflate: float) 
 
 
 # ---- the entry point ----------------------------------------------------------------
+def _default_criterion(sampler: str) -> str:
+    return "clt" if SAMPLERS[sampler].family == "mc" else "rqmc_t"
+
+
+def _problem(integrand, d: int, device):
+    """(device, resolved integrand, point dimension) of an integrand spec or name."""
+    spec = {"name": integrand} if isinstance(integrand, str) else integrand
+    dev = get_device(device)
+    f = resolve_integrand(spec, d, device=dev)
+    return dev, f, point_dim(spec, f, d)
+
+
 def prepare_programs(integrand, sampler: str, *, d: int, criterion: str | None = None,
                      randomize: str = "none", device=None,
                      lanes: int = engine.DEFAULT_LANES) -> float:
@@ -339,14 +351,9 @@ def prepare_programs(integrand, sampler: str, *, d: int, criterion: str | None =
     compile. Returns the seconds it took. The tolerance study calls it before the first
     run of each cell and criterion, as the runner builds the cells' programs first."""
     t0 = time.perf_counter()
-    s = SAMPLERS[sampler]
-    if criterion is None:
-        criterion = "clt" if s.family == "mc" else "rqmc_t"
-    criterion = check_criterion(criterion, sampler, randomize)
-    spec = {"name": integrand} if isinstance(integrand, str) else integrand
-    dev = get_device(device)
-    f = resolve_integrand(spec, d, device=dev)
-    D = point_dim(spec, f, d)
+    criterion = check_criterion(criterion or _default_criterion(sampler), sampler,
+                                randomize)
+    dev, f, D = _problem(integrand, d, device)
     if criterion in CONE_CRITERIA:
         if f.channels == 1:   # (integrate refuses the others)
             engine.run_values(dev, sampler, randomize, f, D, 0, 1 << engine.LOG2_BLOCK, 1,
@@ -455,7 +462,7 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
         raise McqclValueError("abs_tol, rel_tol: give at least one tolerance (a finite "
                               "number > 0)")
     if criterion is None:
-        criterion = "clt" if s.family == "mc" else "rqmc_t"
+        criterion = _default_criterion(sampler)
     criterion = check_criterion(criterion, sampler, randomize)
     if isinstance(alpha, bool) or not isinstance(alpha, numbers.Real) or not 0 < alpha < 1:
         raise McqclValueError(f"alpha: expected a number in (0, 1), got {alpha!r}")
@@ -517,10 +524,7 @@ def integrate(integrand, sampler: str, *, d: int, abs_tol=None, rel_tol=None,
     d = _pos_int(d, "d", 1)
     seed = _pos_int(seed, "seed", 0)
     trial_first = _pos_int(trial_first, "trial_first", 0)
-    spec = {"name": integrand} if isinstance(integrand, str) else integrand
-    dev = get_device(device)
-    f = resolve_integrand(spec, d, device=dev)
-    D = point_dim(spec, f, d)
+    dev, f, D = _problem(integrand, d, device)
     s.check_d(D)
     geometry = dict(lanes=lanes, max_blocks_per_launch=max_blocks_per_launch)
     if cone_kind:

@@ -77,7 +77,6 @@ def run_tolerances(study: Study, device=None,
     ``on_run(done, total)`` is called after each run (progress)."""
     spec = study.tolerances
     rows, skipped = [], []
-    prepared: set = set()   # (cell, criterion) whose programs are built
     total = spec["runs"] * sum(
         1 for cell in study.cells for criterion in spec["criteria"]
         for kind, _ in _tolerances(spec) if _skip_reason(cell, criterion, kind) is None)
@@ -88,6 +87,7 @@ def run_tolerances(study: Study, device=None,
                     if c in criteria_for(cell.sampler, cell.randomize)]
         for criterion in spec["criteria"]:
             k = spec["replications"] if criterion == "rqmc_t" else 1
+            prepared = False   # the cell's programs for this criterion
             for kind, tol in _tolerances(spec):
                 reason = _skip_reason(cell, criterion, kind)
                 if reason:
@@ -98,9 +98,9 @@ def run_tolerances(study: Study, device=None,
                             skipped.append(keys + [criterion, kind, reason])
                     continue
                 tols = {"abs_tol": tol} if kind == "absolute" else {"rel_tol": tol}
-                if (id(cell), criterion) not in prepared:
+                if not prepared:
                     # the programs first, so that no run's seconds hold a compile
-                    prepared.add((id(cell), criterion))
+                    prepared = True
                     try:
                         prepare_programs(cell.integrand_spec, cell.sampler, d=cell.d,
                                          criterion=criterion, randomize=cell.randomize,

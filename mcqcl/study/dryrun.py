@@ -62,13 +62,19 @@ def cell_warnings(cell: Cell) -> list[str]:
     top = max(used.values())
     if top > max(cell.ns):
         out.append(f"N = {top} is larger than the ladder's largest N ({max(cell.ns)})")
-    samples = cell.trials * sum(planned_passes(cell))
-    if cell.chain_steps is not None:
-        burn_in, thin = cell.chain_steps
-        samples = cell.trials * (burn_in + thin * max(planned_passes(cell)))
+    samples = _work(cell, planned_passes(cell))
     if samples > MANY_SAMPLES:
         out.append(f"{samples:.3g} samples (> 1e12)")
     return out
+
+
+def _work(cell: Cell, passes: list[int]) -> int:
+    """Evaluations of a cell whose passes have these N: its samples, and for a
+    Metropolis chain its burn-in and thinned steps (burn_in + thin x N a trial)."""
+    if cell.chain_steps is None:
+        return cell.trials * sum(passes)
+    burn_in, thin = cell.chain_steps
+    return cell.trials * (burn_in + thin * max(passes))
 
 
 def remapped_cells(study: Study) -> int:
@@ -126,10 +132,7 @@ def dry_run_table(study: Study, *, probe: bool = False, device=None) -> str:
     rows, total_s, total_samples, n_warn = [], 0.0, 0, 0
     for c in cells:
         passes = planned_passes(c)
-        samples = c.trials * sum(passes)
-        if c.chain_steps is not None:   # a chain's burn-in and thinned steps evaluate too
-            burn_in, thin = c.chain_steps
-            samples = c.trials * (burn_in + thin * max(passes))
+        samples = _work(c, passes)
         if probe:
             est = _probe_rate(c, dev) * samples
         else:
