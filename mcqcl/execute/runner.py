@@ -22,17 +22,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__, analysis, codegen, engine, limits
+from .. import __version__, analysis, codegen, limits
 from ..catalog import estimators
 from ..report import plots
 from ..results import schema as results_schema, store
 from ..analysis.check import CHECKS_FILE
 from ..study.config import (DEFAULT_UNIT_SAMPLES, Cell, Study, check_scheduler, load_study,
                             parse_study)
-from ..errors import McqclBuildError, McqclTypeError, McqclValueError, short
+from ..errors import McqclTypeError, McqclValueError, short
+from .builds import build_programs, build_workers  # noqa: F401 (runner.build_* stay)
 from .executor import make_executor, plan_references
 from .progress import CLOCK, StudyProgress
-from ..catalog.integrands import resolve_integrand
 from ..results.store import atomic_csv, atomic_write_text
 from ..analysis.tolerance import is_tolerance_expectation
 from .tolerance import study_tolerance
@@ -51,82 +51,6 @@ def cell_keys(cell: Cell) -> dict:
     """The columns every trials.csv row of a cell has in common."""
     return {"sampler": cell.sampler, "randomize": cell.randomize,
             "integrand": cell.integrand, "d": cell.d, "estimator": cell.estimator}
-
-
-def build_workers(n_programs: int, dev=None) -> int:
-    """Threads that build programs at once: ``MCQCL_BUILD_THREADS`` when set (1: one at
-    a time); else one on PoCL, which serialises its builds (24 quickstart programs, cold:
-    17.1-17.8 s with one thread, 18.1-19.4 s with two; warm 0.95 and 1.15 s: threads only
-    add waiting, and make each program's build_seconds the time two took), and one per
-    CPU up to 8 on other platforms."""
-    env = os.environ.get("MCQCL_BUILD_THREADS", "").strip()
-    if env:
-        try:
-            value = int(env)
-        except ValueError:
-            value = 0
-        if value < 1:
-            raise McqclValueError(f"MCQCL_BUILD_THREADS: expected a whole number of "
-                                  f"threads >= 1, got {short(env)}")
-        return min(value, max(1, n_programs))
-    platform = getattr(getattr(getattr(dev, "device", None), "platform", None), "name", "")
-    if "Portable Computing Language" in str(platform):
-        return 1
-    return max(1, min(8, os.cpu_count() or 1, n_programs))
-
-
-def build_programs(cells: list[Cell], dev, quiet: bool = False) -> tuple[dict, dict]:
-    """Build and first-launch every distinct program the cells need, before anything
-    runs (or is written): a kernel that does not compile fails here. Independent
-    programs are built by :func:`build_workers` threads at once (one on PoCL); a build
-    error is reported for the first failing program in plan order.
-    Reports "building kernels i/n" on stderr unless ``quiet``. Returns (cell_id -> the
-    build seconds of its program, {"programs": n, "seconds": total over distinct
-    programs}); with several threads a program's seconds are the wall time of its own
-    build while others ran beside it."""
-    by_key: dict[tuple, list] = {}
-    for cell in cells:
-        f = resolve_integrand(cell.integrand_spec, cell.d, reference=False)  # structure only
-        key = engine.program_key(cell.sampler, cell.randomize, f, cell.sampler_d)
-        by_key.setdefault(key, []).append((cell, f))
-    per_cell: dict[str, float] = {}
-    total, n = 0.0, len(by_key)
-    progress = StudyProgress(quiet)
-    groups = list(by_key.values())
-
-    def build(users):
-        cell, f = users[0]
-        return engine.prepare(dev, cell.sampler, cell.randomize, f, cell.sampler_d)
-
-    workers = build_workers(n, dev)
-    pool = None
-    if workers > 1 and n > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mcqcl-build")
-        futures = [pool.submit(build, users) for users in groups]
-    try:
-        for i, users in enumerate(groups, 1):
-            cell, _ = users[0]
-            progress.step("building kernels", i, n)
-            try:
-                sec = futures[i - 1].result() if pool is not None else build(users)
-            except McqclBuildError as exc:
-                progress.abandon()
-                raise McqclBuildError(
-                    f"cell {cell.sampler}/{cell.randomize}, integrand {cell.integrand!r}, "
-                    f"d = {cell.d}, estimator {cell.estimator!r}: {exc}") from None
-            except BaseException:
-                progress.abandon()
-                raise
-            total += sec
-            for c, _ in users:
-                per_cell[c.cell_id] = sec
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-    progress.close()
-    return per_cell, {"programs": n, "seconds": round(total, 6)}
 
 
 def run_references(cells: list[Cell], executor, quiet: bool = False) -> dict:
