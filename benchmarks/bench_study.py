@@ -90,11 +90,15 @@ def run_one(config: Path, out: Path, env: dict) -> dict:
     cpu["import"] = child["cpu"].get("import", 0.0)
     cpu["other"] = sum(v for k, v in child["cpu"].items() if k not in cpu)
     try:
-        programs = json.loads((out / "run.json").read_text())["build"]["programs"]
+        build = json.loads((out / "run.json").read_text())["build"]
+        programs, compile_s = build["programs"], build["seconds"]
+        helped, procs = build.get("helped", 0), build.get("processes", 1)
     except (OSError, KeyError, TypeError, ValueError):
-        programs = None
+        programs = compile_s = helped = procs = None
     return {"wall": wall, "phases": phases, "cpu": cpu, "cpu_total": child["cpu_total"],
-            "cpu_workers": child["cpu_workers"], "programs": programs}
+            "cpu_workers": child["cpu_workers"], "programs": programs,
+            "compile_seconds": compile_s, "helped": helped,
+            "processes": procs}
 
 
 def import_floor(env: dict, repeats: int = 3) -> float:
@@ -166,7 +170,7 @@ def main(argv=None) -> int:
     print()
     print("CPU seconds of the child process per phase (all its threads; import: the "
           "runner's imports only; total: the whole process; workers: its plot worker "
-          "processes)")
+          "and build helper processes)")
     print(f"{'config/mode':<17} {'total':>7} " + " ".join(f"{p:>7}" for p in PHASES)
           + f" {'workers':>7}")
     for key, r in results.items():
@@ -198,6 +202,16 @@ def main(argv=None) -> int:
             print(f"  {key:<17} {r['programs']} programs at {1e3 * each:.0f} ms each (PoCL's "
                   f"cache hits, which PoCL serialises); without them and the import "
                   f"floor, not device pass {rest:.0%}")
+        elif key.endswith("/cold") and r.get("programs") and r.get("compile_seconds"):
+            ph = r["phases"]
+            each = r["compile_seconds"] / r["programs"]
+            procs = r["processes"] or 1
+            least = r["programs"] * each / procs
+            share = least / (least + r["wall"] - ph["build"])
+            print(f"  {key:<17} {r['programs']} programs at {each:.2f} s each to compile "
+                  f"({r['helped']} by a build helper), {procs} build processes: builds "
+                  f">= {least:.1f} s, >= {share:.0%} of this run's wall time beside the "
+                  f"rest of it")
     if args.json:
         for r in results.values():
             r["import_floor"] = floor

@@ -116,6 +116,7 @@ def test_helpers_fill_the_cache_and_change_no_bit(tmp_path):
     alone = _child_build(tmp_path / "cache1", 1, tmp_path / "one")
     assert helped["programs"] == alone["programs"] == 6
     assert helped["helped"] >= 1 and alone["helped"] == 0
+    assert helped["processes"] == 2 and alone["processes"] == 1
     a = (tmp_path / "two" / "trials.csv").read_bytes()
     b = (tmp_path / "one" / "trials.csv").read_bytes()
     import pandas as pd

@@ -241,7 +241,8 @@ def build_programs(cells: list, dev, quiet: bool = False) -> tuple[dict, dict]:
     (the module docstring); a build error is reported for the first failing program in
     plan order. Reports "building kernels i/n" on stderr unless ``quiet``. Returns
     (cell_id -> the build seconds of its program, {"programs": n, "seconds": total over
-    distinct programs, "helped": programs a helper built first}); with several threads
+    distinct programs, "helped": programs a helper built first, "processes": this one
+    and the helpers started}); with several threads
     or processes a program's seconds are the wall time of its own build while others ran
     beside it."""
     by_key: dict[tuple, list] = {}
@@ -264,19 +265,21 @@ def build_programs(cells: list, dev, quiet: bool = False) -> tuple[dict, dict]:
                                f"{cell.estimator!r}: {exc}")
 
     seconds: list[float] = [0.0] * n
-    helped = 0
+    helped, processes = 0, 1
     workers = build_workers(n, dev)
     try:
         if workers > 1 and n > 1:
             _threaded(groups, build, seconds, workers, progress, failed)
         else:
-            helped = _with_helpers(groups, build, seconds, dev, progress, failed)
+            helped, processes = _with_helpers(groups, build, seconds, dev, progress,
+                                              failed)
     except BaseException:
         progress.abandon()
         raise
     progress.close()
     per_cell = {c.cell_id: seconds[i] for i, users in enumerate(groups) for c, _ in users}
-    return per_cell, {"programs": n, "seconds": round(sum(seconds), 6), "helped": helped}
+    return per_cell, {"programs": n, "seconds": round(sum(seconds), 6), "helped": helped,
+                      "processes": processes}
 
 
 def _threaded(groups, build, seconds, workers, progress, failed) -> None:
@@ -299,7 +302,7 @@ def _threaded(groups, build, seconds, workers, progress, failed) -> None:
 
 def _with_helpers(groups, build, seconds, dev, progress, failed) -> int:
     """Build in plan order here, with helper processes from the first cache miss;
-    returns how many programs a helper built first."""
+    returns (how many programs a helper built first, 1 + the helpers started)."""
     n = len(groups)
     processes, at_once = build_processes(dev) if n > MIN_HELPER_PROGRAMS else (1, False)
     claims = _Claims(n)
@@ -344,7 +347,7 @@ def _with_helpers(groups, build, seconds, dev, progress, failed) -> int:
                 seconds[i] = build(groups[i]) + (first or 0.0)
             except McqclBuildError as exc:
                 raise failed(groups[i], exc) from None
-        return sum(1 for s in claims.seconds.values() if s is not None)
+        return sum(1 for s in claims.seconds.values() if s is not None), 1 + len(helpers)
     finally:
         for h in helpers:
             h.stop()
