@@ -53,8 +53,26 @@ is a lower bound of the code as written, not of every possible algorithm):
   word: 2 hash32 and the key (4 mul, 14 simple), the stratum point (3 simple, 2
   conversions, 2 flops): 39 int32 simple, 10 int32 mul, 4 flops per dimension; the
   design index 4 int64 per sample.
-- halton/permute_digits and halton/owen: a digit loop per dimension whose length
-  depends on the base; not counted here (printed as ``-``; see sampler_halton.h).
+- halton/permute_digits (the stream of radical_inverse.h at d = 8, 16 lanes): the
+  bases 3..19 tabulate L = 5, 3, 3, 2, 2, 2, 2 low digits, so a point adds 19 table
+  terms to its inner sum, and each of the 7 dimensions clamps (a min): 26 flops; base 2
+  is the bit-reversed index with its digits flipped (2 int64 for the reversal with
+  GFNI, the XOR, the shift) and a conversion and a scaling (2 flops); the 19 digit
+  counters step once per 16 samples (2 vectors of 16: add, compare, select): 6 int32.
+  The table loads (19 vectors of the terms and 7 inner sums, ~210 bytes a sample from a
+  512 KiB table per work-item) are not in the floor.
+- halton/owen: counted by ``tools/lane_ops.py halton owen`` (the kernel under valgrind's
+  callgrind, every instruction executed, per sample), since a point's digit chain
+  depends on the base, the tables' digits and the index's digits (at N = 2^20: 31
+  permuted digits and 30 zero digits above the index in the 7 odd bases, each with a
+  hash32 and an affine digit permutation whose h / b and h mod (b - 1) are multiply-highs
+  by constants, then 7 tails of 2 hash32; base 2 is the Laine-Karras scramble): 264
+  int32 multiplies, 76 32 x 32 -> 64-bit multiplies (the multiply-highs, on 64-bit
+  lanes), 1037 int32 ALU operations (xor, shift, add, sub, min, and, compare). Valgrind
+  runs the AVX2 build, where these are the same per-lane operations as in the AVX-512
+  build; the shuffles and blends around the multiply-highs and every move are left out,
+  and the doubles are the source's: a conversion and an FMA per digit (122), per tail
+  two conversions, a multiply, two FMAs and the clamp (42), base 2's 4: 168 flops.
 
 These counts are the code as compiled (read from the disassembly of the PoCL kernels),
 so the floor is that of each algorithm as written: a target below its row's floor needs
@@ -110,6 +128,8 @@ OPS = {
     "random": {"f64": 16, "i64": 4 * 48, "mulwide": 4 * 20},
     "random32": {"f64": 16, "i64": 2 * 44, "mulwide": 2 * 20},
     "latin_hypercube": {"f64": 32, "i64": 4, "i32": 312, "i32mul": 80},
+    "halton/permute_digits": {"f64": 28, "i64": 4, "i32": 6},
+    "halton/owen": {"f64": 168, "i32": 1037, "i32mul": 264, "mulwide": 76},
 }
 
 MICRO_SRC = r"""
@@ -236,6 +256,16 @@ def cpu_seconds() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _target_state(cpu_ns: float, target: float | None, floor: float | None) -> str:
+    if target is None:
+        return "-"
+    if cpu_ns <= target:
+        return "met"
+    if floor is not None and floor > target:
+        return "below floor"
+    return "open"
+
+
 def floor_ns(label: str, rates: dict) -> float | None:
     """The floor of a row (label '' : the integrand and the sum alone)."""
     ops = OPS.get(label) if label else {}
@@ -310,7 +340,7 @@ def sampler_rows(args, tp: Throughput) -> None:
     print(f"\n## Samplers: genz_gaussian d={D} a={A} u={U}, N=2^{m}, {trials} trials, "
           f"median of {reps}")
     print(f"{'contender':<24}{'ns/sample':>10}{'x scipy':>9}{'cpu ns':>8}{'target':>8}"
-          f"{'floor':>8}{'cpu/floor':>10}{'rmse':>10}")
+          f"{'floor':>8}{'cpu/floor':>10}{'rmse':>10}  target")
     for name, ts in times.items():
         med = statistics.median(ts)
         ns = med / samples * 1e9
@@ -320,8 +350,11 @@ def sampler_rows(args, tp: Throughput) -> None:
         print(f"{name:<24}{ns:>10.2f}{base / med:>9.1f}{cns:>8.2f}"
               f"{(f'{target:.1f}' if target else '-'):>8}"
               f"{(f'{fl:.2f}' if fl else '-'):>8}"
-              f"{(f'{cns / fl:.2f}' if fl else '-'):>10}{rmse[name]:>10.2e}")
+              f"{(f'{cns / fl:.2f}' if fl else '-'):>10}{rmse[name]:>10.2e}  "
+              f"{_target_state(cns, target, fl)}")
     print(f"floor of the integrand and the sum alone: {floor_ns('', rates) or 0:.2f} ns")
+    print("target: met (cpu ns <= target), below floor (the target is below this row's "
+          "floor: it needs a cheaper algorithm), or open (above the floor, not met)")
 
 
 # ---- peer: qmctoolscl ------------------------------------------------------------------
@@ -515,15 +548,32 @@ def peer(args, dev) -> None:
 
 
 # ---- scaling -------------------------------------------------------------------------------
-def timed_cpu(f, repeats: int, seed0: int = 1) -> tuple[float, float]:
-    """Median wall seconds and median CPU seconds of ``repeats`` calls."""
+def timed_runs(f, repeats: int, seed0: int = 1) -> tuple[list, list]:
+    """Wall seconds and CPU seconds of ``repeats`` calls."""
     ts, cs = [], []
     for r in range(repeats):
         t0, c0 = time.perf_counter(), cpu_seconds()
         f(seed0 + r)
         ts.append(time.perf_counter() - t0)
         cs.append(cpu_seconds() - c0)
+    return ts, cs
+
+
+def timed_cpu(f, repeats: int, seed0: int = 1) -> tuple[float, float]:
+    """Median wall seconds and median CPU seconds of ``repeats`` calls."""
+    ts, cs = timed_runs(f, repeats, seed0)
     return statistics.median(ts), statistics.median(cs)
+
+
+def _spread(xs: list) -> float:
+    """(max - min) / median of repeated times: their run-to-run noise."""
+    return (max(xs) - min(xs)) / statistics.median(xs) if len(xs) > 1 else 0.0
+
+
+def doubling_flag(ratio: float, noise: float) -> str:
+    """'!' where t(N) / t(N/2) exceeds 2 by more than the two cells' run-to-run noise
+    (the relative spread of their repeats, added): the time more than doubled."""
+    return "!" if ratio > 2.0 * (1.0 + noise) else ""
 
 
 def scaling(args, units: int) -> None:
@@ -532,11 +582,13 @@ def scaling(args, units: int) -> None:
     ds = (1, 8, 64) if args.quick else (1, 8, 64, 512)
     reps = 1 if args.quick else max(1, min(args.repeats, 3))
     print(f"\n## Scaling: sobol/lms, genz_gaussian, {trials} trials, wall ns/sample (median "
-          f"of {reps}; one call where it takes over a second); at d = 8 also cpu ns (CPU "
-          f"time / {units} units) and t(N) / t(N/2) by wall and by CPU time ('!' where "
-          f"doubling N more than doubles it)")
+          f"of {reps}; one call where it takes over a second, except at d = 8); at d = 8 "
+          f"also cpu ns (CPU time / {units} units) and t(N) / t(N/2) of the medians by wall "
+          f"and by CPU time ('!' where doubling N more than doubles it beyond the noise: "
+          f"above 2 (1 + the two cells' spreads of repeats, (max - min) / median), printed "
+          f"in the last column, by CPU time)")
     print(f"{'N':>6}" + "".join(f"{f'd={d}':>10}" for d in ds)
-          + f"{'cpu d=8':>9}{'x2N wall':>10}{'x2N cpu':>9}")
+          + f"{'cpu d=8':>9}{'x2N wall':>10}{'x2N cpu':>9}{'noise':>7}")
     rate = {}  # last measured ns/sample per d: estimates the next cell's time
     skipped = set()
     prev8 = None
@@ -552,7 +604,8 @@ def scaling(args, units: int) -> None:
             f = lambda s, d=d: mcqcl_cell("sobol", "lms", m, trials, s, d=d)
             if d not in rate:
                 f(0)  # the build (the program is the same for every N)
-            t, c = timed_cpu(f, reps if est < 1.0 else 1)
+            ts, cs = timed_runs(f, reps if est < 1.0 or d == 8 else 1)
+            t, c = statistics.median(ts), statistics.median(cs)
             ns = t / (trials * 2**m) * 1e9
             rate[d] = ns
             row += f"{ns:>10.2f}"
@@ -560,9 +613,10 @@ def scaling(args, units: int) -> None:
                 tail = f"{c / (trials * 2**m) / units * 1e9:>9.2f}"
                 if prev8 is not None:
                     xw, xc = t / prev8[0], c / prev8[1]
-                    tail += (f"{f'{xw:.2f}' + ('!' if xw > 2.0 else ''):>10}"
-                             f"{f'{xc:.2f}' + ('!' if xc > 2.0 else ''):>9}")
-                prev8 = (t, c)
+                    nw, nc = _spread(ts) + _spread(prev8[2]), _spread(cs) + _spread(prev8[3])
+                    tail += (f"{f'{xw:.2f}' + doubling_flag(xw, nw):>10}"
+                             f"{f'{xc:.2f}' + doubling_flag(xc, nc):>9}{nc:>7.1%}")
+                prev8 = (t, c, ts, cs)
         print(row + tail)
     if skipped:
         print(f"skip: the cell's estimated time passes --max-cell-seconds "
