@@ -177,3 +177,17 @@ def test_a_program_a_helper_cannot_build_fails_here_naming_its_cell(claims):
                        r"integrand 'zz_bad'.*no_such_function"):
         builds.build_programs(plan, _own_device(), quiet=True)
     assert claims[0].seconds.get(6, "not taken") is None   # the helper took it, failed
+
+
+def test_progress_counts_the_helpers_programs(claims, capsys, monkeypatch):
+    # "building kernels i/n" rises with the programs compiled here and by the helper,
+    # and ends at n/n (every line, the log interval set to 0).
+    from mcqcl.execute import progress
+
+    monkeypatch.setattr(progress, "LOG_INTERVAL", 0.0)
+    study = parse_study(STUDY)
+    builds.build_programs(study.cells, _own_device(), quiet=False)
+    import re
+
+    counts = [int(m) for m in re.findall(r"building kernels (\d+)/6", capsys.readouterr().err)]
+    assert counts and counts[-1] == 6 and counts == sorted(counts) and max(counts) <= 6

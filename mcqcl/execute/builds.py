@@ -139,6 +139,11 @@ class _Claims:
         with self.lock:
             return self.high - self.low
 
+    def compiled(self) -> int:
+        """Programs a helper has compiled (into PoCL's cache) so far."""
+        with self.lock:
+            return sum(1 for s in self.seconds.values() if s is not None)
+
     def settle(self, i: int, seconds: float | None) -> None:
         with self.lock:
             self.seconds.setdefault(i, seconds)
@@ -300,7 +305,7 @@ def _threaded(groups, build, seconds, workers, progress, failed) -> None:
                 f.cancel()
 
 
-def _with_helpers(groups, build, seconds, dev, progress, failed) -> int:
+def _with_helpers(groups, build, seconds, dev, progress, failed) -> tuple[int, int]:
     """Build in plan order here, with helper processes from the first cache miss;
     returns (how many programs a helper built first, 1 + the helpers started)."""
     n = len(groups)
@@ -319,34 +324,47 @@ def _with_helpers(groups, build, seconds, dev, progress, failed) -> int:
             except OSError:
                 break
 
-    done, slowest = 0, 0.0
+    own, again, slowest = 0, 0, 0.0   # built here first; built here after a helper failed
+    shown = [-1]
+
+    def step(extra: int = 1) -> None:
+        """"i/n": the programs compiled here and by the helpers so far, and the one this
+        process works on now (a build error follows its count)."""
+        at = min(n, own + again + claims.compiled() + extra)
+        if at != shown[0]:
+            progress.step("building kernels", at, n)
+            shown[0] = at
+
     try:
         if processes > 1 and at_once:
             start_helpers()
         while (i := claims.take_low()) is not None:
-            done += 1
-            progress.step("building kernels", done, n)
+            step()
             try:
                 seconds[i] = build(groups[i])
             except McqclBuildError as exc:
                 raise failed(groups[i], exc) from None
+            own += 1
             slowest = max(slowest, seconds[i])
             if (processes > 1 and not helpers and seconds[i] > MISS_SECONDS
                     and claims.left() >= MIN_HELPER_PROGRAMS):
                 start_helpers()
         stall = max(STALL_SECONDS, STALL_FACTOR * slowest)
         for i in sorted(claims.helper):
-            done += 1
-            progress.step("building kernels", done, n)
+            step(0)
             if not claims.helper[i].wait(stall):
                 for h in helpers:
                     h.stop()
                 claims.settle(i, None)
             first = claims.seconds.get(i)
+            if first is None:
+                step()
             try:
                 seconds[i] = build(groups[i]) + (first or 0.0)
             except McqclBuildError as exc:
                 raise failed(groups[i], exc) from None
+            again += first is None
+        step(0)
         return sum(1 for s in claims.seconds.values() if s is not None), 1 + len(helpers)
     finally:
         for h in helpers:
