@@ -199,9 +199,13 @@ def main(argv=None) -> int:
             ph = r["phases"]
             each = ph["build"] / r["programs"]
             rest = (r["wall"] - ph["device"] - floor - ph["build"]) / r["wall"]
+            fixed = floor + ph["build"]
+            least = fixed / (ph["device"] + fixed)
             print(f"  {key:<17} {r['programs']} programs at {1e3 * each:.0f} ms each (PoCL's "
                   f"cache hits, which PoCL serialises); without them and the import "
-                  f"floor, not device pass {rest:.0%}")
+                  f"floor, not device pass {rest:.0%}; with only them: >= {least:.0%} "
+                  f"(goal {GOAL_OVERHEAD:.0%}: "
+                  f"{'below this floor' if least > GOAL_OVERHEAD else 'above it'})")
         elif key.endswith("/cold") and r.get("programs") and r.get("compile_seconds"):
             ph = r["phases"]
             each = r["compile_seconds"] / r["programs"]
@@ -211,7 +215,8 @@ def main(argv=None) -> int:
             print(f"  {key:<17} {r['programs']} programs at {each:.2f} s each to compile "
                   f"({r['helped']} by a build helper), {procs} build processes: builds "
                   f">= {least:.1f} s, >= {share:.0%} of this run's wall time beside the "
-                  f"rest of it")
+                  f"rest of it (goal {GOAL_BUILD:.0%}: "
+                  f"{'below this floor' if share > GOAL_BUILD else 'above it'})")
     if args.json:
         for r in results.values():
             r["import_floor"] = floor
