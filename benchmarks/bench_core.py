@@ -256,13 +256,20 @@ def cpu_seconds() -> float:
     return r.ru_utime + r.ru_stime
 
 
+FLOOR_TIE = 0.05
+"""A target within this fraction of its row's floor reads "near floor": the floor comes
+from the run's microkernel rates, which move by more than that with the machine's load."""
+
+
 def _target_state(cpu_ns: float, target: float | None, floor: float | None) -> str:
     if target is None:
         return "-"
     if cpu_ns <= target:
         return "met"
-    if floor is not None and floor > target:
+    if floor is not None and floor > target * (1 + FLOOR_TIE):
         return "below floor"
+    if floor is not None and floor >= target * (1 - FLOOR_TIE):
+        return "near floor"
     return "open"
 
 
@@ -353,8 +360,9 @@ def sampler_rows(args, tp: Throughput) -> None:
               f"{(f'{cns / fl:.2f}' if fl else '-'):>10}{rmse[name]:>10.2e}  "
               f"{_target_state(cns, target, fl)}")
     print(f"floor of the integrand and the sum alone: {floor_ns('', rates) or 0:.2f} ns")
-    print("target: met (cpu ns <= target), below floor (the target is below this row's "
-          "floor: it needs a cheaper algorithm), or open (above the floor, not met)")
+    print("target: met (cpu ns <= target), below floor (the target is more than 5% below "
+          "this row's floor: it needs a cheaper algorithm), near floor (within 5% of it), or "
+          "open (above the floor, not met)")
 
 
 # ---- peer: qmctoolscl ------------------------------------------------------------------
