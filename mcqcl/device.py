@@ -141,6 +141,19 @@ def select_device(selector: str | None = None) -> cl.Device:
     return _pick(devices, parts[1], "device", lambda d: d.name) if len(parts) > 1 else devices[0]
 
 
+def selector_of(dev: "Device") -> str | None:
+    """The "P:D" selector that names ``dev``'s OpenCL device (in any process on this
+    host: the platforms' order is the ICD loader's), or None where it is not listed."""
+    try:
+        for p, platform in enumerate(cl.get_platforms()):
+            for d, device in enumerate(platform.get_devices()):
+                if device == dev.device:
+                    return f"{p}:{d}"
+    except cl.Error:
+        return None
+    return None
+
+
 _DEVICES: dict = {}
 _DEVICES_LOCK = threading.Lock()
 

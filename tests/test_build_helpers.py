@@ -2,13 +2,16 @@
 at once into PoCL's shared kernel cache (mcqcl.execute.builds, issue 18)."""
 from __future__ import annotations
 
+import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
 import types
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from mcqcl.execute import builds
@@ -79,8 +82,10 @@ def test_build_processes(monkeypatch):
 
 
 def test_device_selector_names_the_same_device():
+    from mcqcl.device import selector_of
+
     dev = get_device()
-    selector = builds.device_selector(dev)
+    selector = selector_of(dev)
     assert selector is not None
     assert get_device(selector).device == dev.device
 
@@ -104,8 +109,6 @@ def _child_build(cache: Path, processes: int, out: Path) -> dict:
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    import json
-
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -117,14 +120,10 @@ def test_helpers_fill_the_cache_and_change_no_bit(tmp_path):
     assert helped["programs"] == alone["programs"] == 6
     assert helped["helped"] >= 1 and alone["helped"] == 0
     assert helped["processes"] == 2 and alone["processes"] == 1
-    a = (tmp_path / "two" / "trials.csv").read_bytes()
-    b = (tmp_path / "one" / "trials.csv").read_bytes()
-    import pandas as pd
-    import io
-
-    cols = lambda df: df.drop(columns=[c for c in df.columns if "seconds" in c])  # noqa: E731
-    pd.testing.assert_frame_equal(cols(pd.read_csv(io.BytesIO(a))),
-                                  cols(pd.read_csv(io.BytesIO(b))), check_exact=True)
+    a, b = (pd.read_csv(tmp_path / run / "trials.csv") for run in ("two", "one"))
+    timings = [c for c in a.columns if "seconds" in c]
+    pd.testing.assert_frame_equal(a.drop(columns=timings), b.drop(columns=timings),
+                                  check_exact=True)
 
 
 @pytest.mark.parametrize("code", [
@@ -187,7 +186,5 @@ def test_progress_counts_the_helpers_programs(claims, capsys, monkeypatch):
     monkeypatch.setattr(progress, "LOG_INTERVAL", 0.0)
     study = parse_study(STUDY)
     builds.build_programs(study.cells, _own_device(), quiet=False)
-    import re
-
     counts = [int(m) for m in re.findall(r"building kernels (\d+)/6", capsys.readouterr().err)]
     assert counts and counts[-1] == 6 and counts == sorted(counts) and max(counts) <= 6

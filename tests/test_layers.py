@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "mcqcl"
 
 LAYERS = [
-    {"errors", "aliases", "safeyaml", "csource"},
+    {"errors", "aliases", "safeyaml", "csource", "host"},
     {"results"},
     {"catalog"},
     {"codegen", "device", "engine", "limits"},

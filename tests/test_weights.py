@@ -411,7 +411,7 @@ def test_gpd_fit_rows_on_threads_is_the_one_thread_fit_bit_for_bit(monkeypatch):
     values as one thread's, bit for bit."""
     rng = np.random.default_rng(SEED)
     x = gpd_weights(0.7, rng.random((16, 3072)))
-    monkeypatch.setattr(weights, "_cores", lambda: 3)
+    monkeypatch.setattr(weights, "cpus", lambda: 3)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         split = weights.gpd_fit_rows(x)
         monkeypatch.setattr(weights, "FIT_THREADS_FROM", 1 << 62)

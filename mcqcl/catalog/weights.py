@@ -30,11 +30,11 @@ importance sampling. Journal of Machine Learning Research 25(72), 1-58.
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from ..errors import McqclValueError
+from ..host import cpus
 
 COLUMNS = ("weight_ess", "weight_max_share", "weight_khat")
 """The trials.csv columns, NaN for estimators that do not weight their samples."""
@@ -111,18 +111,11 @@ over the host's cores."""
 _POOL = []
 
 
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return max(1, os.cpu_count() or 1)
-
-
 def _pool():
     """One thread per core for the fits, started on first use."""
     if not _POOL:
         from concurrent.futures import ThreadPoolExecutor
-        _POOL.append(ThreadPoolExecutor(max_workers=_cores(),
+        _POOL.append(ThreadPoolExecutor(max_workers=cpus(),
                                         thread_name_prefix="mcqcl-gpd"))
     return _POOL[0]
 
@@ -173,7 +166,7 @@ def gpd_fit_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     # the rows over the host's cores (NumPy's loops release the GIL; a row's values do
     # not depend on the others in its chunk, so not on the split)
-    parts = min(_cores(), rows) if rows * m * n >= FIT_THREADS_FROM else 1
+    parts = min(cpus(), rows) if rows * m * n >= FIT_THREADS_FROM else 1
     step = -(-rows // max(parts, 1))
     if parts > 1:
         list(_pool().map(lambda a: fit(a, min(a + step, rows)), range(0, rows, step)))

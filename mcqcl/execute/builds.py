@@ -28,6 +28,8 @@ from pathlib import Path
 from .. import engine
 from ..catalog.integrands import resolve_integrand
 from ..errors import McqclBuildError, McqclValueError, short
+from ..device import selector_of
+from ..host import cpus
 from .progress import StudyProgress
 
 MISS_SECONDS = 0.2
@@ -60,13 +62,6 @@ def _is_pocl(dev) -> bool:
     return "Portable Computing Language" in str(platform)
 
 
-def _cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def build_workers(n_programs: int, dev=None) -> int:
     """Threads that build programs at once: ``MCQCL_BUILD_THREADS`` when set (1: one at
     a time); else one on PoCL, which serialises its builds (24 quickstart programs, cold:
@@ -93,21 +88,7 @@ def build_processes(dev=None) -> tuple[int, bool]:
         return value, True
     if os.environ.get(_ENV_THREADS, "").strip():
         return 1, False
-    return max(1, min(4, _cpus())), False
-
-
-def device_selector(dev) -> str | None:
-    """The "P:D" selector of ``dev``'s OpenCL device in a fresh process (None: not found)."""
-    import pyopencl as cl
-
-    try:
-        for p, platform in enumerate(cl.get_platforms()):
-            for d, device in enumerate(platform.get_devices()):
-                if device == dev.device:
-                    return f"{p}:{d}"
-    except cl.Error:
-        return None
-    return None
+    return max(1, min(4, cpus())), False
 
 
 class _Claims:
@@ -223,7 +204,7 @@ def serve_builds() -> None:
     selector, cells = pickle.load(inp)
     from ..device import get_device
 
-    dev = get_device(selector)
+    dev = get_device(selector)   # the parent's device (device.selector_of)
     send(("ready",))
     while True:
         i = pickle.load(inp)
@@ -315,7 +296,7 @@ def _with_helpers(groups, build, seconds, dev, progress, failed) -> tuple[int, i
     cells = [users[0][0] for users in groups]
 
     def start_helpers() -> None:
-        selector = device_selector(dev)
+        selector = selector_of(dev)
         if selector is None:
             return
         for _ in range(min(processes - 1, claims.left() // MIN_HELPER_PROGRAMS)):

@@ -33,6 +33,7 @@ from .. import api
 from ..results import schema as results_schema
 from ..study.config import DEFAULT_UNIT_SAMPLES, Cell, check_scheduler
 from ..errors import McqclError, SingularWarning, WeightWarning
+from ..host import cpus
 from ..catalog.registry import SAMPLERS, Design, design_for, plan_passes
 
 DASK_HINT = ("install it with: pip install 'mcqcl[dask]' (from a clone: pip install "
@@ -337,13 +338,6 @@ def import_distributed():
     return distributed
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
-
-
 class DaskExecutor:
     """Units on a Dask cluster: an existing scheduler (``tcp://host:8786``) or
     ``local:N``, a LocalCluster of N single-threaded worker processes on this machine."""
@@ -369,7 +363,7 @@ class DaskExecutor:
                 # cores: cores / N PoCL threads each, unless the user chose a count.
                 env = {}
                 if "POCL_MAX_PTHREAD_COUNT" not in os.environ:
-                    env["POCL_MAX_PTHREAD_COUNT"] = str(max(1, _cores() // n))
+                    env["POCL_MAX_PTHREAD_COUNT"] = str(max(1, cpus() // n))
                 self.cluster = distributed.LocalCluster(
                     n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, worker_dashboard_address=None, env=env)
